@@ -1,0 +1,22 @@
+# The README's two commands (demo, test) and the FMU build. Each target sets up .venv on first use.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test fmu bench clean
+
+$(STAMP): pyproject.toml setup.py
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev,urdf,parquet]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/fto-fmi reproduce --seeds 5 --out out/reproduce
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

@@ -1,0 +1,60 @@
+"""Scores of an estimate against a reference external torque (both [N, n], N·m, at times t [N] s)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:
+    """Boolean mask of start <= t <= end (all samples when window is None)."""
+    if window is None:
+        return np.ones(t.shape, dtype=bool)
+    return (t >= window[0]) & (t <= window[1])
+
+
+def rmse(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Root-mean-square error per joint, N·m."""
+    err = estimate - reference
+    if mask is not None:
+        err = err[mask]
+    return np.sqrt(np.mean(err**2, axis=0))
+
+
+def peak_error(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Largest absolute error per joint, N·m."""
+    err = np.abs(estimate - reference)
+    if mask is not None:
+        err = err[mask]
+    return err.max(axis=0)
+
+
+def quiet_mask(reference: np.ndarray, t: np.ndarray, settle: float = 0.1) -> np.ndarray:
+    """Samples where no joint has had a disturbance for ``settle`` s (and none acts now)."""
+    active = np.any(reference != 0.0, axis=1)
+    quiet = ~active
+    if active.any() and settle > 0:
+        last_on = np.where(active, t, -np.inf)
+        last_on = np.maximum.accumulate(last_on)
+        quiet &= (t - last_on) >= settle
+    return quiet
+
+
+def residual_noise_std(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray,
+                       start: float = 0.1) -> np.ndarray:
+    """Std of the estimate on the disturbance-free samples after ``start`` s, per joint, N·m."""
+    mask = quiet_mask(reference, t) & (t >= start)
+    if not mask.any():
+        return np.full(estimate.shape[1], np.nan)
+    return np.std(estimate[mask] - reference[mask], axis=0)
+
+
+def settling_time(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, onset: float,
+                  band: float) -> float:
+    """Time after ``onset`` (s) until |error| stays within ``band`` N·m for good (NaN if never)."""
+    err = np.abs(estimate - reference)
+    after = t >= onset
+    outside = np.flatnonzero(after & (err > band))
+    if outside.size == 0:
+        return 0.0
+    last = outside[-1]
+    return float("nan") if last == len(t) - 1 else float(t[last + 1] - onset)

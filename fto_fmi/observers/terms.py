@@ -1,0 +1,78 @@
+"""The per-sample robot terms the observers consume, computed vectorised from a RobotModel.
+
+Momentum family (GMO, ESO, FTO, STA): ``p = M(q) q̇`` (N·m·s) and ``τ_p = τ + Cᵀq̇ − G − τ_f`` (N·m).
+Velocity family (FTO_reduced, FTO_basic, NDOB): ``q`` (rad), ``q̇`` (rad/s), ``τ_a = τ − Cq̇ − G − τ_f``
+(N·m), ``M`` (kg·m²) and ``M⁻¹``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ..robots.base import RobotModel
+from ..samples import JointSamples
+
+Family = Literal["momentum", "velocity"]
+FAMILIES: tuple[Family, ...] = ("momentum", "velocity")
+
+
+@dataclass(frozen=True)
+class ObserverTerms:
+    """Robot terms at N sample times; fields of a family not asked for are None."""
+
+    t: np.ndarray
+    p: np.ndarray | None = None
+    tau_p: np.ndarray | None = None
+    q: np.ndarray | None = None
+    qd: np.ndarray | None = None
+    tau_a: np.ndarray | None = None
+    M: np.ndarray | None = None
+    Minv: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        for arr in (self.p, self.q):
+            if arr is not None:
+                return int(arr.shape[1])
+        raise ValueError("ObserverTerms holds no family")
+
+    def has(self, family: Family) -> bool:
+        """Whether the terms of ``family`` are present."""
+        return (self.p is not None) if family == "momentum" else (self.M is not None)
+
+    def row(self, k: int) -> ObserverTerms:
+        """The terms of sample k as 1-D (and [n, n]) arrays; ``t`` becomes a 0-d array."""
+        def pick(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[k]
+        return ObserverTerms(self.t[k], pick(self.p), pick(self.tau_p), pick(self.q), pick(self.qd),
+                             pick(self.tau_a), pick(self.M), pick(self.Minv))
+
+    def slice(self, index: slice) -> ObserverTerms:
+        """The terms of a contiguous range of samples."""
+        def pick(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[index]
+        return ObserverTerms(self.t[index], pick(self.p), pick(self.tau_p), pick(self.q), pick(self.qd),
+                             pick(self.tau_a), pick(self.M), pick(self.Minv))
+
+
+def compute_terms(robot: RobotModel, samples: JointSamples,
+                  families: Iterable[Family] = FAMILIES) -> ObserverTerms:
+    """The terms of ``families`` for every sample of ``samples`` (joints in the robot's order)."""
+    fams = set(families)
+    q, qd, tau = samples.q, samples.qd, samples.tau
+    fields: dict[str, np.ndarray] = {}
+    if "momentum" in fams:
+        fields["p"] = robot.momentum(q, qd)
+        fields["tau_p"] = robot.tau_p(q, qd, tau)
+    if "velocity" in fams:
+        m = robot.mass_matrix(q)
+        fields.update(q=q, qd=qd, tau_a=robot.tau_a(q, qd, tau), M=m, Minv=np.linalg.inv(m))
+    return ObserverTerms(samples.t, **fields)

@@ -1,0 +1,121 @@
+"""The one path through the house: JointSamples → robot terms → observer core → estimates (+ metrics).
+
+``estimate()`` is what ``reproduce``, ``analyze`` and the tests call; :class:`StreamingEstimator` is its
+sample-by-sample twin for the live listener, over the same core state and the same robot terms.
+Robot terms are computed in chunks so memory stays bounded on long records.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .errors import ParameterError, SampleError
+from .observers import Observer, ObserverTerms, ReferenceStream, compute_terms, make_observer
+from .observers.discrete import check_max_step
+from .robots.base import RobotModel
+from .samples import JointSamples
+
+Backend = Literal["core", "reference"]
+
+#: Samples per chunk of robot terms (bounds memory: a 7-DOF chunk of M and M⁻¹ is ~50 MB).
+CHUNK = 1 << 16
+
+
+def make_stream(observer: Observer, max_step: float | None = None, backend: Backend = "core"):  # noqa: ANN201
+    """A streaming observer (``step(row)``, ``run(terms)``, ``reset()``) on the chosen backend."""
+    if backend == "reference":
+        return ReferenceStream(observer, max_step)
+    if backend == "core":
+        from . import core  # compiled C core; imported on use
+        return core.Stream(observer, max_step)
+    raise ParameterError(f"unknown backend {backend!r}; choose 'core' or 'reference'")
+
+
+def build_observers(specs: Sequence[str] | Mapping[str, Mapping[str, object]], n: int) -> list[Observer]:
+    """Observers from names (default parameters) or a mapping name → parameters."""
+    if isinstance(specs, Mapping):
+        return [make_observer(name, n, **dict(params)) for name, params in specs.items()]
+    return [make_observer(name, n) for name in specs]
+
+
+def check_joints(robot: RobotModel, samples: JointSamples) -> JointSamples:
+    """The samples in the robot's joint order; a mismatch is an error naming both lists."""
+    if set(robot.joint_names) - set(samples.joint_names):
+        raise SampleError(
+            f"{samples.source}: joint names {list(samples.joint_names)} do not match the robot's "
+            f"{list(robot.joint_names)}"
+        )
+    return samples.reorder(robot.joint_names)
+
+
+@dataclass
+class Estimates:
+    """τ̂_ext per observer (name → [N, n], N·m) on the samples' time base, with metrics when a reference exists."""
+
+    samples: JointSamples
+    tau_ext: dict[str, np.ndarray]
+    params: dict[str, dict[str, object]]
+    metrics: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+
+
+def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Observer], *,
+             backend: Backend = "core", max_step: float | None = None, chunk: int = CHUNK,
+             score_window: tuple[float, float] | None = None,
+             progress: Callable[[int], None] | None = None) -> Estimates:
+    """Run every observer over ``samples`` (joints mapped to the robot by name); score against the
+    reference torque when the samples carry one. ``progress(k)`` is told the samples done, per chunk."""
+    from .metrics import peak_error, residual_noise_std, rmse, window_mask
+
+    samples = check_joints(robot, samples)
+    observers = list(observers)
+    max_step = check_max_step(max_step)
+    for obs in observers:
+        if obs.n != robot.n:
+            raise ParameterError(f"{obs.name} was made for {obs.n} joints, the robot has {robot.n}")
+    families = {obs.family for obs in observers}
+    streams = [make_stream(obs, max_step, backend) for obs in observers]
+    out = {obs.name: np.empty((len(samples), robot.n)) for obs in observers}
+    for start in range(0, len(samples), chunk):
+        block = samples.take(slice(start, start + chunk))
+        terms = compute_terms(robot, block, families)
+        for obs, stream in zip(observers, streams):
+            out[obs.name][start:start + len(block)] = stream.run(terms)
+        if progress is not None:
+            progress(len(block))
+    result = Estimates(samples, out, {obs.name: obs.describe() for obs in observers})
+    ref = samples.tau_ext_ref
+    if ref is not None:
+        mask = window_mask(samples.t, score_window)
+        for name, est in out.items():
+            result.metrics[name] = {
+                "rmse": rmse(est, ref, mask).tolist(),
+                "peak_error": peak_error(est, ref, mask).tolist(),
+                "noise_std": residual_noise_std(est, ref, samples.t).tolist(),
+            }
+    return result
+
+
+class StreamingEstimator:
+    """Sample-by-sample twin of :func:`estimate`: feed (t, q, q̇, τ) of one sample, get τ̂_ext per observer."""
+
+    def __init__(self, robot: RobotModel, observers: Iterable[Observer], *, backend: Backend = "core",
+                 max_step: float | None = None) -> None:
+        self.robot = robot
+        self.observers = list(observers)
+        self.families = {obs.family for obs in self.observers}
+        self.streams = [make_stream(obs, check_max_step(max_step), backend) for obs in self.observers]
+
+    def reset(self) -> None:
+        """Re-initialise every observer at the next sample (after a gap or a time jump)."""
+        for stream in self.streams:
+            stream.reset()
+
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
+        """τ̂_ext (N·m) of each observer at time t (s) for joint state q (rad), q̇ (rad/s), τ (N·m)."""
+        one = JointSamples(np.array([t]), q[None, :], qd[None, :], tau[None, :], self.robot.joint_names)
+        row: ObserverTerms = compute_terms(self.robot, one, self.families).row(0)
+        return {obs.name: stream.step(row) for obs, stream in zip(self.observers, self.streams)}

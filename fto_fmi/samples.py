@@ -1,0 +1,144 @@
+"""JointSamples: the one in-memory form of a joint-state record, whatever its source.
+
+Arrays (SI units, radians):
+
+- ``t``   [N]    time, s, float64, strictly increasing
+- ``q``   [N, n] joint position, rad
+- ``qd``  [N, n] joint velocity, rad/s
+- ``tau`` [N, n] joint torque (measured or commanded), N·m
+- ``tau_ext_ref`` [N, n] optional reference external torque (ground truth), N·m
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .errors import SampleError
+
+FloatArray = np.ndarray
+
+
+def _as_matrix(name: str, value: object, n_rows: int, source: str) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 1 and n_rows > 0 and arr.shape[0] == n_rows:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[0] != n_rows:
+        raise SampleError(f"{source}: {name} has shape {arr.shape}, expected ({n_rows}, n_joints)")
+    return arr
+
+
+def _check_finite(name: str, arr: FloatArray, source: str) -> None:
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = int(np.argwhere(bad)[0][0])
+        raise SampleError(
+            f"{source}: {name} has {int(bad.sum())} non-finite value(s), first at sample {idx}; "
+            "clean or crop the record"
+        )
+
+
+@dataclass(frozen=True)
+class JointSamples:
+    """A validated joint-state record: time, positions, velocities, torques and optional truth."""
+
+    t: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    tau: FloatArray
+    joint_names: tuple[str, ...]
+    tau_ext_ref: FloatArray | None = None
+    source: str = "<memory>"
+    meta: dict[str, object] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        src = self.source
+        t = np.asarray(self.t, dtype=np.float64)
+        if t.ndim != 1 or t.size == 0:
+            raise SampleError(f"{src}: t must be a non-empty 1-D array, got shape {t.shape}")
+        _check_finite("t", t, src)
+        dt = np.diff(t)
+        if (dt <= 0).any():
+            idx = int(np.argmax(dt <= 0)) + 1
+            kind = "duplicate" if dt[idx - 1] == 0 else "decreasing"
+            raise SampleError(
+                f"{src}: time is not strictly increasing ({kind} timestamp at sample {idx}, "
+                f"t={t[idx]:.9f} s after {t[idx - 1]:.9f} s)"
+            )
+        n_rows = t.shape[0]
+        arrays = {}
+        for name in ("q", "qd", "tau"):
+            arrays[name] = _as_matrix(name, getattr(self, name), n_rows, src)
+        n = arrays["q"].shape[1]
+        for name, arr in arrays.items():
+            if arr.shape[1] != n:
+                raise SampleError(f"{src}: {name} has {arr.shape[1]} joints, q has {n}")
+            _check_finite(name, arr, src)
+        names = tuple(str(s) for s in self.joint_names)
+        if len(names) != n:
+            raise SampleError(f"{src}: {len(names)} joint names {list(names)} for {n} joints")
+        if len(set(names)) != n:
+            raise SampleError(f"{src}: duplicate joint names in {list(names)}")
+        ref = self.tau_ext_ref
+        if ref is not None:
+            ref = _as_matrix("tau_ext_ref", ref, n_rows, src)
+            if ref.shape[1] != n:
+                raise SampleError(f"{src}: tau_ext_ref has {ref.shape[1]} joints, q has {n}")
+            _check_finite("tau_ext_ref", ref, src)
+        object.__setattr__(self, "t", t)
+        for name, arr in arrays.items():
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "joint_names", names)
+        object.__setattr__(self, "tau_ext_ref", ref)
+
+    # ------------------------------------------------------------------ views
+    @property
+    def n_joints(self) -> int:
+        """Number of joints n."""
+        return int(self.q.shape[1])
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Time span t[-1] - t[0], s."""
+        return float(self.t[-1] - self.t[0])
+
+    def crop(self, start: float | None = None, end: float | None = None) -> JointSamples:
+        """Samples with start <= t <= end (s, same clock as ``t``); an empty result is an error."""
+        mask = np.ones(len(self), dtype=bool)
+        if start is not None:
+            mask &= self.t >= start
+        if end is not None:
+            mask &= self.t <= end
+        if not mask.any():
+            raise SampleError(
+                f"{self.source}: no samples in [{start}, {end}] s (record spans "
+                f"{self.t[0]:.6f} .. {self.t[-1]:.6f} s)"
+            )
+        return self.take(np.flatnonzero(mask))
+
+    def take(self, index: np.ndarray | slice) -> JointSamples:
+        """Samples at ``index`` (a slice or integer array along time)."""
+        ref = None if self.tau_ext_ref is None else self.tau_ext_ref[index]
+        return replace(self, t=self.t[index], q=self.q[index], qd=self.qd[index], tau=self.tau[index],
+                       tau_ext_ref=ref)
+
+    def reorder(self, names: Sequence[str]) -> JointSamples:
+        """The same samples with joints in the order ``names`` (every name must be present)."""
+        names = tuple(names)
+        missing = [nm for nm in names if nm not in self.joint_names]
+        if missing:
+            raise SampleError(
+                f"{self.source}: joints {missing} not in the record; record has {list(self.joint_names)}, "
+                f"expected {list(names)}"
+            )
+        if names == self.joint_names:
+            return self
+        idx = [self.joint_names.index(nm) for nm in names]
+        ref = None if self.tau_ext_ref is None else self.tau_ext_ref[:, idx]
+        return replace(self, q=self.q[:, idx], qd=self.qd[:, idx], tau=self.tau[:, idx],
+                       tau_ext_ref=ref, joint_names=names)
