@@ -1,0 +1,512 @@
+/*
+ * fto_arm.c — the planar 2-link arm of fto_arm.h: terms for the observer core and the TwoLinkArm plant.
+ * Every formula follows the Python code it mirrors (robots/planar2.py; sim/arm.py, controller.py,
+ * trajectory.py, disturbances.py) in the same order of operations, so that with noise off the two agree
+ * to rounding.
+ */
+#include "fto_arm.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+static int fail(char *msg, size_t msg_len, int code, const char *fmt, ...)
+{
+    if (msg != NULL && msg_len > 0) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(msg, msg_len, fmt, ap);
+        va_end(ap);
+    }
+    return code;
+}
+
+static double sgn(double x) { return (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : 0.0); }
+
+static double clip01(double x) { return x < 0.0 ? 0.0 : (x > 1.0 ? 1.0 : x); }
+
+/* ------------------------------------------------------------------ arm terms */
+void fto_arm_params_default(fto_arm_params *a)
+{
+    if (a == NULL) return;
+    memset(a, 0, sizeof *a);
+    a->l1 = 0.5;
+    a->l2 = 0.25;
+    a->m1 = 0.5;
+    a->m2 = 0.25;
+    a->g0 = 9.81;
+}
+
+int fto_arm_check(const fto_arm_params *a, char *msg, size_t msg_len)
+{
+    int j;
+    if (a == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_arm: parameters are NULL");
+    if (!(isfinite(a->l1) && a->l1 > 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: l1 must be finite and > 0 m, got %g", a->l1);
+    if (!(isfinite(a->l2) && a->l2 > 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: l2 must be finite and > 0 m, got %g", a->l2);
+    if (!(isfinite(a->m1) && a->m1 > 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: m1 must be finite and > 0 kg, got %g", a->m1);
+    if (!(isfinite(a->m2) && a->m2 > 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: m2 must be finite and > 0 kg, got %g", a->m2);
+    if (!(isfinite(a->g0) && a->g0 >= 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: g0 must be finite and >= 0 m/s^2, got %g", a->g0);
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        if (!(isfinite(a->Fc[j]) && a->Fc[j] >= 0.0))
+            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: Fc of joint %d must be finite and >= 0 N.m, got %g",
+                        j + 1, a->Fc[j]);
+        if (!(isfinite(a->Fv[j]) && a->Fv[j] >= 0.0))
+            return fail(msg, msg_len, FTO_ERR_PARAM,
+                        "fto_arm: Fv of joint %d must be finite and >= 0 N.m.s/rad, got %g", j + 1, a->Fv[j]);
+    }
+    return FTO_OK;
+}
+
+void fto_arm_theta(const fto_arm_params *a, double th[5])
+{
+    const double l1 = a->l1, l2 = a->l2, m1 = a->m1, m2 = a->m2, g0 = a->g0;
+    th[0] = l2 * l2 * m2 + l1 * l1 * (m1 + m2);
+    th[1] = l1 * l2 * m2;
+    th[2] = l2 * l2 * m2;
+    th[3] = (m1 + m2) * l1 * g0;
+    th[4] = m2 * l2 * g0;
+}
+
+static void mass_th(const double th[5], const double q[2], double M[4])
+{
+    const double c2 = cos(q[1]);
+    M[0] = th[0] + 2 * th[1] * c2;
+    M[1] = M[2] = th[2] + th[1] * c2;
+    M[3] = th[2];
+}
+
+static void coriolis_th(const double th[5], const double q[2], const double qd[2], double C[4])
+{
+    const double h = -th[1] * sin(q[1]);
+    C[0] = h * qd[1];
+    C[1] = h * (qd[0] + qd[1]);
+    C[2] = -h * qd[0];
+    C[3] = 0.0;
+}
+
+static void gravity_th(const double th[5], const double q[2], double G[2])
+{
+    const double c12 = cos(q[0] + q[1]);
+    G[0] = th[3] * cos(q[0]) + th[4] * c12;
+    G[1] = th[4] * c12;
+}
+
+void fto_arm_mass(const fto_arm_params *a, const double q[2], double M[4])
+{
+    double th[5];
+    fto_arm_theta(a, th);
+    mass_th(th, q, M);
+}
+
+void fto_arm_coriolis(const fto_arm_params *a, const double q[2], const double qd[2], double C[4])
+{
+    double th[5];
+    fto_arm_theta(a, th);
+    coriolis_th(th, q, qd, C);
+}
+
+void fto_arm_gravity(const fto_arm_params *a, const double q[2], double G[2])
+{
+    double th[5];
+    fto_arm_theta(a, th);
+    gravity_th(th, q, G);
+}
+
+void fto_arm_friction(const fto_arm_params *a, const double qd[2], double tf[2])
+{
+    int j;
+    for (j = 0; j < FTO_ARM_N; ++j) tf[j] = a->Fc[j] * sgn(qd[j]) + a->Fv[j] * qd[j];
+}
+
+/* τ_a = τ − Cq̇ − G − τ_f (N·m), given θ. */
+static void tau_a_th(const fto_arm_params *a, const double th[5], const double q[2], const double qd[2],
+                     const double tau[2], double out[2])
+{
+    double C[4], G[2], tf[2];
+    coriolis_th(th, q, qd, C);
+    gravity_th(th, q, G);
+    fto_arm_friction(a, qd, tf);
+    out[0] = tau[0] - (C[0] * qd[0] + C[1] * qd[1]) - G[0] - tf[0];
+    out[1] = tau[1] - (C[2] * qd[0] + C[3] * qd[1]) - G[1] - tf[1];
+}
+
+/* x = A⁻¹ b for a 2×2 A by LU with partial pivoting (as LAPACK's gesv). */
+static void solve2(const double A[4], const double b[2], double x[2])
+{
+    double a00 = A[0], a01 = A[1], a10 = A[2], a11 = A[3], b0 = b[0], b1 = b[1];
+    double l, u11, y1;
+    if (fabs(a10) > fabs(a00)) { /* swap the rows */
+        double t;
+        t = a00; a00 = a10; a10 = t;
+        t = a01; a01 = a11; a11 = t;
+        t = b0; b0 = b1; b1 = t;
+    }
+    l = a10 * (1.0 / a00);
+    u11 = a11 - l * a01;
+    y1 = b1 - l * b0;
+    x[1] = y1 / u11;
+    x[0] = (b0 - a01 * x[1]) / a00;
+}
+
+void fto_arm_forward_dynamics(const fto_arm_params *a, const double q[2], const double qd[2],
+                              const double tau[2], double qdd[2])
+{
+    double th[5], M[4], ta[2];
+    fto_arm_theta(a, th);
+    mass_th(th, q, M);
+    tau_a_th(a, th, q, qd, tau, ta);
+    solve2(M, ta, qdd);
+}
+
+int fto_arm_terms(const fto_arm_params *a, const double q[2], const double qd[2], const double tau[2],
+                  fto_terms_buf *out, char *msg, size_t msg_len)
+{
+    double th[5], C[4], G[2], tf[2], e[2], col[2];
+    int j;
+    if (a == NULL || q == NULL || qd == NULL || tau == NULL || out == NULL)
+        return fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_terms: a pointer argument is NULL");
+    for (j = 0; j < FTO_ARM_N; ++j)
+        if (!(isfinite(q[j]) && isfinite(qd[j]) && isfinite(tau[j])))
+            return fail(msg, msg_len, FTO_ERR_INPUT,
+                        "fto_arm: joint %d input is not finite (q = %g, qd = %g, tau = %g)", j + 1, q[j], qd[j],
+                        tau[j]);
+    fto_arm_theta(a, th);
+    mass_th(th, q, out->M);
+    coriolis_th(th, q, qd, C);
+    gravity_th(th, q, G);
+    fto_arm_friction(a, qd, tf);
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        out->q[j] = q[j];
+        out->qd[j] = qd[j];
+        out->p[j] = out->M[2 * j] * qd[0] + out->M[2 * j + 1] * qd[1];                       /* M q̇ */
+        out->tau_p[j] = tau[j] + (C[j] * qd[0] + C[2 + j] * qd[1]) - G[j] - tf[j];            /* Cᵀq̇ */
+        out->tau_a[j] = tau[j] - (C[2 * j] * qd[0] + C[2 * j + 1] * qd[1]) - G[j] - tf[j];    /* C q̇ */
+    }
+    for (j = 0; j < FTO_ARM_N; ++j) { /* M⁻¹ column by column */
+        e[0] = (j == 0) ? 1.0 : 0.0;
+        e[1] = (j == 1) ? 1.0 : 0.0;
+        solve2(out->M, e, col);
+        out->Minv[j] = col[0];
+        out->Minv[2 + j] = col[1];
+    }
+    return FTO_OK;
+}
+
+/* ------------------------------------------------------------------ plant: parameters */
+void fto_plant_pid_from_bandwidth(fto_plant_params *p, const double q_ref[2], double w)
+{
+    double M[4];
+    int j;
+    if (p == NULL || q_ref == NULL) return;
+    fto_arm_mass(&p->arm, q_ref, M);
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        const double m = M[3 * j]; /* M_jj */
+        p->kp[j] = pow(w, 2.0) * m;
+        p->kd[j] = 2 * w * m;
+        p->ki[j] = pow(w, 3.0) / 10 * m;
+    }
+}
+
+void fto_plant_params_paper(fto_plant_params *p)
+{
+    if (p == NULL) return;
+    memset(p, 0, sizeof *p);
+    fto_arm_params_default(&p->arm);
+    p->dt = 1e-3;
+    p->substeps = 2;
+    p->q_start[0] = 0.0;
+    p->q_start[1] = M_PI / 4;
+    p->q_end[0] = M_PI / 3;
+    p->q_end[1] = M_PI / 2;
+    p->move_time = 2.0;
+    fto_plant_pid_from_bandwidth(p, p->q_start, 20.0);
+    p->gravity_compensation = 0;
+    p->n_profiles = 2;
+    p->profiles[0].kind = FTO_PROFILE_STEP;
+    p->profiles[0].joint = 0;
+    p->profiles[0].amplitude = 5.5;
+    p->profiles[0].start = 1.0;
+    p->profiles[0].end = 1.8;
+    p->profiles[1].kind = FTO_PROFILE_RAMP;
+    p->profiles[1].joint = 1;
+    p->profiles[1].amplitude = 14.0;
+    p->profiles[1].start = 0.8;
+    p->profiles[1].end = 1.6;
+    p->profiles[1].drop = 0;
+    p->q_var = 7.56e-10 / sqrt(10.0);
+    p->qd_var = 0.0;
+    p->tau_var = 0.01;
+    p->velocity_sensor = 0;
+    p->seed = 0;
+}
+
+int fto_plant_check(const fto_plant_params *p, char *msg, size_t msg_len)
+{
+    int rc, j, i;
+    if (p == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_plant: parameters are NULL");
+    if ((rc = fto_arm_check(&p->arm, msg, msg_len)) != FTO_OK) return rc;
+    if (!(isfinite(p->dt) && p->dt > 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: dt must be finite and > 0 s, got %g", p->dt);
+    if (p->substeps < 1)
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: substeps must be >= 1, got %d", p->substeps);
+    if (!(isfinite(p->move_time) && p->move_time > 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: move_time must be finite and > 0 s, got %g",
+                    p->move_time);
+    for (j = 0; j < FTO_ARM_N; ++j)
+        if (!(isfinite(p->q_start[j]) && isfinite(p->q_end[j]) && isfinite(p->kp[j]) && isfinite(p->kd[j]) &&
+              isfinite(p->ki[j])))
+            return fail(msg, msg_len, FTO_ERR_PARAM,
+                        "fto_plant: joint %d: q_start, q_end and the PID gains must be finite", j + 1);
+    if (!(isfinite(p->q_var) && p->q_var >= 0.0 && isfinite(p->qd_var) && p->qd_var >= 0.0 &&
+          isfinite(p->tau_var) && p->tau_var >= 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM,
+                    "fto_plant: noise variances must be finite and >= 0 (q_var %g, qd_var %g, tau_var %g)",
+                    p->q_var, p->qd_var, p->tau_var);
+    if (p->n_profiles < 0 || p->n_profiles > FTO_ARM_MAX_PROFILES)
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: n_profiles must be 0..%d, got %d",
+                    FTO_ARM_MAX_PROFILES, p->n_profiles);
+    for (i = 0; i < p->n_profiles; ++i) {
+        const fto_profile *pr = &p->profiles[i];
+        if (pr->kind < FTO_PROFILE_NONE || pr->kind > FTO_PROFILE_IMPULSE)
+            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: profile %d has unknown kind %d", i, pr->kind);
+        if (pr->joint < 0 || pr->joint >= FTO_ARM_N)
+            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: profile %d acts on joint %d, the arm has 2",
+                        i, pr->joint);
+        if (!isfinite(pr->amplitude) || isnan(pr->start) || isnan(pr->end) || !isfinite(pr->freq))
+            return fail(msg, msg_len, FTO_ERR_PARAM,
+                        "fto_plant: profile %d: amplitude and freq must be finite, start/end not NaN", i);
+        if (pr->kind == FTO_PROFILE_RAMP && !(isfinite(pr->start) && isfinite(pr->end) && pr->end > pr->start))
+            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: ramp profile %d needs finite start < end", i);
+        if (pr->kind == FTO_PROFILE_IMPULSE && !(pr->freq > 0.0 && isfinite(pr->start)))
+            return fail(msg, msg_len, FTO_ERR_PARAM,
+                        "fto_plant: impulse profile %d needs a width (freq field) > 0 s and a finite onset", i);
+    }
+    return FTO_OK;
+}
+
+/* ------------------------------------------------------------------ plant: pieces */
+void fto_plant_disturbance(const fto_plant_params *p, double t, const double q[2], const double qd[2],
+                           double tau_d[2])
+{
+    int i;
+    (void)q;
+    (void)qd;
+    tau_d[0] = 0.0;
+    tau_d[1] = 0.0;
+    for (i = 0; i < p->n_profiles; ++i) {
+        const fto_profile *pr = &p->profiles[i];
+        double v = 0.0;
+        switch (pr->kind) {
+        case FTO_PROFILE_STEP:
+            v = (t >= pr->start && t < pr->end) ? pr->amplitude : 0.0;
+            break;
+        case FTO_PROFILE_RAMP:
+            v = pr->amplitude * clip01((t - pr->start) / (pr->end - pr->start));
+            if (pr->drop && t >= pr->end) v = 0.0;
+            break;
+        case FTO_PROFILE_SINE:
+            v = (t >= pr->start && t < pr->end) ? pr->amplitude * sin(2 * M_PI * pr->freq * (t - pr->start)) : 0.0;
+            break;
+        case FTO_PROFILE_IMPULSE: {
+            const double phase = (t - pr->start) / pr->freq;
+            v = (phase >= 0.0 && phase < 1.0) ? pr->amplitude * sin(M_PI * clip01(phase)) : 0.0;
+            break;
+        }
+        default:
+            break;
+        }
+        tau_d[pr->joint] += v;
+    }
+}
+
+/* Quintic reference at t: position (rad) and velocity (rad/s), then held at q_end. */
+static void reference(const fto_plant_params *p, double t, double q_ref[2], double qd_ref[2])
+{
+    const double T = p->move_time, s = clip01(t / T);
+    const double s2 = s * s, s3 = pow(s, 3.0), s4 = pow(s, 4.0), s5 = pow(s, 5.0);
+    const double pos = 10 * s3 - 15 * s4 + 6 * s5;
+    const double vel = (30 * s2 - 60 * s3 + 30 * s4) / T;
+    int j;
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        const double dq = p->q_end[j] - p->q_start[j];
+        q_ref[j] = p->q_start[j] + dq * pos;
+        qd_ref[j] = dq * vel;
+    }
+}
+
+/* xoshiro256** seeded by splitmix64 (public-domain algorithms by Blackman & Vigna). */
+static unsigned long long splitmix64(unsigned long long *x)
+{
+    unsigned long long z = (*x += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}
+
+static unsigned long long rotl(unsigned long long x, int k) { return (x << k) | (x >> (64 - k)); }
+
+static unsigned long long xoshiro_next(unsigned long long s[4])
+{
+    const unsigned long long result = rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = rotl(s[3], 45);
+    return result;
+}
+
+double fto_plant_gauss(fto_plant *s)
+{
+    double u, v, r, f;
+    if (s == NULL) return NAN;
+    if (s->spare_valid) {
+        s->spare_valid = 0;
+        return s->spare;
+    }
+    do { /* Marsaglia's polar method */
+        u = 2.0 * ((double)(xoshiro_next(s->rng) >> 11) * 0x1.0p-53) - 1.0;
+        v = 2.0 * ((double)(xoshiro_next(s->rng) >> 11) * 0x1.0p-53) - 1.0;
+        r = u * u + v * v;
+    } while (r >= 1.0 || r == 0.0);
+    f = sqrt(-2.0 * log(r) / r);
+    s->spare = v * f;
+    s->spare_valid = 1;
+    return u * f;
+}
+
+/* Measure, control and record sample k (the state x is that at t_k). */
+static void sample(fto_plant *s)
+{
+    const fto_plant_params *p = &s->par;
+    fto_plant_out *o = &s->out;
+    const double t = (double)s->k * p->dt;
+    const double sd_q = sqrt(p->q_var), sd_qd = sqrt(p->qd_var), sd_tau = sqrt(p->tau_var);
+    double q_ref[2], qd_ref[2], e[2], G[2];
+    int j;
+    o->t = t;
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        o->q[j] = s->x[j];
+        o->qd[j] = s->x[2 + j];
+    }
+    for (j = 0; j < FTO_ARM_N; ++j) o->q_m[j] = sd_q > 0.0 ? o->q[j] + sd_q * fto_plant_gauss(s) : o->q[j];
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        if (!p->velocity_sensor)
+            o->qd_m[j] = (s->k == 0) ? 0.0 : (o->q_m[j] - s->q_m_prev[j]) / p->dt;
+        else
+            o->qd_m[j] = sd_qd > 0.0 ? o->qd[j] + sd_qd * fto_plant_gauss(s) : o->qd[j];
+    }
+    for (j = 0; j < FTO_ARM_N; ++j) s->q_m_prev[j] = o->q_m[j];
+    reference(p, t, q_ref, qd_ref);
+    fto_arm_gravity(&p->arm, o->q_m, G);
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        e[j] = q_ref[j] - o->q_m[j];
+        o->tau[j] = p->kp[j] * e[j] + p->kd[j] * (qd_ref[j] - o->qd_m[j]) + p->ki[j] * s->integral[j];
+        s->integral[j] = s->integral[j] + e[j] * p->dt;
+        if (p->gravity_compensation) o->tau[j] = o->tau[j] + G[j];
+    }
+    for (j = 0; j < FTO_ARM_N; ++j) o->tau_m[j] = sd_tau > 0.0 ? o->tau[j] + sd_tau * fto_plant_gauss(s) : o->tau[j];
+    fto_plant_disturbance(p, t, o->q, o->qd, o->tau_d);
+}
+
+int fto_plant_init(fto_plant *s, const fto_plant_params *p, char *msg, size_t msg_len)
+{
+    unsigned long long seed;
+    int rc, j;
+    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_plant_init: state is NULL");
+    if ((rc = fto_plant_check(p, msg, msg_len)) != FTO_OK) return rc;
+    memset(s, 0, sizeof *s);
+    s->par = *p;
+    seed = p->seed;
+    for (j = 0; j < 4; ++j) s->rng[j] = splitmix64(&seed);
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        s->x[j] = p->q_start[j];
+        s->x[2 + j] = 0.0;
+    }
+    sample(s);
+    return FTO_OK;
+}
+
+/* ẋ = f(t, x) of the plant with the commanded torque tau held. */
+static void plant_f(const fto_plant_params *p, double t, const double x[4], const double tau[2], double dx[4])
+{
+    double td[2], tt[2], qdd[2];
+    fto_plant_disturbance(p, t, x, x + 2, td);
+    tt[0] = tau[0] + td[0];
+    tt[1] = tau[1] + td[1];
+    fto_arm_forward_dynamics(&p->arm, x, x + 2, tt, qdd);
+    dx[0] = x[2];
+    dx[1] = x[3];
+    dx[2] = qdd[0];
+    dx[3] = qdd[1];
+}
+
+static void rk4(const fto_plant_params *p, double t, double x[4], double h, const double tau[2])
+{
+    double k1[4], k2[4], k3[4], k4[4], xs[4];
+    int i;
+    plant_f(p, t, x, tau, k1);
+    for (i = 0; i < 4; ++i) xs[i] = x[i] + h / 2 * k1[i];
+    plant_f(p, t + h / 2, xs, tau, k2);
+    for (i = 0; i < 4; ++i) xs[i] = x[i] + h / 2 * k2[i];
+    plant_f(p, t + h / 2, xs, tau, k3);
+    for (i = 0; i < 4; ++i) xs[i] = x[i] + h * k3[i];
+    plant_f(p, t + h, xs, tau, k4);
+    for (i = 0; i < 4; ++i) x[i] = x[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+}
+
+int fto_plant_advance(fto_plant *s, char *msg, size_t msg_len)
+{
+    double t, hs;
+    int j;
+    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_plant_advance: state is NULL");
+    t = (double)s->k * s->par.dt;
+    hs = s->par.dt / s->par.substeps;
+    for (j = 0; j < s->par.substeps; ++j) rk4(&s->par, t + j * hs, s->x, hs, s->out.tau);
+    for (j = 0; j < 4; ++j)
+        if (!isfinite(s->x[j]))
+            return fail(msg, msg_len, FTO_ERR_DIVERGED,
+                        "fto_plant: the plant diverged at t=%.4f s; lower dt or the gains", t);
+    s->k++;
+    sample(s);
+    return FTO_OK;
+}
+
+static void put2(double *dst, size_t k, const double v[2])
+{
+    if (dst != NULL) {
+        dst[2 * k] = v[0];
+        dst[2 * k + 1] = v[1];
+    }
+}
+
+int fto_plant_simulate(const fto_plant_params *p, size_t steps, double *q, double *qd, double *tau,
+                       double *tau_d, double *q_m, double *qd_m, double *tau_m, char *msg, size_t msg_len)
+{
+    fto_plant s;
+    size_t k;
+    int rc;
+    if ((rc = fto_plant_init(&s, p, msg, msg_len)) != FTO_OK) return rc;
+    for (k = 0; k < steps; ++k) {
+        if (k > 0 && (rc = fto_plant_advance(&s, msg, msg_len)) != FTO_OK) return rc;
+        put2(q, k, s.out.q);
+        put2(qd, k, s.out.qd);
+        put2(tau, k, s.out.tau);
+        put2(tau_d, k, s.out.tau_d);
+        put2(q_m, k, s.out.q_m);
+        put2(qd_m, k, s.out.qd_m);
+        put2(tau_m, k, s.out.tau_m);
+    }
+    return FTO_OK;
+}

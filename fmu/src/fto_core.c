@@ -1,0 +1,550 @@
+/*
+ * fto_core.c — the observers of fto_core.h. Equations, initial states and the discretisation mirror the
+ * NumPy reference (fto_fmi/observers/), term by term and in the same order of operations.
+ */
+#include "fto_core.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+/* Relative slack of the sub-step count (fto_fmi.observers.discrete.SUBSTEP_SLACK). */
+#define FTO_SUBSTEP_SLACK 1e-9
+/* More Euler sub-steps than this per interval is refused (max_step far too small for h). */
+#define FTO_MAX_SUBSTEPS 1000000.0
+
+typedef struct {
+    const char *name;
+    int family;
+    int n_states;
+    int n_gains;
+    const char *gain_names[FTO_MAX_GAINS];
+    double gain_defaults[FTO_MAX_GAINS];
+    int has_alpha;
+    double alpha_low;
+} kind_info;
+
+/* Defaults and names exactly as the reference classes' `gains` dicts (tests check the match). */
+static const kind_info KINDS[FTO_N_KINDS] = {
+    {"GMO", FTO_FAMILY_MOMENTUM, 1, 1, {"K", NULL, NULL, NULL}, {50.0, 0, 0, 0}, 0, 0.0},
+    {"ESO", FTO_FAMILY_MOMENTUM, 2, 2, {"K1", "K2", NULL, NULL}, {200.0, 1.0e4, 0, 0}, 0, 0.0},
+    {"FTO", FTO_FAMILY_MOMENTUM, 2, 2, {"K1", "K2", NULL, NULL}, {200.0, 1.0e4, 0, 0}, 1, 0.5},
+    {"FTO_reduced", FTO_FAMILY_VELOCITY, 2, 2, {"K1", "K2", NULL, NULL}, {200.0, 1.0e4, 0, 0}, 1, 0.5},
+    {"FTO_basic", FTO_FAMILY_VELOCITY, 3, 3, {"K1", "K2", "K3", NULL}, {300.0, 3.0e4, 1.0e6, 0}, 1,
+     2.0 / 3.0},
+    {"NDOB", FTO_FAMILY_VELOCITY, 1, 1, {"Y", NULL, NULL, NULL}, {4.0, 0, 0, 0}, 0, 0.0},
+    {"STA", FTO_FAMILY_MOMENTUM, 2, 4, {"T1", "T2", "S1", "S2"}, {10.0, 200.0, 50.0, 1.0e4}, 0, 0.0},
+};
+
+#define FTO_ALPHA_DEFAULT 0.9
+
+static int fail(char *msg, size_t msg_len, int code, const char *fmt, ...)
+{
+    if (msg != NULL && msg_len > 0) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(msg, msg_len, fmt, ap);
+        va_end(ap);
+    }
+    return code;
+}
+
+static int kind_ok(int kind) { return kind >= 0 && kind < FTO_N_KINDS; }
+
+/* ------------------------------------------------------------------ metadata */
+const char *fto_kind_name(int kind) { return kind_ok(kind) ? KINDS[kind].name : NULL; }
+
+int fto_kind_from_name(const char *name)
+{
+    int k;
+    if (name == NULL) return -1;
+    for (k = 0; k < FTO_N_KINDS; ++k)
+        if (strcmp(name, KINDS[k].name) == 0) return k;
+    return -1;
+}
+
+int fto_kind_family(int kind) { return kind_ok(kind) ? KINDS[kind].family : -1; }
+int fto_kind_n_states(int kind) { return kind_ok(kind) ? KINDS[kind].n_states : -1; }
+int fto_kind_n_gains(int kind) { return kind_ok(kind) ? KINDS[kind].n_gains : -1; }
+int fto_kind_has_alpha(int kind) { return kind_ok(kind) ? KINDS[kind].has_alpha : 0; }
+
+const char *fto_gain_name(int kind, int g)
+{
+    if (!kind_ok(kind) || g < 0 || g >= KINDS[kind].n_gains) return NULL;
+    return KINDS[kind].gain_names[g];
+}
+
+double fto_gain_default(int kind, int g)
+{
+    if (!kind_ok(kind) || g < 0 || g >= KINDS[kind].n_gains) return NAN;
+    return KINDS[kind].gain_defaults[g];
+}
+
+double fto_alpha_low(int kind)
+{
+    return (kind_ok(kind) && KINDS[kind].has_alpha) ? KINDS[kind].alpha_low : NAN;
+}
+
+double fto_alpha_default(int kind)
+{
+    return (kind_ok(kind) && KINDS[kind].has_alpha) ? FTO_ALPHA_DEFAULT : 1.0;
+}
+
+size_t fto_state_size(void) { return sizeof(fto_state); }
+int fto_api_version(void) { return FTO_CORE_API_VERSION; }
+
+/* ------------------------------------------------------------------ maths helpers */
+double fto_spow(double x, double a)
+{
+    double ax, mag, sg;
+    if (x != x) return x; /* NaN stays NaN */
+    sg = (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : 0.0);
+    ax = fabs(x);
+    if (a == 1.0)
+        mag = ax;
+    else if (a == 0.5)
+        mag = sqrt(ax);
+    else if (a == 0.0)
+        mag = 1.0;
+    else
+        mag = pow(ax, a);
+    return mag * sg;
+}
+
+static double sgn(double x) { return (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : 0.0); }
+
+/* y = A x for packed row-major n×n A (sum over j in order, as a dot product). */
+static void matvec(int n, const double *A, const double *x, double *y)
+{
+    int i, j;
+    for (i = 0; i < n; ++i) {
+        double acc = A[i * n] * x[0];
+        for (j = 1; j < n; ++j) acc += A[i * n + j] * x[j];
+        y[i] = acc;
+    }
+}
+
+/* ------------------------------------------------------------------ parameters */
+int fto_params_default(fto_params *par, int kind, int n, char *msg, size_t msg_len)
+{
+    int g, j;
+    if (par == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_params_default: par is NULL");
+    if (!kind_ok(kind))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: unknown observer kind %d; use 0..%d", kind,
+                    FTO_N_KINDS - 1);
+    if (n < 1 || n > FTO_MAX_JOINTS)
+        return fail(msg, msg_len, FTO_ERR_PARAM,
+                    "fto_core: %s: number of joints must be 1..%d, got %d", KINDS[kind].name,
+                    FTO_MAX_JOINTS, n);
+    memset(par, 0, sizeof *par);
+    par->kind = kind;
+    par->n = n;
+    par->alpha = fto_alpha_default(kind);
+    for (g = 0; g < KINDS[kind].n_gains; ++g)
+        for (j = 0; j < n; ++j) par->gain[g][j] = KINDS[kind].gain_defaults[g];
+    par->max_step = 0.0;
+    return FTO_OK;
+}
+
+int fto_params_check(const fto_params *par, char *msg, size_t msg_len)
+{
+    const kind_info *ki;
+    int g, j;
+    if (par == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: parameters are NULL");
+    if (!kind_ok(par->kind))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: unknown observer kind %d; use 0..%d (GMO..STA)",
+                    par->kind, FTO_N_KINDS - 1);
+    ki = &KINDS[par->kind];
+    if (par->n < 1 || par->n > FTO_MAX_JOINTS)
+        return fail(msg, msg_len, FTO_ERR_PARAM,
+                    "fto_core: %s: number of joints must be 1..%d, got %d", ki->name, FTO_MAX_JOINTS,
+                    par->n);
+    if (ki->has_alpha && !(isfinite(par->alpha) && ki->alpha_low < par->alpha && par->alpha <= 1.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: %s: alpha must satisfy %.4g < alpha <= 1, got %g",
+                    ki->name, ki->alpha_low, par->alpha);
+    for (g = 0; g < ki->n_gains; ++g)
+        for (j = 0; j < par->n; ++j)
+            if (!(isfinite(par->gain[g][j]) && par->gain[g][j] > 0.0))
+                return fail(msg, msg_len, FTO_ERR_PARAM,
+                            "fto_core: %s: gain %s of joint %d must be finite and > 0, got %g", ki->name,
+                            ki->gain_names[g], j + 1, par->gain[g][j]);
+    if (!(isfinite(par->max_step) && par->max_step >= 0.0))
+        return fail(msg, msg_len, FTO_ERR_PARAM,
+                    "fto_core: %s: max_step must be finite and >= 0 s (0 for none), got %g", ki->name,
+                    par->max_step);
+    return FTO_OK;
+}
+
+int fto_init(fto_state *s, const fto_params *par, char *msg, size_t msg_len)
+{
+    int rc;
+    double a;
+    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_init: state is NULL");
+    rc = fto_params_check(par, msg, msg_len);
+    if (rc != FTO_OK) return rc;
+    memset(s, 0, sizeof *s);
+    s->par = *par;
+    if (!KINDS[par->kind].has_alpha) s->par.alpha = 1.0; /* ESO: the FTO path with alpha = 1 */
+    s->n_states = KINDS[par->kind].n_states;
+    a = s->par.alpha;
+    s->expo[0] = a;
+    s->expo[1] = 2 * a - 1;
+    s->expo[2] = 3 * a - 2;
+    return fto_reset(s);
+}
+
+int fto_reset(fto_state *s)
+{
+    if (s == NULL) return FTO_ERR_NULL;
+    s->started = 0;
+    s->has_held = 0;
+    s->t_last = 0.0;
+    s->n_samples = 0;
+    memset(s->z, 0, sizeof s->z);
+    memset(&s->held, 0, sizeof s->held);
+    return FTO_OK;
+}
+
+/* ------------------------------------------------------------------ terms checks */
+static int check_vec(const fto_state *s, const char *what, const double *v, int len, char *msg,
+                     size_t msg_len)
+{
+    int i;
+    if (v == NULL)
+        return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: %s needs the term %s, got NULL",
+                    KINDS[s->par.kind].name, what);
+    for (i = 0; i < len; ++i)
+        if (!isfinite(v[i]))
+            return fail(msg, msg_len, FTO_ERR_INPUT,
+                        "fto_core: %s: sample %llu: %s[%d] is not finite (%g); clean or crop the record",
+                        KINDS[s->par.kind].name, s->n_samples, what, i, v[i]);
+    return FTO_OK;
+}
+
+static int check_terms(const fto_state *s, const fto_terms *x, char *msg, size_t msg_len)
+{
+    int n = s->par.n, rc;
+    if (x == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: terms are NULL");
+    if (KINDS[s->par.kind].family == FTO_FAMILY_MOMENTUM) {
+        if ((rc = check_vec(s, "p", x->p, n, msg, msg_len)) != FTO_OK) return rc;
+        return check_vec(s, "tau_p", x->tau_p, n, msg, msg_len);
+    }
+    if ((rc = check_vec(s, "q", x->q, n, msg, msg_len)) != FTO_OK) return rc;
+    if ((rc = check_vec(s, "qd", x->qd, n, msg, msg_len)) != FTO_OK) return rc;
+    if ((rc = check_vec(s, "tau_a", x->tau_a, n, msg, msg_len)) != FTO_OK) return rc;
+    if ((rc = check_vec(s, "M", x->M, n * n, msg, msg_len)) != FTO_OK) return rc;
+    return check_vec(s, "Minv", x->Minv, n * n, msg, msg_len);
+}
+
+void fto_terms_view(const fto_terms_buf *buf, fto_terms *view)
+{
+    if (buf == NULL || view == NULL) return;
+    view->p = buf->p;
+    view->tau_p = buf->tau_p;
+    view->q = buf->q;
+    view->qd = buf->qd;
+    view->tau_a = buf->tau_a;
+    view->M = buf->M;
+    view->Minv = buf->Minv;
+}
+
+static void copy_opt(double *dst, const double *src, int len)
+{
+    if (src != NULL) memcpy(dst, src, (size_t)len * sizeof *dst);
+}
+
+static void hold(fto_state *s, const fto_terms *x)
+{
+    int n = s->par.n;
+    if (KINDS[s->par.kind].family == FTO_FAMILY_MOMENTUM) {
+        copy_opt(s->held.p, x->p, n);
+        copy_opt(s->held.tau_p, x->tau_p, n);
+    } else {
+        copy_opt(s->held.q, x->q, n);
+        copy_opt(s->held.qd, x->qd, n);
+        copy_opt(s->held.tau_a, x->tau_a, n);
+        copy_opt(s->held.M, x->M, n * n);
+        copy_opt(s->held.Minv, x->Minv, n * n);
+    }
+}
+
+/* ------------------------------------------------------------------ the observers */
+static void initial_state(fto_state *s, const fto_terms *x)
+{
+    int n = s->par.n, j;
+    const double *Y = s->par.gain[0];
+    memset(s->z, 0, sizeof s->z);
+    switch (s->par.kind) {
+    case FTO_GMO: /* I(0) = p(0) */
+    case FTO_ESO: /* z1(0) = p(0), z2(0) = 0 */
+    case FTO_FTO:
+    case FTO_STA: /* p̂(0) = p(0), σ(0) = 0 */
+        for (j = 0; j < n; ++j) s->z[0][j] = x->p[j];
+        break;
+    case FTO_FTO_REDUCED: /* z1(0) = q̇(0), z2(0) = 0 */
+        for (j = 0; j < n; ++j) s->z[0][j] = x->qd[j];
+        break;
+    case FTO_FTO_BASIC: /* z1(0) = q(0), z2(0) = q̇(0), z3(0) = 0 */
+        for (j = 0; j < n; ++j) {
+            s->z[0][j] = x->q[j];
+            s->z[1][j] = x->qd[j];
+        }
+        break;
+    case FTO_NDOB: /* z(0) = −Y q̇(0) */
+        for (j = 0; j < n; ++j) s->z[0][j] = -(Y[j] * x->qd[j]);
+        break;
+    default:
+        break;
+    }
+    s->started = 1;
+}
+
+/* ż = f(z, x) into d; minv_tau_a = M⁻¹τ_a of x (velocity family, precomputed per interval). */
+static void derivative(const fto_state *s, const double z[FTO_MAX_STATES][FTO_MAX_JOINTS],
+                       const fto_terms *x, const double *minv_tau_a, double d[FTO_MAX_STATES][FTO_MAX_JOINTS])
+{
+    const int n = s->par.n;
+    const double(*g)[FTO_MAX_JOINTS] = s->par.gain;
+    const double *ex = s->expo;
+    double w[FTO_MAX_JOINTS], v[FTO_MAX_JOINTS];
+    int j;
+    switch (s->par.kind) {
+    case FTO_GMO:
+        for (j = 0; j < n; ++j) d[0][j] = x->tau_p[j] + g[0][j] * (x->p[j] - z[0][j]);
+        break;
+    case FTO_ESO:
+    case FTO_FTO:
+        for (j = 0; j < n; ++j) {
+            const double e = x->p[j] - z[0][j];
+            d[0][j] = z[1][j] + x->tau_p[j] + g[0][j] * fto_spow(e, ex[0]);
+            d[1][j] = g[1][j] * fto_spow(e, ex[1]);
+        }
+        break;
+    case FTO_FTO_REDUCED:
+        for (j = 0; j < n; ++j) {
+            const double e = x->qd[j] - z[0][j];
+            d[0][j] = z[1][j] + minv_tau_a[j] + g[0][j] * fto_spow(e, ex[0]);
+            d[1][j] = g[1][j] * fto_spow(e, ex[1]);
+        }
+        break;
+    case FTO_FTO_BASIC:
+        for (j = 0; j < n; ++j) {
+            const double e = x->q[j] - z[0][j];
+            d[0][j] = z[1][j] + g[0][j] * fto_spow(e, ex[0]);
+            d[1][j] = z[2][j] + minv_tau_a[j] + g[1][j] * fto_spow(e, ex[1]);
+            d[2][j] = g[2][j] * fto_spow(e, ex[2]);
+        }
+        break;
+    case FTO_NDOB: /* ż = −Y M⁻¹ (z + Y q̇ + τ_a) */
+        for (j = 0; j < n; ++j) w[j] = z[0][j] + g[0][j] * x->qd[j] + x->tau_a[j];
+        matvec(n, x->Minv, w, v);
+        for (j = 0; j < n; ++j) d[0][j] = -g[0][j] * v[j];
+        break;
+    case FTO_STA:
+        for (j = 0; j < n; ++j) {
+            const double e = x->p[j] - z[0][j];
+            d[0][j] = x->tau_p[j] + z[1][j] + g[0][j] * fto_spow(e, 0.5) + g[1][j] * e;
+            d[1][j] = g[2][j] * sgn(e) + g[3][j] * e;
+        }
+        break;
+    default:
+        break;
+    }
+}
+
+int fto_start(fto_state *s, const fto_terms *x, char *msg, size_t msg_len)
+{
+    int rc;
+    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_start: state is NULL");
+    if ((rc = check_terms(s, x, msg, msg_len)) != FTO_OK) return rc;
+    initial_state(s, x);
+    return FTO_OK;
+}
+
+/* Euler over h with x held; x already checked. */
+static int advance_checked(fto_state *s, const fto_terms *x, double h, char *msg, size_t msg_len)
+{
+    const int n = s->par.n, ns = s->n_states;
+    const double max_step = s->par.max_step;
+    double d[FTO_MAX_STATES][FTO_MAX_JOINTS];
+    double minv_tau_a[FTO_MAX_JOINTS];
+    double m = 1.0, hs;
+    long r, steps;
+    int i, j;
+    if (!(isfinite(h) && h > 0.0))
+        return fail(msg, msg_len, FTO_ERR_TIME,
+                    "fto_core: %s: sample %llu: time step h = %g s must be finite and > 0 (time must increase)",
+                    KINDS[s->par.kind].name, s->n_samples, h);
+    if (max_step > 0.0 && h > max_step) {
+        m = ceil(h / max_step - FTO_SUBSTEP_SLACK);
+        if (m < 1.0) m = 1.0;
+        if (m > FTO_MAX_SUBSTEPS)
+            return fail(msg, msg_len, FTO_ERR_PARAM,
+                        "fto_core: %s: max_step = %g s needs %.3g sub-steps for h = %g s (limit %.0f); "
+                        "raise max_step", KINDS[s->par.kind].name, max_step, m, h, FTO_MAX_SUBSTEPS);
+    }
+    steps = (long)m;
+    hs = h / m;
+    if (KINDS[s->par.kind].family == FTO_FAMILY_VELOCITY) matvec(n, x->Minv, x->tau_a, minv_tau_a);
+    for (r = 0; r < steps; ++r) {
+        derivative(s, (const double(*)[FTO_MAX_JOINTS])s->z, x, minv_tau_a, d);
+        for (i = 0; i < ns; ++i)
+            for (j = 0; j < n; ++j) s->z[i][j] = s->z[i][j] + hs * d[i][j];
+    }
+    for (i = 0; i < ns; ++i)
+        for (j = 0; j < n; ++j)
+            if (!isfinite(s->z[i][j]))
+                return fail(msg, msg_len, FTO_ERR_DIVERGED,
+                            "fto_core: %s: sample %llu: the observer state diverged (z%d[%d] = %g); "
+                            "lower the gains or set max_step", KINDS[s->par.kind].name, s->n_samples, i + 1,
+                            j, s->z[i][j]);
+    return FTO_OK;
+}
+
+int fto_advance(fto_state *s, const fto_terms *x, double h, char *msg, size_t msg_len)
+{
+    int rc;
+    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_advance: state is NULL");
+    if (!s->started)
+        return fail(msg, msg_len, FTO_ERR_STATE, "fto_core: %s: advance before start; call fto_start first",
+                    KINDS[s->par.kind].name);
+    if ((rc = check_terms(s, x, msg, msg_len)) != FTO_OK) return rc;
+    return advance_checked(s, x, h, msg, msg_len);
+}
+
+static void estimate_checked(const fto_state *s, const fto_terms *x, double *out)
+{
+    const int n = s->par.n;
+    const double(*g)[FTO_MAX_JOINTS] = s->par.gain;
+    int j;
+    switch (s->par.kind) {
+    case FTO_GMO:
+        for (j = 0; j < n; ++j) out[j] = g[0][j] * (x->p[j] - s->z[0][j]);
+        break;
+    case FTO_ESO:
+    case FTO_FTO:
+    case FTO_STA:
+        for (j = 0; j < n; ++j) out[j] = s->z[1][j];
+        break;
+    case FTO_FTO_REDUCED:
+        matvec(n, x->M, s->z[1], out);
+        break;
+    case FTO_FTO_BASIC:
+        matvec(n, x->M, s->z[2], out);
+        break;
+    case FTO_NDOB:
+        for (j = 0; j < n; ++j) out[j] = s->z[0][j] + g[0][j] * x->qd[j];
+        break;
+    default:
+        break;
+    }
+}
+
+int fto_estimate(const fto_state *s, const fto_terms *x, double *out, char *msg, size_t msg_len)
+{
+    if (s == NULL || out == NULL)
+        return fail(msg, msg_len, FTO_ERR_NULL, "fto_estimate: state or output is NULL");
+    if (!s->started)
+        return fail(msg, msg_len, FTO_ERR_STATE, "fto_core: %s: estimate before start; call fto_start first",
+                    KINDS[s->par.kind].name);
+    switch (s->par.kind) { /* the terms each output reads */
+    case FTO_GMO:
+        if (x == NULL || x->p == NULL)
+            return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: GMO's estimate needs the term p, got NULL");
+        break;
+    case FTO_FTO_REDUCED:
+    case FTO_FTO_BASIC:
+        if (x == NULL || x->M == NULL)
+            return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: %s's estimate needs the term M, got NULL",
+                        KINDS[s->par.kind].name);
+        break;
+    case FTO_NDOB:
+        if (x == NULL || x->qd == NULL)
+            return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: NDOB's estimate needs the term qd, got NULL");
+        break;
+    default:
+        break;
+    }
+    estimate_checked(s, x, out);
+    return FTO_OK;
+}
+
+int fto_stream_step(fto_state *s, double t, const fto_terms *x, double *out, char *msg, size_t msg_len)
+{
+    int rc;
+    fto_terms held;
+    if (s == NULL || out == NULL)
+        return fail(msg, msg_len, FTO_ERR_NULL, "fto_stream_step: state or output is NULL");
+    if (!isfinite(t))
+        return fail(msg, msg_len, FTO_ERR_INPUT, "fto_core: %s: sample %llu: time t = %g is not finite",
+                    KINDS[s->par.kind].name, s->n_samples, t);
+    if ((rc = check_terms(s, x, msg, msg_len)) != FTO_OK) return rc;
+    if (!s->has_held) {
+        initial_state(s, x);
+    } else {
+        fto_terms_view(&s->held, &held);
+        rc = advance_checked(s, &held, t - s->t_last, msg, msg_len);
+        if (rc != FTO_OK) return rc;
+    }
+    hold(s, x);
+    s->t_last = t;
+    s->has_held = 1;
+    s->n_samples++;
+    estimate_checked(s, x, out);
+    return FTO_OK;
+}
+
+static void series_row(const fto_series *sr, size_t k, int n, fto_terms *x)
+{
+    const size_t v = k * (size_t)n, m = k * (size_t)n * (size_t)n;
+    x->p = sr->p ? sr->p + v : NULL;
+    x->tau_p = sr->tau_p ? sr->tau_p + v : NULL;
+    x->q = sr->q ? sr->q + v : NULL;
+    x->qd = sr->qd ? sr->qd + v : NULL;
+    x->tau_a = sr->tau_a ? sr->tau_a + v : NULL;
+    x->M = sr->M ? sr->M + m : NULL;
+    x->Minv = sr->Minv ? sr->Minv + m : NULL;
+}
+
+int fto_run(fto_state *s, size_t N, const double *t, const fto_series *series, double *out,
+            size_t *n_done, char *msg, size_t msg_len)
+{
+    fto_terms prev, cur;
+    double t_prev;
+    size_t k;
+    int rc = FTO_OK, have_prev, n;
+    if (n_done != NULL) *n_done = 0;
+    if (s == NULL || series == NULL || (N > 0 && (t == NULL || out == NULL)))
+        return fail(msg, msg_len, FTO_ERR_NULL, "fto_run: state, time, series or output is NULL");
+    n = s->par.n;
+    have_prev = s->has_held;
+    fto_terms_view(&s->held, &prev);
+    t_prev = s->t_last;
+    for (k = 0; k < N; ++k) {
+        series_row(series, k, n, &cur);
+        if (!isfinite(t[k])) {
+            rc = fail(msg, msg_len, FTO_ERR_INPUT, "fto_core: %s: sample %llu: time t = %g is not finite",
+                      KINDS[s->par.kind].name, s->n_samples, t[k]);
+            break;
+        }
+        if ((rc = check_terms(s, &cur, msg, msg_len)) != FTO_OK) break;
+        if (!have_prev) {
+            initial_state(s, &cur);
+        } else if ((rc = advance_checked(s, &prev, t[k] - t_prev, msg, msg_len)) != FTO_OK) {
+            break;
+        }
+        estimate_checked(s, &cur, out + k * (size_t)n);
+        prev = cur;
+        t_prev = t[k];
+        have_prev = 1;
+        s->n_samples++;
+    }
+    if (have_prev && k > 0) { /* remember the last finished sample for the next block / stream step */
+        hold(s, &prev);
+        s->t_last = t_prev;
+        s->has_held = 1;
+    }
+    if (n_done != NULL) *n_done = k;
+    return rc;
+}
