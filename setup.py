@@ -1,4 +1,41 @@
-"""Build hook: the C observer core is compiled here (see fto_fmi/core.py)."""
-from setuptools import setup
+"""Build hook: compiles the C observer core (``fmu/src/fto_core.c`` + ``fmu/src/fto_arm.c``) into the package.
 
-setup()
+The result, ``fto_fmi/_fto_core<EXT_SUFFIX>``, is a plain shared library (no Python C API inside) that
+``fto_fmi/core.py`` loads with ctypes: a C compiler is needed at install time only. The same two C files
+are the sources of the FMUs; ``-ffp-contract=off`` keeps both builds bit-identical (no fused multiply-add).
+"""
+
+from __future__ import annotations
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+SOURCES = ["fmu/src/fto_core.c", "fmu/src/fto_arm.c"]
+HEADERS = ["fmu/src/fto_core.h", "fmu/src/fto_arm.h"]
+
+UNIX_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math",
+              "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+MSVC_FLAGS = ["/O2", "/fp:precise", "/W3"]
+
+
+class BuildCore(build_ext):
+    """build_ext with warning/FP flags chosen by compiler family (gcc/clang vs MSVC)."""
+
+    def build_extensions(self) -> None:
+        msvc = self.compiler.compiler_type == "msvc"
+        for ext in self.extensions:
+            ext.extra_compile_args = list(MSVC_FLAGS if msvc else UNIX_FLAGS)
+            if not msvc:
+                ext.libraries = ["m"]
+        super().build_extensions()
+
+    def get_export_symbols(self, ext: Extension) -> list[str]:
+        # A ctypes library, not a Python module: there is no PyInit_ symbol to export.
+        return []
+
+
+setup(
+    ext_modules=[Extension("fto_fmi._fto_core", sources=SOURCES, depends=HEADERS,
+                           include_dirs=["fmu/src"])],
+    cmdclass={"build_ext": BuildCore},
+)
