@@ -1,0 +1,428 @@
+"""Python face of the compiled C observer core (``fmu/src/fto_core.c``, the same source as the FMUs).
+
+The core is compiled at ``pip install`` time into ``fto_fmi/_fto_core<EXT_SUFFIX>``, a plain shared library
+loaded here with ctypes. Parameters come from a validated reference :class:`~fto_fmi.observers.Observer`
+(``obs.name``, ``obs.params``, ``obs.alpha``), so validation lives in one place; the C checks are a second
+line of defence and their messages surface as :class:`~fto_fmi.errors.CoreError`.
+
+- :class:`Stream` — ``step(row)`` (one sample), ``run(terms)`` (a block, one C call), ``reset()``, and the
+  FMU-style ``start(row)`` / ``advance(row, h)`` / ``estimate(row)``, ``get_state()`` / ``set_state()``.
+- :func:`run` — τ̂_ext [N, n] (N·m) of one observer over a block of terms.
+- :func:`simulate_arm_c` — the C TwoLinkArm plant (RK4, quintic, PID, disturbances, seeded noise) on a
+  :class:`~fto_fmi.sim.Scenario`; :func:`arm_terms_c` — the C planar-arm terms of a record.
+
+Semantics are those of :class:`~fto_fmi.observers.ReferenceStream` (see ``observers/discrete.py``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import math
+from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_ulonglong, c_void_p
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .errors import CoreError, ParameterError
+from .observers.base import Observer
+from .observers.discrete import check_max_step
+from .observers.terms import ObserverTerms
+
+if TYPE_CHECKING:
+    from .robots.base import Friction
+    from .robots.planar2 import Planar2Params
+    from .sim.arm import SimRun
+    from .sim.scenarios import Scenario
+
+#: Largest number of joints the core handles (FTO_MAX_JOINTS in fto_core.h).
+MAX_JOINTS = 16
+MAX_STATES = 3
+MAX_GAINS = 4
+MSG_LEN = 512
+ARM_MAX_PROFILES = 8
+
+_STATUS = {0: "ok", 1: "null pointer", 2: "parameter", 3: "input", 4: "time", 5: "state", 6: "diverged"}
+
+
+class _Params(ctypes.Structure):
+    _fields_ = [("kind", c_int), ("n", c_int), ("alpha", c_double),
+                ("gain", (c_double * MAX_JOINTS) * MAX_GAINS), ("max_step", c_double)]
+
+
+class _Views(ctypes.Structure):
+    """fto_terms and fto_series share this layout: seven pointers p, tau_p, q, qd, tau_a, M, Minv."""
+
+    _fields_ = [(name, c_void_p) for name in ("p", "tau_p", "q", "qd", "tau_a", "M", "Minv")]
+
+
+class _TermsBuf(ctypes.Structure):
+    _fields_ = [(name, c_double * MAX_JOINTS) for name in ("p", "tau_p", "q", "qd", "tau_a")] + [
+        (name, c_double * (MAX_JOINTS * MAX_JOINTS)) for name in ("M", "Minv")]
+
+
+class _ArmParams(ctypes.Structure):
+    _fields_ = [("l1", c_double), ("l2", c_double), ("m1", c_double), ("m2", c_double), ("g0", c_double),
+                ("Fc", c_double * 2), ("Fv", c_double * 2)]
+
+
+class _Profile(ctypes.Structure):
+    _fields_ = [("kind", c_int), ("joint", c_int), ("amplitude", c_double), ("start", c_double),
+                ("end", c_double), ("freq", c_double), ("drop", c_int)]
+
+
+class _PlantParams(ctypes.Structure):
+    _fields_ = [("arm", _ArmParams), ("dt", c_double), ("substeps", c_int),
+                ("q_start", c_double * 2), ("q_end", c_double * 2), ("move_time", c_double),
+                ("kp", c_double * 2), ("kd", c_double * 2), ("ki", c_double * 2),
+                ("gravity_compensation", c_int), ("n_profiles", c_int),
+                ("profiles", _Profile * ARM_MAX_PROFILES),
+                ("q_var", c_double), ("qd_var", c_double), ("tau_var", c_double),
+                ("velocity_sensor", c_int), ("seed", c_ulonglong)]
+
+
+def _library_path() -> Path:
+    spec = importlib.util.find_spec("fto_fmi._fto_core")
+    if spec is None or spec.origin is None or not Path(spec.origin).is_file():
+        raise CoreError("the compiled core fto_fmi/_fto_core is missing; reinstall the package with "
+                        "`pip install -e .` (a C compiler is needed at install time), or use backend='reference'")
+    return Path(spec.origin)
+
+
+@lru_cache(maxsize=1)
+def _lib() -> ctypes.CDLL:
+    """The loaded core library, with argument types declared (loaded once, on first use)."""
+    path = _library_path()
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        raise CoreError(f"cannot load the compiled core {path}: {exc}; reinstall the package") from exc
+    dp = POINTER(c_double)
+    msg = (c_char_p, c_size_t)
+    sigs: dict[str, tuple[object, list[object]]] = {
+        "fto_api_version": (c_int, []),
+        "fto_state_size": (c_size_t, []),
+        "fto_kind_name": (c_char_p, [c_int]),
+        "fto_kind_from_name": (c_int, [c_char_p]),
+        "fto_kind_family": (c_int, [c_int]),
+        "fto_kind_n_states": (c_int, [c_int]),
+        "fto_kind_n_gains": (c_int, [c_int]),
+        "fto_kind_has_alpha": (c_int, [c_int]),
+        "fto_gain_name": (c_char_p, [c_int, c_int]),
+        "fto_gain_default": (c_double, [c_int, c_int]),
+        "fto_alpha_low": (c_double, [c_int]),
+        "fto_alpha_default": (c_double, [c_int]),
+        "fto_spow": (c_double, [c_double, c_double]),
+        "fto_params_check": (c_int, [POINTER(_Params), *msg]),
+        "fto_init": (c_int, [c_void_p, POINTER(_Params), *msg]),
+        "fto_reset": (c_int, [c_void_p]),
+        "fto_start": (c_int, [c_void_p, POINTER(_Views), *msg]),
+        "fto_advance": (c_int, [c_void_p, POINTER(_Views), c_double, *msg]),
+        "fto_estimate": (c_int, [c_void_p, POINTER(_Views), dp, *msg]),
+        "fto_stream_step": (c_int, [c_void_p, c_double, POINTER(_Views), dp, *msg]),
+        "fto_run": (c_int, [c_void_p, c_size_t, dp, POINTER(_Views), dp, POINTER(c_size_t), *msg]),
+        "fto_arm_terms": (c_int, [POINTER(_ArmParams), dp, dp, dp, POINTER(_TermsBuf), *msg]),
+        "fto_plant_pid_from_bandwidth": (None, [POINTER(_PlantParams), dp, c_double]),
+        "fto_plant_params_paper": (None, [POINTER(_PlantParams)]),
+        "fto_plant_check": (c_int, [POINTER(_PlantParams), *msg]),
+        "fto_plant_simulate": (c_int, [POINTER(_PlantParams), c_size_t, dp, dp, dp, dp, dp, dp, dp, *msg]),
+    }
+    for name, (res, args) in sigs.items():
+        fn = getattr(lib, name)
+        fn.restype = res
+        fn.argtypes = args
+    if lib.fto_api_version() < 1:
+        raise CoreError(f"{path}: core API version {lib.fto_api_version()} is too old; reinstall the package")
+    return lib
+
+
+def _check(rc: int, buf: ctypes.Array, where: str) -> None:
+    if rc != 0:
+        text = buf.value.decode("utf-8", "replace") or f"{where}: error {_STATUS.get(rc, rc)}"
+        raise CoreError(text)
+
+
+def _dptr(arr: np.ndarray) -> ctypes._Pointer:  # type: ignore[name-defined]
+    return arr.ctypes.data_as(POINTER(c_double))
+
+
+@dataclass(frozen=True)
+class KindInfo:
+    """What the C core says about one observer kind (to compare with the reference classes)."""
+
+    name: str
+    kind: int
+    family: str
+    n_states: int
+    gains: dict[str, float]
+    alpha_low: float | None
+    alpha_default: float
+
+
+def kinds() -> list[KindInfo]:
+    """Every observer kind of the C core, in its enum order."""
+    lib = _lib()
+    out = []
+    for k in range(64):
+        name = lib.fto_kind_name(k)
+        if name is None:
+            break
+        gains = {lib.fto_gain_name(k, g).decode(): lib.fto_gain_default(k, g)
+                 for g in range(lib.fto_kind_n_gains(k))}
+        has_alpha = bool(lib.fto_kind_has_alpha(k))
+        out.append(KindInfo(name.decode(), k, ("momentum", "velocity")[lib.fto_kind_family(k)],
+                            lib.fto_kind_n_states(k), gains, lib.fto_alpha_low(k) if has_alpha else None,
+                            lib.fto_alpha_default(k)))
+    return out
+
+
+def spow(x: float, a: float) -> float:
+    """The C core's signed power ⌈x⌋^a (exact for a = 1)."""
+    return float(_lib().fto_spow(float(x), float(a)))
+
+
+def state_size() -> int:
+    """sizeof(fto_state), bytes (the FMU state an FMU serialises)."""
+    return int(_lib().fto_state_size())
+
+
+_FIELDS = {"momentum": ("p", "tau_p"), "velocity": ("q", "qd", "tau_a", "M", "Minv")}
+
+
+class Stream:
+    """One observer on the C core with :class:`~fto_fmi.observers.ReferenceStream` semantics.
+
+    ``step(row)`` feeds sample k and returns τ̂_ext at t[k] (N·m); ``run(terms)`` does a block in one C
+    call, continuing the state; ``reset()`` makes the next sample re-initialise. ``max_step`` (s): internal
+    Euler sub-step (None or 0: one step per sample interval).
+    """
+
+    def __init__(self, observer: Observer, max_step: float | None = None) -> None:
+        lib = _lib()
+        self.observer = observer
+        self.max_step = check_max_step(max_step)
+        self.n = int(observer.n)
+        self.family = observer.family
+        kind = lib.fto_kind_from_name(observer.name.encode())
+        if kind < 0:
+            raise CoreError(f"the C core has no observer {observer.name!r}")
+        gain_names = [lib.fto_gain_name(kind, g).decode() for g in range(lib.fto_kind_n_gains(kind))]
+        if gain_names != list(observer.gains):
+            raise CoreError(f"{observer.name}: the C core's gains {gain_names} differ from the reference's "
+                            f"{list(observer.gains)}; rebuild the package")
+        par = _Params(kind=kind, n=self.n, alpha=float(observer.alpha), max_step=self.max_step or 0.0)
+        if not 1 <= self.n <= MAX_JOINTS:
+            raise CoreError(f"{observer.name}: the C core handles 1..{MAX_JOINTS} joints, got {self.n}; "
+                            "use backend='reference' for larger robots")
+        for g, key in enumerate(gain_names):
+            values = np.asarray(observer.params[key], dtype=float).reshape(-1)
+            if values.shape != (self.n,):
+                raise CoreError(f"{observer.name}: gain {key} has {values.size} values for {self.n} joints")
+            for j, v in enumerate(values):
+                par.gain[g][j] = float(v)
+        self._par = par
+        self._state = (c_double * ((lib.fto_state_size() + 7) // 8))()
+        self._msg = ctypes.create_string_buffer(MSG_LEN)
+        _check(lib.fto_init(self._state, byref(par), self._msg, MSG_LEN), self._msg, "fto_init")
+
+    # ------------------------------------------------------------------ inputs
+    def _arrays(self, terms: ObserverTerms, rows: int | None) -> dict[str, np.ndarray]:
+        """The family's fields as C-contiguous float64 arrays, shapes checked ([rows, n] or [n])."""
+        n, lead = self.n, (() if rows is None else (rows,))
+        out = {}
+        for name in _FIELDS[self.family]:
+            value = getattr(terms, name)
+            if value is None:
+                raise CoreError(f"{self.observer.name} needs the {self.family} terms ({name} is missing); "
+                                f"compute them with compute_terms(..., families=['{self.family}'])")
+            arr = np.ascontiguousarray(value, dtype=np.float64)
+            shape = lead + ((n, n) if name in ("M", "Minv") else (n,))
+            if arr.shape != shape:
+                raise CoreError(f"{self.observer.name}: term {name} has shape {arr.shape}, expected {shape}")
+            out[name] = arr
+        return out
+
+    @staticmethod
+    def _views(arrays: dict[str, np.ndarray]) -> _Views:
+        views = _Views()
+        for name, arr in arrays.items():
+            setattr(views, name, arr.ctypes.data)
+        return views
+
+    # ------------------------------------------------------------------ stream / batch
+    def step(self, row: ObserverTerms) -> np.ndarray:
+        """Feed one sample's terms (1-D fields, ``t`` a scalar); return τ̂_ext at its time, N·m, [n]."""
+        arrays = self._arrays(row, None)
+        out = np.empty(self.n)
+        rc = _lib().fto_stream_step(self._state, float(row.t), byref(self._views(arrays)), _dptr(out),
+                                    self._msg, MSG_LEN)
+        _check(rc, self._msg, "fto_stream_step")
+        return out
+
+    def run(self, terms: ObserverTerms) -> np.ndarray:
+        """Feed a block of N samples (continuing the state); return τ̂_ext [N, n], N·m (one C call)."""
+        t = np.ascontiguousarray(terms.t, dtype=np.float64)
+        if t.ndim != 1:
+            raise CoreError(f"{self.observer.name}: t has shape {t.shape}, expected (N,)")
+        arrays = self._arrays(terms, t.shape[0])
+        out = np.empty((t.shape[0], self.n))
+        done = c_size_t(0)
+        rc = _lib().fto_run(self._state, t.shape[0], _dptr(t), byref(self._views(arrays)), _dptr(out),
+                            byref(done), self._msg, MSG_LEN)
+        _check(rc, self._msg, "fto_run")
+        return out
+
+    def reset(self) -> None:
+        """Forget the state: the next sample re-initialises the observer."""
+        _lib().fto_reset(self._state)
+
+    # ------------------------------------------------------------------ FMU-style stepping
+    def start(self, row: ObserverTerms) -> None:
+        """Initialise the state from one sample's terms (FMU: enter initialisation)."""
+        arrays = self._arrays(row, None)
+        _check(_lib().fto_start(self._state, byref(self._views(arrays)), self._msg, MSG_LEN), self._msg,
+               "fto_start")
+
+    def advance(self, row: ObserverTerms, h: float) -> None:
+        """Advance the state over h s with ``row``'s terms held (FMU: doStep(t, h))."""
+        arrays = self._arrays(row, None)
+        rc = _lib().fto_advance(self._state, byref(self._views(arrays)), float(h), self._msg, MSG_LEN)
+        _check(rc, self._msg, "fto_advance")
+
+    def estimate(self, row: ObserverTerms | None = None) -> np.ndarray:
+        """τ̂_ext (N·m, [n]) of the current state; ``row``: the current terms (velocity family, GMO, NDOB)."""
+        views = _Views() if row is None else self._views(self._arrays(row, None))
+        out = np.empty(self.n)
+        rc = _lib().fto_estimate(self._state, byref(views), _dptr(out), self._msg, MSG_LEN)
+        _check(rc, self._msg, "fto_estimate")
+        return out
+
+    def get_state(self) -> bytes:
+        """The whole C state (parameters, z, held sample) as bytes."""
+        return bytes(self._state)
+
+    def set_state(self, data: bytes) -> None:
+        """Restore a state from :meth:`get_state` of a stream of the same observer."""
+        size = ctypes.sizeof(self._state)
+        if len(data) != size:
+            raise CoreError(f"state has {len(data)} bytes, expected {size} (from Stream.get_state)")
+        head = ctypes.sizeof(_Params)
+        if bytes(data[:head]) != bytes(self._state)[:head]:
+            raise CoreError(f"{self.observer.name}: the state belongs to an observer with other parameters")
+        ctypes.memmove(self._state, data, size)
+
+
+def run(observer: Observer, terms: ObserverTerms, max_step: float | None = None) -> np.ndarray:
+    """τ̂_ext [N, n] (N·m) of ``observer`` over every sample of ``terms``, on the C core."""
+    return Stream(observer, max_step).run(terms)
+
+
+# ---------------------------------------------------------------------- the planar arm in C
+def _arm_params(params: Planar2Params | None = None, friction: Friction | None = None) -> _ArmParams:
+    from .robots.planar2 import Planar2Params
+
+    p = params or Planar2Params()
+    arm = _ArmParams(l1=p.l1, l2=p.l2, m1=p.m1, m2=p.m2, g0=p.g0)
+    if friction is not None:
+        for j in range(2):
+            arm.Fc[j] = float(friction.fc[j])
+            arm.Fv[j] = float(friction.fv[j])
+    return arm
+
+
+def arm_terms_c(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                params: Planar2Params | None = None, friction: Friction | None = None) -> ObserverTerms:
+    """Both families' terms of a planar-arm record ([N, 2] q rad, q̇ rad/s, τ N·m), computed by the C arm
+    (``fto_arm_terms``, what the FtoObserver FMU uses). One C call per sample (for checks, not speed)."""
+    lib = _lib()
+    arm = _arm_params(params, friction)
+    q, qd, tau = (np.ascontiguousarray(a, dtype=np.float64) for a in (q, qd, tau))
+    if not (q.shape == qd.shape == tau.shape and q.ndim == 2 and q.shape[1] == 2):
+        raise CoreError(f"arm_terms_c: q, qd, tau must all be [N, 2], got {q.shape}, {qd.shape}, {tau.shape}")
+    n_rows = q.shape[0]
+    out = {k: np.empty((n_rows, 2)) for k in ("p", "tau_p", "tau_a")}
+    out.update(M=np.empty((n_rows, 2, 2)), Minv=np.empty((n_rows, 2, 2)))
+    buf = _TermsBuf()
+    msg = ctypes.create_string_buffer(MSG_LEN)
+    for k in range(n_rows):
+        rc = lib.fto_arm_terms(byref(arm), _dptr(q[k]), _dptr(qd[k]), _dptr(tau[k]), byref(buf), msg, MSG_LEN)
+        if rc != 0:
+            raise CoreError(f"sample {k}: {msg.value.decode()}")
+        for key in ("p", "tau_p", "tau_a"):
+            out[key][k] = getattr(buf, key)[:2]
+        out["M"][k] = np.reshape(buf.M[:4], (2, 2))
+        out["Minv"][k] = np.reshape(buf.Minv[:4], (2, 2))
+    return ObserverTerms(np.asarray(t, dtype=float), out["p"], out["tau_p"], q, qd, out["tau_a"], out["M"],
+                         out["Minv"])
+
+
+_PROFILE_KINDS = {"Step": 1, "Ramp": 2, "Sine": 3, "CollisionImpulse": 4}
+
+
+def plant_params(scenario: Scenario, seed: int = 0, noise: bool = True) -> _PlantParams:
+    """The C plant's parameters for ``scenario`` (PID gains from its bandwidth, computed in C)."""
+    lib = _lib()
+    if len(scenario.q_start) != 2:
+        raise ParameterError(f"the C plant is the 2-link arm; scenario {scenario.name} has "
+                             f"{len(scenario.q_start)} joints")
+    p = _PlantParams(arm=_arm_params(scenario.arm), dt=scenario.dt, substeps=scenario.plant_substeps,
+                     move_time=scenario.move_time, gravity_compensation=int(scenario.gravity_compensation),
+                     velocity_sensor=int(scenario.noise.velocity == "sensor"), seed=int(seed) & (2**64 - 1))
+    for j in range(2):
+        p.q_start[j], p.q_end[j] = scenario.q_start[j], scenario.q_end[j]
+    q_s = (c_double * 2)(*scenario.q_start)
+    lib.fto_plant_pid_from_bandwidth(byref(p), q_s, float(scenario.pid_bandwidth))
+    if noise:
+        p.q_var, p.qd_var, p.tau_var = scenario.noise.q_var, scenario.noise.qd_var, scenario.noise.tau_var
+    if len(scenario.disturbances) > ARM_MAX_PROFILES:
+        raise ParameterError(f"the C plant takes at most {ARM_MAX_PROFILES} disturbance profiles, "
+                             f"scenario {scenario.name} has {len(scenario.disturbances)}")
+    for i, prof in enumerate(scenario.disturbances):
+        kind = _PROFILE_KINDS.get(type(prof).__name__)
+        if kind is None:
+            raise ParameterError(f"the C plant has no {type(prof).__name__} disturbance; "
+                                 f"use {', '.join(_PROFILE_KINDS)}")
+        c = p.profiles[i]
+        c.kind, c.joint = kind, prof.joint
+        if kind == 4:  # CollisionImpulse: peak, onset, width
+            c.amplitude, c.start, c.end, c.freq = prof.peak, prof.onset, math.inf, prof.width
+        else:
+            c.amplitude, c.start, c.end = prof.amplitude, prof.start, prof.end
+            c.freq = getattr(prof, "frequency", 0.0)
+            c.drop = int(getattr(prof, "drop", False))
+    p.n_profiles = len(scenario.disturbances)
+    msg = ctypes.create_string_buffer(MSG_LEN)
+    _check(lib.fto_plant_check(byref(p), msg, MSG_LEN), msg, "fto_plant_check")
+    return p
+
+
+def pid_gains_c(scenario: Scenario) -> dict[str, list[float]]:
+    """The PID gains the C plant derives from the scenario's bandwidth (to compare with Python's)."""
+    p = plant_params(scenario, noise=False)
+    return {"kp": list(p.kp), "kd": list(p.kd), "ki": list(p.ki)}
+
+
+def simulate_arm_c(scenario: Scenario, seed: int = 0, noise: bool = True) -> SimRun:
+    """Run the C TwoLinkArm plant on ``scenario`` (as ``scenario.run(seed)`` does in Python).
+
+    With ``noise=False`` it must agree with ``scenario.without_noise().run()`` to ~1e-9; with noise the
+    C generator's stream differs from numpy's (same variances).
+    """
+    from .samples import JointSamples
+    from .sim.arm import SimRun
+
+    p = plant_params(scenario, seed, noise)
+    steps = int(round(scenario.duration / scenario.dt)) + 1
+    arrs = {k: np.empty((steps, 2)) for k in ("q", "qd", "tau", "tau_d", "q_m", "qd_m", "tau_m")}
+    msg = ctypes.create_string_buffer(MSG_LEN)
+    order = ("q", "qd", "tau", "tau_d", "q_m", "qd_m", "tau_m")
+    rc = _lib().fto_plant_simulate(byref(p), steps, *(_dptr(arrs[k]) for k in order), msg, MSG_LEN)
+    _check(rc, msg, "fto_plant_simulate")
+    t = np.arange(steps) * scenario.dt
+    names = scenario.robot().joint_names
+    tag = f"c-plant:{scenario.name}:seed{seed}" if noise else f"c-plant:{scenario.name}:noiseless"
+    samples = JointSamples(t, arrs["q_m"], arrs["qd_m"], arrs["tau_m"], names, arrs["tau_d"], source=tag)
+    return SimRun(samples, arrs["q"], arrs["qd"], arrs["tau"], arrs["tau_d"])
