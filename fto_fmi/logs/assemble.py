@@ -1,0 +1,88 @@
+"""The shared tail of every reader: decoded arrays → checked, de-duplicated :class:`JointSamples`.
+
+Rules (the same for MCAP, CAN logs and tables; documented in ``logs/README.md``):
+
+- **Non-finite values** (NaN/Inf) in time, position, velocity, torque or reference → :class:`SampleError`
+  naming the file and the index of the first bad record (as the file counts them: message, row, cycle).
+- **Decreasing time** → :class:`LogError` naming the index and both times: reordering would hide a clock
+  fault, so the reader refuses; crop or fix the log.
+- **Duplicate time** (equal to the previous record's) → the later record is dropped and counted
+  (``duplicate_timestamps``), as republished or double-logged samples are common and harmless.
+- **Missing velocity** → derived from position (:mod:`fto_fmi.logs.velocity`) and counted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import LogError, SampleError
+from ..samples import JointSamples
+from .report import ReadReport
+from .velocity import derive_velocity
+
+T0_KEY = "t0_ns"  #: meta key: absolute time (ns, the file's clock) of the first sample, t = 0 s
+
+
+def relative_seconds(t_ns: np.ndarray) -> tuple[np.ndarray, int]:
+    """Integer ns times → (seconds since the first, float64; the first time in ns)."""
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    if t_ns.size == 0:
+        return np.zeros(0), 0
+    t0 = int(t_ns[0])
+    return (t_ns - t0).astype(np.float64) / 1e9, t0
+
+
+def _first_nonfinite(arrays: Sequence[tuple[str, np.ndarray | None]]) -> tuple[int, str] | None:
+    best: tuple[int, str] | None = None
+    for name, arr in arrays:
+        if arr is None:
+            continue
+        bad = ~np.isfinite(arr)
+        if bad.ndim > 1:
+            bad = bad.any(axis=tuple(range(1, bad.ndim)))
+        if bad.any():
+            idx = int(np.argmax(bad))
+            if best is None or idx < best[0]:
+                best = (idx, name)
+    return best
+
+
+def finish_samples(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, tau: np.ndarray,
+                   names: Sequence[str], *, source: str, report: ReadReport,
+                   ref: np.ndarray | None = None, meta: dict[str, object] | None = None,
+                   record: str = "sample", cutoff_hz: float | None = None) -> JointSamples:
+    """Apply the rules above to t [N] (s), q/qd/tau/ref [N, n] and build the samples.
+
+    ``record`` names what an index counts in messages ("message 12 of /joint_states", "row", "cycle").
+    The report is attached as ``meta["read_report"]``.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if t.size == 0:
+        raise LogError(f"{source}: no joint samples found; check the topic / joint map / columns")
+    bad = _first_nonfinite([("t", t), ("position", q), ("velocity", qd), ("effort", tau),
+                            ("reference torque", ref)])
+    if bad is not None:
+        raise SampleError(f"{source}: non-finite {bad[1]} (NaN or Inf) at {record} {bad[0]}; "
+                          "clean or crop the record")
+    dt = np.diff(t)
+    if (dt < 0).any():
+        k = int(np.argmax(dt < 0)) + 1
+        raise LogError(f"{source}: time goes backwards at {record} {k} (t={t[k]:.9f} s after "
+                       f"{t[k - 1]:.9f} s); fix the clock or crop the log")
+    dup = np.flatnonzero(dt == 0) + 1
+    if dup.size:
+        report.count("duplicate_timestamps", int(dup.size),
+                     f"{dup.size} {record}(s) repeat the previous timestamp (first at {record} {dup[0]}, "
+                     f"t={t[dup[0]]:.9f} s); kept the first of each")
+        keep = np.ones(t.size, dtype=bool)
+        keep[dup] = False
+        t, q, tau = t[keep], q[keep], tau[keep]
+        qd = None if qd is None else qd[keep]
+        ref = None if ref is None else ref[keep]
+    if qd is None:
+        qd = derive_velocity(t, q, report, cutoff_hz=cutoff_hz, where=source)
+    full_meta: dict[str, object] = dict(meta or {})
+    full_meta["read_report"] = report
+    return JointSamples(t, q, qd, tau, tuple(names), ref, source=source, meta=full_meta)

@@ -1,0 +1,251 @@
+"""ROS 2 CDR (XCDR1, as rmw/Fast-CDR write it) for the two message types the project reads in bulk:
+``sensor_msgs/msg/JointState`` and ``std_msgs/msg/String``.
+
+JointState is decoded in batches with NumPy: every message of one *shape* (same frame id, same joint names,
+same array lengths, same byte length) has the same byte layout, so a batch of them is a 2-D ``uint8`` array
+whose structural bytes are compared with a template in one operation and whose stamps and ``float64``
+arrays are read as strided views. Messages of another shape go through :func:`parse_joint_state` (one
+``struct`` walk each). Alignment is relative to the byte after the 4-byte encapsulation header; a
+``float64`` sequence aligns to 8 only when it has elements (as mcap-ros2-support and Fast-CDR do).
+Times: ``header.stamp`` as int64 nanoseconds (sec · 10⁹ + nanosec).
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import LogError
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+STRING = "std_msgs/msg/String"
+CDR_LE = b"\x00\x01\x00\x00"
+CDR_BE = b"\x00\x00\x00\x00"
+
+#: The ros2msg schema text of sensor_msgs/msg/JointState with its dependencies (as ros2 bag writes it).
+JOINT_STATE_MSGDEF = """\
+std_msgs/Header header
+string[] name
+float64[] position
+float64[] velocity
+float64[] effort
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+STRING_MSGDEF = "string data\n"
+
+#: The field lines that make a schema "the standard JointState layout" (comments and blanks ignored).
+_JOINT_STATE_FIELDS = ("std_msgs/Header header", "string[] name", "float64[] position",
+                       "float64[] velocity", "float64[] effort")
+
+
+def is_standard_joint_state(schema_name: str, schema_text: str) -> bool:
+    """True if the schema is sensor_msgs/msg/JointState with the standard fields (fast path applies)."""
+    if schema_name not in (JOINT_STATE, "sensor_msgs/JointState"):
+        return False
+    fields = []
+    for line in schema_text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line.startswith("==="):
+            break
+        if line:
+            fields.append(" ".join(line.split()))
+    return tuple(fields) == _JOINT_STATE_FIELDS
+
+
+def _align(off: int, size: int) -> int:
+    rem = (off - 4) % size
+    return off + (size - rem if rem else 0)
+
+
+@dataclass(frozen=True)
+class JointStateMessage:
+    """One decoded JointState: stamp in ns; arrays in the message's units (rad, rad/s, N·m or A)."""
+
+    stamp_ns: int
+    frame_id: str
+    names: tuple[str, ...]
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+    little_endian: bool
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Byte layout of one JointState shape."""
+
+    size: int
+    little_endian: bool
+    frame_id: str
+    names: tuple[str, ...]
+    counts: tuple[int, int, int]          #: lengths of position, velocity, effort
+    offsets: tuple[int, int, int]         #: byte offsets of their first element
+    template: bytes                       #: a message of this shape with zero stamp and values
+    structural: np.ndarray                #: indices of bytes that must equal the template
+
+
+def _put_string(out: bytearray, text: str, little: bool) -> None:
+    data = text.encode("utf-8") + b"\0"
+    while (len(out) - 4) % 4:
+        out.append(0)
+    out += struct.pack("<I" if little else ">I", len(data)) + data
+
+
+@lru_cache(maxsize=64)
+def layout_for(frame_id: str, names: tuple[str, ...], counts: tuple[int, int, int],
+               little_endian: bool = True) -> Layout:
+    """The layout (and zero-valued template) of a JointState with these strings and array lengths."""
+    u32 = "<I" if little_endian else ">I"
+    out = bytearray(CDR_LE if little_endian else CDR_BE)
+    out += b"\0" * 8                                  # stamp: sec, nanosec
+    _put_string(out, frame_id, little_endian)
+    while (len(out) - 4) % 4:
+        out.append(0)
+    out += struct.pack(u32, len(names))
+    for name in names:
+        _put_string(out, name, little_endian)
+    offsets = []
+    value_bytes = np.zeros(0, dtype=np.int64)
+    for count in counts:
+        while (len(out) - 4) % 4:
+            out.append(0)
+        out += struct.pack(u32, count)
+        if count:
+            while (len(out) - 4) % 8:
+                out.append(0)
+        offsets.append(len(out))
+        value_bytes = np.concatenate([value_bytes, np.arange(len(out), len(out) + 8 * count)])
+        out += b"\0" * (8 * count)
+    free = np.zeros(len(out), dtype=bool)
+    free[4:12] = True
+    free[value_bytes] = True
+    return Layout(len(out), little_endian, frame_id, tuple(names), tuple(counts),  # type: ignore[arg-type]
+                  tuple(offsets), bytes(out), np.flatnonzero(~free))  # type: ignore[arg-type]
+
+
+def parse_joint_state(data: bytes | memoryview, where: str = "") -> JointStateMessage:
+    """Decode one CDR JointState (any shape); a malformed message is a :class:`LogError` naming ``where``."""
+    buf = bytes(data)
+    try:
+        if len(buf) < 12 or buf[0] != 0 or buf[1] not in (0, 1):
+            raise ValueError("bad CDR encapsulation header")
+        little = buf[1] == 1
+        end = "<" if little else ">"
+        sec, nsec = struct.unpack_from(end + "iI", buf, 4)
+        off = 12
+
+        def string(off: int) -> tuple[str, int]:
+            off = _align(off, 4)
+            (length,) = struct.unpack_from(end + "I", buf, off)
+            off += 4
+            if off + length > len(buf):
+                raise ValueError("string runs past the end")
+            text = buf[off:off + max(length - 1, 0)].decode("utf-8")
+            return text, off + length
+
+        frame_id, off = string(off)
+        off = _align(off, 4)
+        (n_names,) = struct.unpack_from(end + "I", buf, off)
+        off += 4
+        if n_names > len(buf):
+            raise ValueError("name count larger than the message")
+        names = []
+        for _ in range(n_names):
+            name, off = string(off)
+            names.append(name)
+        arrays = []
+        for _ in range(3):
+            off = _align(off, 4)
+            (count,) = struct.unpack_from(end + "I", buf, off)
+            off += 4
+            if count:
+                off = _align(off, 8)
+            if off + 8 * count > len(buf):
+                raise ValueError("float64 array runs past the end")
+            arrays.append(np.frombuffer(buf, dtype=end + "f8", count=count, offset=off).astype(np.float64))
+            off += 8 * count
+    except (struct.error, ValueError, UnicodeDecodeError) as exc:
+        raise LogError(f"{where}: not a valid CDR sensor_msgs/msg/JointState ({exc}); "
+                       "check the topic's schema") from None
+    return JointStateMessage(sec * 1_000_000_000 + nsec, frame_id, tuple(names), arrays[0], arrays[1],
+                             arrays[2], little)
+
+
+def layout_of(msg: JointStateMessage) -> Layout:
+    """The layout of a decoded message's shape."""
+    counts = (msg.position.size, msg.velocity.size, msg.effort.size)
+    return layout_for(msg.frame_id, msg.names, counts, msg.little_endian)
+
+
+def decode_batch(rows: np.ndarray, layout: Layout
+                 ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Decode a batch [B, size] uint8 of messages of ``layout``'s byte length.
+
+    Returns (match [B] bool: row has exactly this shape, stamps_ns [B] int64, [position, velocity, effort]
+    each [B, count] float64); stamps and values are meaningful only where ``match``.
+    """
+    tmpl = np.frombuffer(layout.template, dtype=np.uint8)
+    idx = layout.structural
+    match = (rows[:, idx] == tmpl[idx]).all(axis=1)
+    end = "<" if layout.little_endian else ">"
+    sec = rows[:, 4:8].copy().view(end + "i4")[:, 0].astype(np.int64)
+    nsec = rows[:, 8:12].copy().view(end + "u4")[:, 0].astype(np.int64)
+    values = []
+    for off, count in zip(layout.offsets, layout.counts):
+        block = rows[:, off:off + 8 * count].copy()
+        values.append(block.view(end + "f8").astype(np.float64, copy=False).reshape(len(rows), count))
+    return match, sec * 1_000_000_000 + nsec, values
+
+
+def encode_joint_states(stamps_ns: np.ndarray, names: tuple[str, ...], position: np.ndarray,
+                        velocity: np.ndarray | None, effort: np.ndarray | None,
+                        frame_id: str = "") -> np.ndarray:
+    """Encode B JointStates (little-endian CDR) of one shape → [B, size] uint8, one message per row.
+
+    ``stamps_ns`` [B] int (ns, >= 0); position/velocity/effort [B, n] float64 (velocity or effort may be
+    None or have 0 columns: an empty array in the message).
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    b = stamps.shape[0]
+    arrays = [np.asarray(a, dtype="<f8").reshape(b, -1) if a is not None else np.zeros((b, 0))
+              for a in (position, velocity, effort)]
+    counts = tuple(int(a.shape[1]) for a in arrays)
+    layout = layout_for(frame_id, tuple(names), counts, True)  # type: ignore[arg-type]
+    rows = np.empty((b, layout.size), dtype=np.uint8)
+    rows[:] = np.frombuffer(layout.template, dtype=np.uint8)
+    sec, nsec = np.divmod(stamps, 1_000_000_000)
+    rows[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(b, 4)
+    rows[:, 8:12] = nsec.astype("<u4").view(np.uint8).reshape(b, 4)
+    for off, arr in zip(layout.offsets, arrays):
+        if arr.shape[1]:
+            rows[:, off:off + 8 * arr.shape[1]] = np.ascontiguousarray(arr, dtype="<f8").view(np.uint8)
+    return rows
+
+
+def encode_string(text: str) -> bytes:
+    """A std_msgs/msg/String in little-endian CDR."""
+    data = text.encode("utf-8") + b"\0"
+    return CDR_LE + struct.pack("<I", len(data)) + data
+
+
+def decode_string(data: bytes | memoryview, where: str = "") -> str:
+    """The text of a CDR std_msgs/msg/String; malformed → :class:`LogError` naming ``where``."""
+    buf = bytes(data)
+    try:
+        little = buf[1] == 1
+        (length,) = struct.unpack_from("<I" if little else ">I", buf, 4)
+        if 8 + length > len(buf):
+            raise ValueError("string runs past the end")
+        return buf[8:8 + max(length - 1, 0)].decode("utf-8")
+    except (IndexError, struct.error, ValueError, UnicodeDecodeError) as exc:
+        raise LogError(f"{where}: not a valid CDR std_msgs/msg/String ({exc})") from None

@@ -1,0 +1,230 @@
+"""Raw, chunk-by-chunk MCAP scanning: schemas, channels, metadata and batches of message records.
+
+One pass over the file, one chunk in memory at a time (memory is bounded by the chunk size, not the file
+size). Messages are not decoded here: each chunk becomes a :class:`MessageBatch` (the decompressed chunk
+bytes plus NumPy arrays of record offsets, channel ids, log times and payload lengths) that readers slice
+with vectorised operations. Used by the JointState reader, by :meth:`McapWriter.copy_from` and by ``info``.
+
+Damage: bad magic → :class:`LogError`; a file that ends inside a record (a recorder killed mid-write) →
+:class:`LogError` naming the byte offset, or, with ``allow_truncated=True``, a counted warning
+(``truncated``) and the complete records before it.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from io import BytesIO
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, Metadata, Schema
+
+from ..errors import LogError
+from .report import ReadReport
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+#: Message record: opcode u8, length u64, channel u16, sequence u32, log_time u64, publish_time u64, data
+MESSAGE_HEADER = 31
+#: Largest record this reader loads (a corrupt length field must not allocate the machine away).
+RECORD_LIMIT = 1 << 30
+
+_BQ = struct.Struct("<BQ")
+
+
+@dataclass
+class MessageBatch:
+    """The message records of one chunk (or one unchunked message): ``buf`` holds them at ``offsets``."""
+
+    buf: np.ndarray          #: uint8, the decompressed chunk records
+    offsets: np.ndarray      #: int64 [B], start of each message record (its opcode byte)
+    channel_ids: np.ndarray  #: uint16 [B]
+    log_times: np.ndarray    #: int64 [B], ns
+    sizes: np.ndarray        #: int64 [B], payload (message data) bytes
+    file_offset: int         #: where the chunk record starts in the file, bytes
+
+    def __len__(self) -> int:
+        return int(self.offsets.size)
+
+    def select(self, channel_id: int) -> MessageBatch:
+        """The messages of one channel, in file order."""
+        keep = self.channel_ids == channel_id
+        return MessageBatch(self.buf, self.offsets[keep], self.channel_ids[keep], self.log_times[keep],
+                            self.sizes[keep], self.file_offset)
+
+    def payload(self, i: int) -> bytes:
+        """Message data of record i."""
+        start = int(self.offsets[i]) + MESSAGE_HEADER
+        return self.buf[start:start + int(self.sizes[i])].tobytes()
+
+    def payload_rows(self, index: np.ndarray, size: int) -> np.ndarray:
+        """Payloads of records ``index`` (all ``size`` bytes long) as a [len(index), size] uint8 array."""
+        starts = self.offsets[index] + MESSAGE_HEADER
+        return self.buf[starts[:, None] + np.arange(size)]
+
+    def records(self) -> tuple[np.ndarray, np.ndarray]:
+        """(bytes of all records back to back, start of each in it) — for copying raw messages."""
+        lengths = self.sizes + MESSAGE_HEADER
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        total = int(lengths.sum())
+        gather = np.repeat(self.offsets - starts, lengths) + np.arange(total)
+        return self.buf[gather], starts
+
+
+def _gather(buf: np.ndarray, offsets: np.ndarray, width: int, dtype: str) -> np.ndarray:
+    return buf[offsets[:, None] + np.arange(width)].copy().view(dtype)[:, 0]
+
+
+def _batch(buf: np.ndarray, offsets: list[int], file_offset: int) -> MessageBatch:
+    off = np.asarray(offsets, dtype=np.int64)
+    if off.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return MessageBatch(buf, empty, np.zeros(0, dtype=np.uint16), empty, empty, file_offset)
+    length = _gather(buf, off + 1, 8, "<u8").astype(np.int64)
+    chan = _gather(buf, off + 9, 2, "<u2")
+    log_time = _gather(buf, off + 15, 8, "<u8").astype(np.int64)
+    return MessageBatch(buf, off, chan, log_time, length - 22, file_offset)
+
+
+def _parse(cls: type, content: bytes | memoryview) -> object:
+    return cls.read(ReadDataStream(BytesIO(bytes(content))))  # type: ignore[attr-defined]
+
+
+def _decompress(compression: str, data: bytes, size: int, where: str) -> bytes:
+    try:
+        if compression == "":
+            return data
+        if compression == "zstd":
+            import zstandard
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        if compression == "lz4":
+            import lz4.frame
+            return lz4.frame.decompress(data)  # type: ignore[no-any-return]
+    except Exception as exc:  # noqa: BLE001 - the codecs raise their own types; report one line
+        raise LogError(f"{where}: chunk does not decompress ({compression}: {exc}); the file is damaged"
+                       ) from None
+    raise LogError(f"{where}: unsupported chunk compression {compression!r} (zstd, lz4 or none)")
+
+
+Item = Schema | Channel | Metadata | MessageBatch
+
+
+class McapScanner:
+    """Iterate an MCAP file's schemas, channels, metadata and message batches in file order."""
+
+    def __init__(self, path: str | Path, report: ReadReport | None = None, *,
+                 allow_truncated: bool = False) -> None:
+        self.path = Path(path)
+        self.report = report or ReadReport(str(path))
+        self.allow_truncated = allow_truncated
+        self.messages_seen = 0
+        self.complete = False  #: True once the footer was reached
+
+    def _truncated(self, where: int, what: str) -> None:
+        msg = (f"{self.path}: file ends inside {what} at byte {where} (after {self.messages_seen} "
+               "complete messages); the recording was cut off")
+        if not self.allow_truncated:
+            raise LogError(msg + "; pass allow_truncated=True (CLI --allow-truncated) to keep what precedes it")
+        self.report.count("truncated", 1, msg + "; kept the complete records before it")
+
+    def __iter__(self) -> Iterator[Item]:
+        try:
+            fh = open(self.path, "rb")  # noqa: SIM115 - closed in finally
+        except OSError as exc:
+            raise LogError(f"{self.path}: cannot open ({exc.strerror})") from None
+        try:
+            yield from self._scan(fh)
+        finally:
+            fh.close()
+
+    def _scan(self, fh: BinaryIO) -> Iterator[Item]:
+        magic = fh.read(8)
+        if magic != MAGIC:
+            raise LogError(f"{self.path}: not an MCAP file (bad magic bytes {magic[:8]!r}); "
+                           "check the file name and format")
+        pos = 8
+        while True:
+            head = fh.read(9)
+            if len(head) == 0:
+                self._truncated(pos, "the data section (no footer)")
+                return
+            if len(head) < 9:
+                self._truncated(pos, "a record header")
+                return
+            opcode, length = _BQ.unpack(head)
+            if length > RECORD_LIMIT:
+                raise LogError(f"{self.path}: record at byte {pos} claims {length} bytes; the file is "
+                               "damaged")
+            content = fh.read(length)
+            if len(content) < length:
+                self._truncated(pos, f"a record (opcode 0x{opcode:02x})")
+                return
+            if opcode == OP_FOOTER:
+                self.complete = True
+                return
+            if opcode in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
+                yield self._small(opcode, content, pos)
+            elif opcode == OP_MESSAGE:
+                buf = np.frombuffer(head + content, dtype=np.uint8)
+                self.messages_seen += 1
+                yield _batch(buf, [0], pos)
+            elif opcode == OP_CHUNK:
+                yield from self._chunk(content, pos)
+            pos += 9 + length
+
+    def _small(self, opcode: int, content: bytes, pos: int) -> Item:
+        cls = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata}[opcode]
+        try:
+            return _parse(cls, content)  # type: ignore[return-value]
+        except Exception as exc:  # noqa: BLE001 - mcap raises struct/Unicode errors on damage
+            raise LogError(f"{self.path}: malformed {cls.__name__} record at byte {pos} ({exc})") from None
+
+    def _chunk(self, content: bytes, pos: int) -> Iterator[Item]:
+        where = f"{self.path}: chunk at byte {pos}"
+        try:
+            _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
+            (clen,) = struct.unpack_from("<I", content, 28)
+            compression = content[32:32 + clen].decode()
+            (dlen,) = struct.unpack_from("<Q", content, 32 + clen)
+        except (struct.error, UnicodeDecodeError):
+            raise LogError(f"{where}: malformed chunk header; the file is damaged") from None
+        data_start = 40 + clen
+        if size > RECORD_LIMIT or data_start + dlen > len(content):
+            raise LogError(f"{where}: malformed chunk header; the file is damaged")
+        raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
+        if len(raw) != size:
+            raise LogError(f"{where}: decompressed to {len(raw)} bytes, header says {size}; damaged")
+        if crc and zlib.crc32(raw) != crc:
+            raise LogError(f"{where}: CRC mismatch; the file is damaged")
+        offsets: list[int] = []
+        off, n = 0, len(raw)
+        unpack = _BQ.unpack_from
+        while off < n:
+            if off + 9 > n:
+                raise LogError(f"{where}: record at chunk offset {off} is cut short; the file is damaged")
+            opcode, length = unpack(raw, off)
+            end = off + 9 + length
+            if end > n:
+                raise LogError(f"{where}: record at chunk offset {off} runs past the chunk; damaged")
+            if opcode == OP_MESSAGE:
+                if length < 22:
+                    raise LogError(f"{where}: message record at chunk offset {off} too short; damaged")
+                offsets.append(off)
+            elif opcode in (OP_SCHEMA, OP_CHANNEL):
+                if offsets:  # keep file order: messages before this record first
+                    yield self._emit(raw, offsets, pos)
+                    offsets = []
+                yield self._small(opcode, memoryview(raw)[off + 9:end], pos)  # type: ignore[arg-type]
+            off = end
+        if offsets:
+            yield self._emit(raw, offsets, pos)
+
+    def _emit(self, raw: bytes, offsets: list[int], pos: int) -> MessageBatch:
+        self.messages_seen += len(offsets)
+        return _batch(np.frombuffer(raw, dtype=np.uint8), offsets, pos)
