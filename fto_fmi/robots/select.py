@@ -1,0 +1,106 @@
+"""Pick the robot model for a record: ``--robot NAME`` (a preset) or ``--urdf FILE``.
+
+``robot_from_args(robot=None, urdf=None, joint_names=None, samples=None)``: with neither a preset nor a
+URDF the paper's planar arm is used. Joint names come from ``joint_names`` if given, else from the samples
+(their count must match the robot), else the preset's defaults.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from ..errors import ParameterError
+from ..samples import JointSamples
+from .base import RobotModel
+from .planar2 import Planar2Link
+
+#: Preset name → factory taking joint names (None: the preset's own) and returning a RobotModel.
+PRESETS: dict[str, Callable[[Sequence[str] | None], RobotModel]] = {
+    "planar2": lambda names: Planar2Link() if names is None else Planar2Link(joint_names=names),
+}
+
+#: Number of joints of each preset (to name the mismatch before building anything).
+PRESET_DOF: dict[str, int] = {"planar2": 2}
+
+DEFAULT_ROBOT = "planar2"
+
+#: Presets loaded from example-robot-data through pinocchio (see :mod:`fto_fmi.robots.presets`).
+URDF_PRESETS: dict[str, int] = {"panda": 7, "ur5": 6}
+
+
+def robot_from_args(robot: str | None = None, urdf: str | None = None,
+                    joint_names: Sequence[str] | None = None,
+                    samples: JointSamples | None = None, params: str | None = None) -> RobotModel:
+    """The robot model named by ``robot`` (preset) or ``urdf`` (file), joints named after the record.
+
+    With neither, a record carrying a URDF (a bag's ``/robot_description``, ``samples.meta``) supplies
+    it. ``params``: a robot parameter file (TOML: friction, motor data; URDF robots only)."""
+    if robot is not None and urdf is not None:
+        raise ParameterError("give either --robot or --urdf, not both")
+    if urdf is not None:
+        return _from_urdf(urdf, joint_names, samples, params)
+    description = None if samples is None else samples.meta.get("robot_description")
+    if robot is None and isinstance(description, str) and description.strip():
+        return _urdf_robot(None, description, joint_names, samples, params)
+    name = (robot or DEFAULT_ROBOT).strip().lower()
+    if name in URDF_PRESETS:
+        return _urdf_robot(name, None, joint_names, samples, params)
+    if params is not None:
+        raise ParameterError(f"--robot-params {params}: only URDF robots (--urdf, {', '.join(URDF_PRESETS)}) "
+                             "take a parameter file")
+    if name not in PRESETS:
+        raise ParameterError(f"unknown robot {robot!r}; choose from {', '.join(sorted(PRESETS) + list(URDF_PRESETS))} "
+                             "or give --urdf FILE")
+    names = _names(name, joint_names, samples)
+    return PRESETS[name](names)
+
+
+def _names(preset: str, joint_names: Sequence[str] | None,
+           samples: JointSamples | None) -> tuple[str, ...] | None:
+    dof = PRESET_DOF.get(preset)
+    if joint_names is not None:
+        names = tuple(joint_names)
+        source = "the given joint names"
+    elif samples is not None:
+        names = samples.joint_names
+        source = samples.source
+    else:
+        return None
+    if dof is not None and len(names) != dof:
+        raise ParameterError(f"{source}: {len(names)} joints {list(names)}, but robot {preset!r} has {dof}; "
+                             "choose a matching --robot or give --urdf FILE")
+    return names
+
+
+def _from_urdf(urdf: str, joint_names: Sequence[str] | None, samples: JointSamples | None,
+               params: str | None = None) -> RobotModel:
+    return _urdf_robot(None, None, joint_names, samples, params, path=urdf)
+
+
+def _urdf_robot(preset: str | None, description: str | None, joint_names: Sequence[str] | None,
+                samples: JointSamples | None, params: str | None, path: str | None = None) -> RobotModel:
+    """A URDFRobot from a preset, a URDF string or a file; its joints checked against the record's."""
+    try:
+        from . import presets
+        from .params import load_params
+        from .urdf import URDFRobot
+        import pinocchio  # noqa: F401  # optional dependency: fail here with the install hint
+    except ImportError as exc:
+        what = f"--urdf {path}" if path else (f"--robot {preset}" if preset else "the log's /robot_description")
+        raise ParameterError(f"{what}: URDF robots need the 'urdf' extra "
+                             f"(pip install 'fto-fmi[urdf]'): {exc}") from None
+    kwargs: dict[str, object] = {}
+    if joint_names is not None:
+        kwargs["joints"] = tuple(joint_names)
+    if params is not None:
+        kwargs["params"] = load_params(params)
+    if preset is not None:
+        model = presets.load_preset(preset, **kwargs)
+    elif description is not None:
+        source = f"{samples.source if samples else '<record>'}: /robot_description"
+        model = URDFRobot.from_xml(description, source=source, name="robot_description", **kwargs)
+    else:
+        model = URDFRobot.from_file(str(path), **kwargs)
+    if samples is not None:
+        model.check_log_joints(samples.joint_names)
+    return model  # type: ignore[no-any-return]
