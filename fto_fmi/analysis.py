@@ -1,0 +1,431 @@
+"""One log's analysis: read → :func:`fto_fmi.pipeline.estimate` → detection → metrics → outputs.
+
+Per log, in ``OUT/<name>/`` (built in a temporary folder and renamed into place, so an interrupted or
+failed run leaves either the complete previous folder or the complete new one, never a half file):
+
+- ``estimates.csv`` (and ``estimates.parquet`` when pyarrow is installed): ``t [s]`` and, per observer
+  and joint, ``tau_ext_<observer>_<joint> [Nm]``, plus ``tau_ext_ref_<joint> [Nm]`` when the log
+  carries a reference;
+- ``summary.json``: record, robot, observer parameters, thresholds, events, per-joint RMSE / peak error /
+  noise / settling times (reference known), detection delays, misses, false alarms, reader warnings;
+- ``<joint>.png`` per joint (see :mod:`fto_fmi.plots`);
+- ``overlay.mcap`` for MCAP inputs (see :func:`write_overlay`).
+
+:func:`analyze_logs` runs several logs in worker processes and writes the combined ``OUT/summary.json``.
+Times in s, torques in N·m.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .atomic import write_text_atomic
+from .detect import Detection, DetectorConfig, Episode, detect, reference_episodes, score_detection
+from .errors import FtoError, ParameterError
+from .metrics import settling_time
+from .pipeline import Backend, Estimates, build_observers, estimate
+from .robots.select import robot_from_args
+from .samples import JointSamples
+
+#: Observers analysed when none are named: the paper's FTO and the two it is compared with most closely.
+DEFAULT_OBSERVERS: tuple[str, ...] = ("FTO", "ESO", "GMO")
+
+Progress = Callable[[int], None]
+
+
+def default_backend() -> Backend:
+    """``core`` when the compiled core is installed, else the NumPy ``reference``."""
+    return "core" if importlib.util.find_spec("fto_fmi.core") is not None else "reference"
+
+
+@dataclass(frozen=True)
+class AnalyzeOptions:
+    """Everything ``analyze`` needs besides the paths (picklable, so worker processes get a copy).
+
+    ``ref_level``: |τ_ext| (N·m) where a reference episode starts; ``grace``: s after an episode's end an
+    event still counts as its detection; settling band = max(``settle_fraction`` · |episode peak|,
+    ``settle_sigmas`` · noise σ of the error).
+    """
+
+    observers: tuple[str, ...] = DEFAULT_OBSERVERS
+    robot: str | None = None
+    urdf: str | None = None
+    robot_params: str | None = None
+    joint_map: str | None = None
+    topic: str | None = None
+    start: float | None = None
+    end: float | None = None
+    backend: Backend | None = None
+    max_step: float | None = None
+    detection: DetectorConfig = field(default_factory=DetectorConfig)
+    ref_level: float = 0.1
+    grace: float = 0.2
+    settle_fraction: float = 0.05
+    settle_sigmas: float = 4.0
+    plots: bool = True
+    parquet: bool = True
+    overlay: bool = True
+
+    def describe(self) -> dict[str, object]:
+        """JSON-ready options (what the summary records about how it was made)."""
+        out = asdict(self)
+        out["detection"] = self.detection.describe()
+        out["backend"] = self.backend or default_backend()
+        return out
+
+
+@dataclass
+class Analysis:
+    """The computed part of one log's analysis (nothing written yet)."""
+
+    estimates: Estimates
+    detections: dict[str, Detection]
+    episodes: list[Episode]
+    summary: dict[str, object]
+
+    @property
+    def samples(self) -> JointSamples:
+        """The analysed samples (cropped, joints in the robot's order)."""
+        return self.estimates.samples
+
+
+# ------------------------------------------------------------------ reading
+
+def read_samples(path: str | Path, options: AnalyzeOptions) -> JointSamples:
+    """The log's joint samples (any supported format), cropped to [start, end] s."""
+    from .logs import open_log  # imported on use: the readers pull in mcap / can / cantools
+
+    samples = open_log(str(path), topic=options.topic, joint_map=options.joint_map)
+    if options.start is not None or options.end is not None:
+        samples = samples.crop(options.start, options.end)
+    return samples
+
+
+def read_report_dict(samples: JointSamples) -> dict[str, object]:
+    """The reader's counters and warnings (``meta["read_report"]``) as JSON-ready data."""
+    rep = samples.meta.get("read_report")
+    if rep is None:
+        return {"counters": {}, "warnings": []}
+    as_dict = getattr(rep, "as_dict", None)
+    return dict(as_dict()) if callable(as_dict) else dict(rep)  # type: ignore[call-overload]
+
+
+# ------------------------------------------------------------------ computing
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _episode_settling(est: np.ndarray, ref: np.ndarray, t: np.ndarray, ep: Episode, next_onset: int,
+                      band: float) -> dict[str, float | None]:
+    """Settling after the episode's onset (inside the episode) and after its end (before the next one)."""
+    j = ep.joint
+    win = slice(ep.onset_index, ep.end_index)
+    settle = settling_time(est[win, j], ref[win, j], t[win], ep.onset, band)
+    release = None
+    if ep.end is not None:
+        after = slice(ep.end_index, next_onset)
+        release = _finite(settling_time(est[after, j], ref[after, j], t[after], ep.end, band))
+    return {"settling_time": _finite(settle), "release_time": release, "band": band}
+
+
+def run_analysis(samples: JointSamples, options: AnalyzeOptions,
+                 progress: Progress | None = None) -> Analysis:
+    """Estimate with every observer, detect, score: the summary of one record (nothing written)."""
+    robot = robot_from_args(options.robot, options.urdf, samples=samples, params=options.robot_params)
+    observers = build_observers(list(options.observers), robot.n)
+    backend = options.backend or default_backend()
+    est = estimate(samples, robot, observers, backend=backend, max_step=options.max_step, progress=progress)
+    s = est.samples
+    names = s.joint_names
+    ref = s.tau_ext_ref
+    episodes = reference_episodes(s.t, ref, options.ref_level) if ref is not None else []
+    detections: dict[str, Detection] = {}
+    per_observer: dict[str, object] = {}
+    for name, tau in est.tau_ext.items():
+        det = detect(s.t, tau, names, options.detection)
+        detections[name] = det
+        scores = score_detection(det.events, episodes, names, options.grace) if ref is not None else None
+        joints: dict[str, object] = {}
+        for j, jn in enumerate(names):
+            entry: dict[str, object] = {
+                "events": {lvl: sum(1 for e in det.events if e.joint == j and e.level == lvl)
+                           for lvl in ("contact", "collision")},
+            }
+            if ref is not None and scores is not None:
+                m = est.metrics[name]
+                sigma = float(m["noise_std"][j])
+                entry.update(rmse=m["rmse"][j], peak_error=m["peak_error"][j], noise_std=_finite(sigma))
+                eps_j = [e for e in episodes if e.joint == j]
+                settles = []
+                for i, ep in enumerate(eps_j):
+                    nxt = eps_j[i + 1].onset_index if i + 1 < len(eps_j) else len(s)
+                    band = max(options.settle_fraction * abs(ep.peak),
+                               options.settle_sigmas * (sigma if math.isfinite(sigma) else 0.0))
+                    settles.append({"onset": ep.onset, "end": ep.end, "peak": ep.peak,
+                                    **_episode_settling(tau, ref, s.t, ep, nxt, band)})
+                entry["episodes"] = settles
+                entry["detection"] = scores[jn]
+            joints[jn] = entry
+        per_observer[name] = {
+            "params": est.params[name],
+            "thresholds": det.thresholds.describe(names) if det.thresholds is not None else None,
+            "armed_at": det.armed_at,
+            "warnings": det.warnings,
+            "joints": joints,
+            "events": [e.to_dict() for e in det.events],
+        }
+    dt = np.diff(s.t)
+    summary: dict[str, object] = {
+        "source": s.source,
+        "samples": len(s),
+        "joints": list(names),
+        "time_span": [float(s.t[0]), float(s.t[-1])],
+        "rate_hz": float(1.0 / np.median(dt)) if dt.size else None,
+        "robot": {"class": type(robot).__name__, "joints": list(robot.joint_names),
+                  "preset": options.robot, "urdf": options.urdf},
+        "backend": backend,
+        "reference": ref is not None,
+        "reference_episodes": [asdict(e) for e in episodes],
+        "read_report": read_report_dict(s),
+        "observers": per_observer,
+    }
+    return Analysis(est, detections, episodes, summary)
+
+
+# ------------------------------------------------------------------ writing
+
+def estimates_table(analysis: Analysis) -> dict[str, np.ndarray]:
+    """Column name (with unit) → values: ``t [s]``, every estimate, the reference if any."""
+    s = analysis.samples
+    cols: dict[str, np.ndarray] = {"t [s]": s.t}
+    for name, tau in analysis.estimates.tau_ext.items():
+        for j, jn in enumerate(s.joint_names):
+            cols[f"tau_ext_{name}_{jn} [Nm]"] = tau[:, j]
+    if s.tau_ext_ref is not None:
+        for j, jn in enumerate(s.joint_names):
+            cols[f"tau_ext_ref_{jn} [Nm]"] = s.tau_ext_ref[:, j]
+    return cols
+
+
+def _write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> list[str]:
+    """estimates.csv (+ .parquet): pyarrow's C++ writers when installed, else pandas."""
+    written = ["estimates.csv"]
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        import pandas as pd
+
+        pd.DataFrame(cols).to_csv(folder / "estimates.csv", index=False, float_format="%.17g")
+        return written
+    table = pa.table({k: pa.array(v) for k, v in cols.items()})
+    pacsv.write_csv(table, str(folder / "estimates.csv"))
+    if parquet:
+        import pyarrow.parquet as pq
+
+        pq.write_table(table, str(folder / "estimates.parquet"))
+        written.append("estimates.parquet")
+    return written
+
+
+def _write_plots(analysis: Analysis, folder: Path, label: str) -> list[str]:
+    from .plots import joint_figure
+
+    s = analysis.samples
+    first = next(iter(analysis.detections), None)
+    det = analysis.detections[first] if first is not None else None
+    files = []
+    for j, jn in enumerate(s.joint_names):
+        fname = f"{_safe(jn)}.png"
+        joint_figure(folder / fname, s.t, j, jn, analysis.estimates.tau_ext, s.tau_ext_ref,
+                     det.thresholds if det else None, det.events if det else (),
+                     title=f"{label} — {jn}: external torque estimate")
+        files.append(fname)
+    return files
+
+
+def _safe(name: str) -> str:
+    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+    return keep or "joint"
+
+
+def write_overlay(analysis: Analysis, source: Path, target: Path) -> None:
+    """``overlay.mcap``: the input's messages, ``/fto/<observer>/tau_ext`` JointState (effort = τ̂_ext,
+    N·m, stamped at the input's times), ``/fto/events`` (JSON) and the observer parameters as metadata."""
+    from .logs.overlay import write_overlay_mcap  # type: ignore[import-not-found]
+
+    write_overlay_mcap(source, target, analysis)
+
+
+def _replace_dir(tmp: Path, final: Path) -> None:
+    """Put the finished folder ``tmp`` at ``final`` (an old ``final`` is removed after the swap)."""
+    old: Path | None = None
+    if final.exists():
+        old = final.with_name(f".{final.name}.old-{os.getpid()}")
+        os.replace(final, old)
+    os.replace(tmp, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_outputs(analysis: Analysis, source: Path | None, final: Path, label: str,
+                  options: AnalyzeOptions) -> dict[str, object]:
+    """Write every output of one log into ``final`` (atomically, as a folder); return the summary."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+    try:
+        files = _write_tables(estimates_table(analysis), tmp, options.parquet)
+        if options.plots:
+            files += _write_plots(analysis, tmp, label)
+        if options.overlay and source is not None and source.suffix.lower() == ".mcap":
+            write_overlay(analysis, source, tmp / "overlay.mcap")
+            files.append("overlay.mcap")
+        summary = dict(analysis.summary)
+        summary["outputs"] = files
+        (tmp / "summary.json").write_text(dump_json(summary), "utf-8")
+        os.chmod(tmp, 0o777 & ~_umask())
+        _replace_dir(tmp, final)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise FtoError(f"{final}: cannot write the outputs ({exc.strerror or exc}); "
+                       "check the --out folder") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return summary
+
+
+def _jsonable(obj: object) -> object:
+    """``obj`` with numpy scalars/arrays as Python data and non-finite floats as None (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def dump_json(obj: object) -> str:
+    """Strict, indented JSON text of ``obj`` (NaN/Inf written as null)."""
+    return json.dumps(_jsonable(obj), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def analyze_log(path: str | Path, out_root: str | Path, name: str, options: AnalyzeOptions,
+                progress: Progress | None = None) -> dict[str, object]:
+    """Read, analyse and write one log into ``out_root/name``; return its summary."""
+    source = Path(path)
+    samples = read_samples(source, options)
+    analysis = run_analysis(samples, options, progress)
+    analysis.summary = {"log": str(source), "name": name, **analysis.summary}
+    return write_outputs(analysis, source, Path(out_root) / name, source.name, options)
+
+
+def analyze_samples(samples: JointSamples, out_root: str | Path, name: str, options: AnalyzeOptions,
+                    progress: Progress | None = None) -> dict[str, object]:
+    """Analyse in-memory samples (no overlay) into ``out_root/name``; return the summary."""
+    analysis = run_analysis(samples, options, progress)
+    analysis.summary = {"log": None, "name": name, **analysis.summary}
+    return write_outputs(analysis, None, Path(out_root) / name, name, options)
+
+
+# ------------------------------------------------------------------ several logs
+
+def log_names(paths: Sequence[str | Path]) -> list[str]:
+    """A distinct output folder name per log: the file stem, the file name where stems clash, then -2, -3…"""
+    paths = [Path(p) for p in paths]
+    stems = [p.stem for p in paths]
+    names = [p.stem if stems.count(p.stem) == 1 else p.name for p in paths]
+    seen: dict[str, int] = {}
+    out = []
+    for nm in names:
+        seen[nm] = seen.get(nm, 0) + 1
+        out.append(nm if seen[nm] == 1 else f"{nm}-{seen[nm]}")
+    return out
+
+
+@dataclass
+class LogOutcome:
+    """One log's result: its summary, or the one-line error that stopped it."""
+
+    path: str
+    name: str
+    summary: dict[str, object] | None = None
+    error: str | None = None
+
+
+def _job(args: tuple[str, str, str, AnalyzeOptions]) -> LogOutcome:
+    path, out_root, name, options = args
+    try:
+        return LogOutcome(path, name, analyze_log(path, out_root, name, options))
+    except FtoError as exc:
+        return LogOutcome(path, name, error=str(exc))
+
+
+def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: AnalyzeOptions, jobs: int = 1,
+                 on_done: Callable[[LogOutcome], None] | None = None,
+                 progress: Progress | None = None) -> dict[str, object]:
+    """Analyse every log (``jobs`` worker processes when > 1), write ``out_root/summary.json``, return it.
+
+    ``on_done`` hears each finished log (in completion order); ``progress`` hears samples done (only
+    with ``jobs == 1``). The combined summary lists the logs in the order given, whatever ``jobs`` is.
+    """
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ParameterError(f"--jobs must be a positive integer, got {jobs!r}")
+    out = Path(out_root)
+    names = log_names(paths)
+    tasks = [(str(p), str(out), nm, options) for p, nm in zip(paths, names, strict=True)]
+    outcomes: dict[str, LogOutcome] = {}
+    if jobs == 1 or len(tasks) == 1:
+        for path, root, nm, opts in tasks:
+            try:
+                res = LogOutcome(path, nm, analyze_log(path, root, nm, opts, progress))
+            except FtoError as exc:
+                res = LogOutcome(path, nm, error=str(exc))
+            outcomes[nm] = res
+            if on_done:
+                on_done(res)
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["fto_fmi.analysis"])
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
+            futures = [pool.submit(_job, task) for task in tasks]
+            for fut in as_completed(futures):
+                res = fut.result()
+                outcomes[res.name] = res
+                if on_done:
+                    on_done(res)
+    ordered = [outcomes[nm] for nm in names]
+    combined: dict[str, object] = {
+        "fto_fmi_version": __version__,
+        "options": options.describe(),
+        "logs": [o.summary for o in ordered if o.summary is not None],
+        "failed": [{"log": o.path, "error": o.error} for o in ordered if o.error is not None],
+    }
+    write_text_atomic(out / "summary.json", dump_json(combined))
+    return combined

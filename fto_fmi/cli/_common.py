@@ -1,0 +1,94 @@
+"""Helpers shared by the subcommands: progress bars, observer lists, number lists, output folders."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..analysis import DEFAULT_OBSERVERS
+from ..errors import ParameterError
+from ..observers import canonical_name
+
+
+def progress_bar(total: int | None, desc: str, unit: str = "it", stream: Any = None,
+                 enabled: bool | None = None) -> Any:
+    """A tqdm bar on ``stream`` (stderr by default), disabled unless stdout is a terminal."""
+    from tqdm import tqdm  # imported on use: keeps ``--help`` fast
+
+    if enabled is None:
+        enabled = sys.stdout.isatty()
+    return tqdm(total=total, desc=desc, unit=unit, file=stream or sys.stderr, disable=not enabled,
+                dynamic_ncols=True, leave=False, unit_scale=True)
+
+
+def parse_observers(text: str | None, default: Sequence[str] = DEFAULT_OBSERVERS) -> tuple[str, ...]:
+    """``"fto,eso,gmo"`` → canonical names, in the given order, duplicates dropped."""
+    if text is None or not text.strip():
+        return tuple(default)
+    names: list[str] = []
+    for part in text.split(","):
+        if not part.strip():
+            continue
+        canon = canonical_name(part)
+        if canon not in names:
+            names.append(canon)
+    if not names:
+        raise ParameterError(f"--observer {text!r} names no observer")
+    return tuple(names)
+
+
+def parse_floats(text: str | None, option: str) -> list[float] | None:
+    """``"1.5,2"`` → [1.5, 2.0] (one value or one per joint); None stays None."""
+    if text is None:
+        return None
+    try:
+        values = [float(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ParameterError(f"{option} {text!r}: expected numbers separated by commas, "
+                             "e.g. 2.5 or 2,3.5") from None
+    if not values:
+        raise ParameterError(f"{option} {text!r}: expected at least one number")
+    return values
+
+
+def output_dir(path: str | Path) -> Path:
+    """The output folder, created if missing; an existing file of that name is an error."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {out}: exists and is not a folder; choose another path")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    return out
+
+
+def existing_files(paths: Sequence[str], what: str = "log") -> list[Path]:
+    """The given paths as files; a missing one is an error naming it."""
+    out: list[Path] = []
+    for p in paths:
+        path = Path(p)
+        if not path.is_file():
+            raise ParameterError(f"{what} {p}: no such file")
+        out.append(path)
+    return out
+
+
+def add_log_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--topic`` and ``--joint-map``: how a log's joint states are found."""
+    parser.add_argument("--topic", help="MCAP topic with the joint states (default: the one JointState "
+                                        "topic, or /joint_states)")
+    parser.add_argument("--joint-map", metavar="FILE",
+                        help="joint map (TOML) for CAN logs: which frame/signal gives q, q̇, τ per joint")
+
+
+def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--robot`` / ``--urdf``: the robot model."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--robot", help="robot preset (default: planar2, the paper's 2-link arm)")
+    group.add_argument("--urdf", metavar="FILE", help="robot model from a URDF file (needs the urdf extra)")
+    parser.add_argument("--robot-params", metavar="FILE",
+                        help="robot parameter file (TOML: friction, motor data; URDF robots only)")

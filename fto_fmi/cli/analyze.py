@@ -1,0 +1,187 @@
+"""``fto-fmi analyze``: external-torque estimates, collision events, metrics and plots for recorded logs.
+
+Writes ``OUT/<log>/`` (estimates.csv[/.parquet], summary.json, one PNG per joint, overlay.mcap for MCAP
+inputs) and ``OUT/summary.json`` for all logs; prints a table of RMSE (reference known) and detection
+delays per observer and joint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..errors import FtoError, ParameterError
+from ._common import (
+    add_log_arguments,
+    add_robot_arguments,
+    existing_files,
+    output_dir,
+    parse_floats,
+    parse_observers,
+    progress_bar,
+)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``analyze``."""
+    p = sub.add_parser("analyze", help="estimate external torques and detect collisions in logs",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("logs", nargs="+", metavar="LOG",
+                   help="MCAP, CAN log (.log/.asc/.blf/.trc) or CSV/Parquet")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    p.add_argument("--observer", metavar="LIST",
+                   help="comma-separated observers (default fto,eso,gmo; "
+                        "also ndob, sta, fto_reduced, fto_basic)")
+    add_robot_arguments(p)
+    add_log_arguments(p)
+    p.add_argument("--start", type=float, metavar="S", help="analyse from this time on (s, the log's t)")
+    p.add_argument("--end", type=float, metavar="S", help="analyse up to this time (s)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="logs analysed in parallel (processes)")
+    p.add_argument("--backend", choices=("core", "reference"),
+                   help="observer implementation (default: the compiled core when installed)")
+    det = p.add_argument_group("collision detection (thresholds on |τ̂_ext|, N·m)")
+    det.add_argument("--contact", metavar="NM", help="contact threshold(s): one value or one per joint "
+                                                      "(default: from the noise on the lead-in)")
+    det.add_argument("--collision", metavar="NM", help="collision threshold(s): one value or one per joint")
+    det.add_argument("--hysteresis", type=float, default=0.5, metavar="F",
+                     help="leave a level below F x its threshold (default 0.5)")
+    det.add_argument("--lead-in", type=float, default=0.5, metavar="S",
+                     help="quiet lead-in (s) whose noise sets the default thresholds (default 0.5)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-overlay", action="store_true", help="skip overlay.mcap for MCAP inputs")
+    p.set_defaults(func=run)
+
+
+def _detection(args: argparse.Namespace) -> object:
+    from ..detect import DetectorConfig, Thresholds
+
+    contact = parse_floats(args.contact, "--contact")
+    collision = parse_floats(args.collision, "--collision")
+    if (contact is None) != (collision is None):
+        raise ParameterError("give both --contact and --collision thresholds, or neither (then they come "
+                             "from the noise on the lead-in)")
+    thresholds = None
+    if contact is not None and collision is not None:
+        n = max(len(contact), len(collision))
+        thresholds = Thresholds.explicit(n, contact if len(contact) > 1 else contact[0],
+                                         collision if len(collision) > 1 else collision[0], args.hysteresis)
+    skip = min(DetectorConfig.skip, args.lead_in / 2)
+    return DetectorConfig(thresholds=thresholds, hysteresis=args.hysteresis, lead_in=args.lead_in, skip=skip)
+
+
+def options_from_args(args: argparse.Namespace) -> object:
+    """The :class:`~fto_fmi.analysis.AnalyzeOptions` of the command line."""
+    from ..analysis import AnalyzeOptions
+
+    if args.start is not None and args.end is not None and args.end <= args.start:
+        raise ParameterError(f"--end {args.end} s must be after --start {args.start} s")
+    return AnalyzeOptions(
+        observers=parse_observers(args.observer), robot=args.robot, urdf=args.urdf,
+        robot_params=args.robot_params,
+        joint_map=args.joint_map, topic=args.topic, start=args.start, end=args.end,
+        backend=args.backend, detection=_detection(args),  # type: ignore[arg-type]
+        plots=not args.no_plots, overlay=not args.no_overlay,
+    )
+
+
+def _ms(x: object) -> str:
+    return "-" if x is None else f"{1e3 * float(x):.1f} ms"  # type: ignore[arg-type]
+
+
+def format_log_table(summary: dict[str, object]) -> str:
+    """The printed table of one log: observer × joint RMSE (reference known), contact/collision delays."""
+    joints: list[str] = list(summary["joints"])  # type: ignore[call-overload]
+    has_ref = bool(summary.get("reference"))
+    span = summary["time_span"]
+    lines = [f"{summary.get('name')}: {summary['samples']} samples, {span[1] - span[0]:.3f} s"  # type: ignore[index]
+             f" at {summary.get('rate_hz') or 0:.0f} Hz, joints {', '.join(joints)}"
+             + ("" if has_ref else " (no reference torque: no RMSE or delays)")]
+    head = ["observer"]
+    for jn in joints:
+        if has_ref:
+            head.append(f"RMSE {jn} [N·m]")
+        head.append(f"delay {jn} contact/collision" if has_ref else f"events {jn} contact/collision")
+    rows = [head]
+    observers: dict[str, dict[str, object]] = summary["observers"]  # type: ignore[assignment]
+    for name, obs in observers.items():
+        row = [name]
+        for jn in joints:
+            entry: dict[str, object] = obs["joints"][jn]  # type: ignore[index]
+            if has_ref:
+                row.append(f"{float(entry['rmse']):.4f}")  # type: ignore[arg-type]
+                det: dict[str, dict[str, object]] = entry["detection"]  # type: ignore[assignment]
+                cells = []
+                for lvl in ("contact", "collision"):
+                    d = det[lvl]
+                    if not d["episodes"]:
+                        cells.append("-")
+                    elif d["mean_delay"] is None:
+                        cells.append("missed")
+                    else:
+                        miss = f" ({d['missed']} missed)" if d["missed"] else ""
+                        cells.append(_ms(d["mean_delay"]) + miss)
+                fa = sum(int(det[lvl]["false_alarms"]) for lvl in ("contact",))  # type: ignore[call-overload]
+                row.append(" / ".join(cells) + (f", {fa} false" if fa else ""))
+            else:
+                ev: dict[str, int] = entry["events"]  # type: ignore[assignment]
+                row.append(f"{ev['contact']} / {ev['collision']}")
+        rows.append(row)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    for k, r in enumerate(rows):
+        lines.append("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+        if k == 0:
+            lines.append("  " + "  ".join("-" * w for w in widths))
+    warnings = summary.get("read_report", {}).get("warnings", [])  # type: ignore[union-attr]
+    for w in warnings[:5]:
+        lines.append(f"  warning: {w}")
+    if len(warnings) > 5:
+        lines.append(f"  ... {len(warnings) - 5} more warnings in summary.json")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Analyse every log; print the tables and where the outputs went; non-zero exit if any failed."""
+    from ..analysis import LogOutcome, analyze_logs
+
+    paths = existing_files(args.logs)
+    out = output_dir(args.out)
+    options = options_from_args(args)
+    tty = sys.stdout.isatty()
+    started = time.perf_counter()
+    bar = progress_bar(len(paths), "logs", unit="log", enabled=tty and len(paths) > 1)
+    sample_bar = progress_bar(None, "samples", unit="sample",
+                              enabled=tty and (args.jobs == 1 or len(paths) == 1))
+    failures: list[LogOutcome] = []
+
+    def done(res: LogOutcome) -> None:
+        bar.update(1)
+        if res.error is not None:
+            failures.append(res)
+
+    try:
+        combined = analyze_logs(paths, out, options, jobs=args.jobs, on_done=done,  # type: ignore[arg-type]
+                                progress=sample_bar.update)
+    finally:
+        bar.close()
+        sample_bar.close()
+    elapsed = time.perf_counter() - started
+    if len(paths) == 1 and failures:
+        raise FtoError(failures[0].error or "analysis failed")
+    for res in failures:
+        print(f"fto-fmi analyze: error: {res.error}", file=sys.stderr)
+    logs: Sequence[dict[str, object]] = combined["logs"]  # type: ignore[assignment]
+    for summary in logs:
+        print(format_log_table(summary))
+        folder = out / str(summary["name"])
+        pngs = [f for f in summary["outputs"] if str(f).endswith(".png")]  # type: ignore[attr-defined]
+        others = [f for f in summary["outputs"] if not str(f).endswith(".png")]  # type: ignore[attr-defined]
+        print(f"  outputs: {folder}/ ({', '.join(others)})")
+        if pngs:
+            print(f"  plots:   {', '.join(str(Path(folder) / p) for p in pngs)}")
+        print()
+    print(f"analysed {len(logs)} of {len(paths)} log(s) in {elapsed:.1f} s; "
+          f"combined summary: {out / 'summary.json'}")
+    return 2 if failures else 0

@@ -1,0 +1,171 @@
+"""Per-joint PNG plots of an analysis, in the style of the paper's Figures 3–4.
+
+Top panel: τ̂_ext of every observer (and the reference τ_ext when known) against time, with the detection
+thresholds of the first observer and its event onsets; bottom panel (reference known): the estimation
+error τ̂ − τ. Long records are drawn from a min/max envelope per pixel column, so peaks stay visible and a
+10⁶-sample plot takes well under a second. Matplotlib's object API on the Agg canvas (no pyplot state,
+safe in worker processes); files are written atomically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_path
+from .detect import Event, Thresholds
+
+#: Colour and dash per observer, so the plots read in print as well as on screen.
+OBSERVER_STYLES: dict[str, dict[str, object]] = {
+    "FTO": {"color": "tab:red", "linestyle": "-"},
+    "ESO": {"color": "tab:orange", "linestyle": ":"},
+    "GMO": {"color": "tab:blue", "linestyle": "--"},
+    "NDOB": {"color": "tab:green", "linestyle": "-."},
+    "STA": {"color": "tab:purple", "linestyle": "-"},
+    "FTO_reduced": {"color": "tab:brown", "linestyle": "-"},
+    "FTO_basic": {"color": "tab:pink", "linestyle": "-"},
+}
+
+#: Envelope buckets per line (about two per pixel column of the default figure).
+BUCKETS = 2000
+
+#: Event onsets marked per observer and joint (beyond this the marks would only blacken the plot).
+MAX_MARKS = 60
+
+
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to the minimum and maximum of each of ``buckets`` equal index ranges, in time order.
+
+    Records of at most 2·buckets samples are returned unchanged.
+    """
+    t = np.asarray(t)
+    y = np.asarray(y)
+    n = t.size
+    if buckets < 1 or n <= 2 * buckets:
+        return t, y
+    size = -(-n // buckets)
+    full = (n // size) * size
+    parts_t, parts_y = [], []
+    if full:
+        yb = y[:full].reshape(-1, size)
+        base = np.arange(yb.shape[0]) * size
+        i_min = base + np.argmin(yb, axis=1)
+        i_max = base + np.argmax(yb, axis=1)
+        idx = np.stack([np.minimum(i_min, i_max), np.maximum(i_min, i_max)], axis=1).reshape(-1)
+        parts_t.append(t[idx])
+        parts_y.append(y[idx])
+    if full < n:
+        rest = np.arange(full, n)
+        idx = np.unique([rest[np.argmin(y[full:])], rest[np.argmax(y[full:])]])
+        parts_t.append(t[idx])
+        parts_y.append(y[idx])
+    return np.concatenate(parts_t), np.concatenate(parts_y)
+
+
+def _style(name: str, k: int) -> dict[str, object]:
+    default = {"color": f"C{k % 10}", "linestyle": "-"}
+    return dict(OBSERVER_STYLES.get(name, default))
+
+
+def _zoom_window(t: np.ndarray, joint: int, reference: np.ndarray | None,
+                 events: Sequence[Event]) -> tuple[float, float] | None:
+    """[onset − 0.05, onset + 0.25] s around the first reference onset on the joint (else the first event)."""
+    onset: float | None = None
+    if reference is not None:
+        on = np.flatnonzero(np.abs(reference[:, joint]) > 0)
+        if on.size:
+            onset = float(t[on[0]])
+    if onset is None:
+        first = [e.onset for e in events if e.joint == joint]
+        onset = first[0] if first else None
+    if onset is None:
+        return None
+    lo, hi = max(float(t[0]), onset - 0.05), min(float(t[-1]), onset + 0.25)
+    return (lo, hi) if hi > lo and (hi - lo) < 0.8 * float(t[-1] - t[0]) else None
+
+
+def _draw(ax: object, t: np.ndarray, series: Sequence[tuple[str, np.ndarray, dict[str, object]]],
+          window: tuple[float, float] | None) -> None:
+    """Plot each (label, y, style) on ax, restricted to the window (s) and reduced to an envelope."""
+    if window is not None:
+        lo, hi = np.searchsorted(t, window[0]), np.searchsorted(t, window[1], side="right")
+        t = t[lo:hi]
+    for label, y, style in series:
+        yy = y if window is None else y[lo:hi]
+        et, ey = envelope(t, yy)
+        ax.plot(et, ey, label=label, **style)  # type: ignore[attr-defined]
+
+
+def joint_figure(path: str | Path, t: np.ndarray, joint: int, joint_name: str,
+                 estimates: Mapping[str, np.ndarray], reference: np.ndarray | None = None,
+                 thresholds: Thresholds | None = None, events: Sequence[Event] = (),
+                 title: str = "", dpi: int = 110) -> Path:
+    """Write one joint's PNG: estimates (N·m) vs time (s) [+ reference], and the error panel if known.
+
+    ``estimates``: observer name → τ̂_ext [N, n]; ``reference``: τ_ext [N, n] or None; ``thresholds`` and
+    ``events`` are the detection of the first observer named in ``estimates`` (drawn as lines and marks).
+    A right-hand column zooms on the first disturbance of the joint, as the paper's figures do.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    t = np.asarray(t, dtype=float)
+    has_ref = reference is not None
+    zoom = _zoom_window(t, joint, reference, events)
+    n_rows, n_cols = (2 if has_ref else 1), (2 if zoom else 1)
+    fig = Figure(figsize=(12 if zoom else 10, 6.4 if has_ref else 3.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n_rows, n_cols, squeeze=False,
+                        gridspec_kw={"width_ratios": [2.2, 1]} if zoom else None)
+    names = list(estimates)
+    top: list[tuple[str, np.ndarray, dict[str, object]]] = []
+    err: list[tuple[str, np.ndarray, dict[str, object]]] = []
+    if has_ref:
+        assert reference is not None
+        top.append(("reference τ_ext", reference[:, joint],
+                    {"color": "black", "linewidth": 1.6, "zorder": 1}))
+    for k, name in enumerate(names):
+        style = _style(name, k) | {"linewidth": 1.0, "zorder": 2 + len(names) - k}  # first observer on top
+        top.append((name, estimates[name][:, joint], style))
+        if has_ref:
+            assert reference is not None
+            err.append((name, estimates[name][:, joint] - reference[:, joint], style))
+    for col in range(n_cols):
+        window = zoom if col == 1 else None
+        ax = axes[0, col]
+        _draw(ax, t, top, window)
+        if thresholds is not None and names:
+            for level, ls in (("contact", ":"), ("collision", "--")):
+                hi = float(thresholds.pair(level)[1][joint])
+                for sign in (1, -1):
+                    ax.axhline(sign * hi, color="grey", linestyle=ls, linewidth=0.8, zorder=0,
+                               label=f"{names[0]} {level} threshold" if sign > 0 else None)
+        for ev in [e for e in events if e.joint == joint][:MAX_MARKS]:
+            if window is None or window[0] <= ev.onset <= window[1]:
+                ax.axvline(ev.onset, color="tab:red" if ev.level == "collision" else "tab:olive",
+                           alpha=0.4, linewidth=0.8, zorder=0)
+        ax.set_title((title or f"{joint_name}: external torque estimate") if col == 0 else
+                     f"zoom on the first disturbance ({window[0]:.2f}–{window[1]:.2f} s)")  # type: ignore[index]
+        ax.set_ylabel("external torque τ_ext [N·m]" if col == 0 else "")
+        if has_ref:
+            _draw(axes[1, col], t, err, window)
+            axes[1, col].axhline(0.0, color="black", linewidth=0.8)
+            axes[1, col].set_title(f"{joint_name}: estimation error" if col == 0
+                                   else "estimation error (zoom)")
+            axes[1, col].set_ylabel("estimation error τ̂ − τ [N·m]" if col == 0 else "")
+        for row in range(n_rows):
+            a = axes[row, col]
+            a.grid(True, alpha=0.3)
+            a.set_xlim(*(window if window is not None else
+                         (float(t[0]), float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0)))
+            if row == n_rows - 1:
+                a.set_xlabel("time t [s]")
+    axes[0, 0].legend(loc="best", fontsize="small", ncol=2)
+    if has_ref:
+        axes[1, 0].legend(loc="best", fontsize="small", ncol=2)
+    target = Path(path)
+    with atomic_path(target) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi)
+    return target
