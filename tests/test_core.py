@@ -1,0 +1,332 @@
+"""The compiled C observer core against the NumPy reference, and its own identities and error handling."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fto_fmi import core
+from fto_fmi.errors import CoreError, ParameterError
+from fto_fmi.observers import OBSERVERS, ObserverTerms, compute_terms, make_observer, run_reference
+from fto_fmi.pipeline import estimate
+from fto_fmi.robots.base import Friction
+from fto_fmi.robots.planar2 import Planar2Link
+from fto_fmi.sim import SimRun, paper_scenario
+
+TOL = 1e-9  # N·m; the two implementations differ by rounding only (observed ~1e-12)
+
+
+@pytest.fixture(scope="module")
+def terms(paper_run: SimRun) -> ObserverTerms:
+    return compute_terms(paper_scenario().robot(), paper_run.samples)
+
+
+@pytest.fixture(scope="module")
+def friction_terms(paper_run: SimRun) -> ObserverTerms:
+    robot = Planar2Link(friction=Friction.of(2, fc=[0.3, 0.2], fv=[0.1, 0.05]))
+    return compute_terms(robot, paper_run.samples)
+
+
+def max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    assert a.shape == b.shape
+    return float(np.max(np.abs(a - b)))
+
+
+# ---------------------------------------------------------------------- agreement with the reference
+@pytest.mark.parametrize("max_step", [None, 2.5e-4, 3e-4])
+@pytest.mark.parametrize("name", list(OBSERVERS))
+def test_core_matches_reference(name: str, max_step: float | None, terms: ObserverTerms) -> None:
+    obs = make_observer(name, 2)
+    ref = run_reference(obs, terms, max_step)
+    out = core.run(obs, terms, max_step)
+    assert np.isfinite(out).all()
+    assert max_diff(out, ref) <= TOL
+    assert np.abs(ref).max() > 1.0  # the estimates are not trivially zero
+
+
+# Lower exponents (2α−1 or 3α−2 below ~0.3, e.g. FTO_basic at α = 0.7) make the Euler-discretised observer
+# chatter chaotically at the sample scale: last-bit differences between numpy's SIMD pow / BLAS matmul and
+# libm then grow to macroscopic size, for any two implementations. Those regimes are checked exactly below.
+@pytest.mark.parametrize(("name", "alpha"), [
+    ("FTO", 0.55), ("FTO", 0.75), ("FTO", 1.0), ("FTO_reduced", 0.6), ("FTO_reduced", 0.75),
+    ("FTO_basic", 0.8), ("FTO_basic", 0.85), ("FTO_basic", 0.95),
+])
+def test_alpha_variants_match_reference(name: str, alpha: float, terms: ObserverTerms) -> None:
+    obs = make_observer(name, 2, alpha=alpha)
+    assert max_diff(core.run(obs, terms), run_reference(obs, terms)) <= TOL
+
+
+def libm_spow(x: np.ndarray, a: float) -> np.ndarray:
+    """The reference's signed power with libm's pow (what the C core calls) instead of numpy's SIMD one."""
+    flat = [math.pow(abs(v), a) for v in np.ravel(x)]
+    return np.reshape(flat, np.shape(x)) * np.sign(x)
+
+
+@pytest.mark.parametrize(("name", "alpha"), [("FTO", 0.51), ("FTO", 0.6), ("FTO", 0.9), ("STA", None)])
+def test_momentum_family_is_the_reference_bit_for_bit_with_libm_pow(
+        name: str, alpha: float | None, paper_run_noiseless: SimRun, monkeypatch: pytest.MonkeyPatch) -> None:
+    import fto_fmi.observers.momentum as momentum
+
+    part = paper_run_noiseless.samples.take(slice(0, 2500))  # noiseless: the chattering, chaotic regime
+    x = compute_terms(paper_scenario().robot(), part, ["momentum"])
+    obs = make_observer(name, 2) if alpha is None else make_observer(name, 2, alpha=alpha)
+    monkeypatch.setattr(momentum, "spow", libm_spow)
+    assert np.array_equal(core.run(obs, x, 4e-4), run_reference(obs, x, 4e-4))
+
+
+@pytest.mark.parametrize("name", list(OBSERVERS))
+def test_friction_and_custom_gains_match_reference(name: str, friction_terms: ObserverTerms) -> None:
+    obs = make_observer(name, 2)
+    gains = {key: obs.params[key] * np.array([0.8, 1.3]) for key in obs.params}
+    obs = make_observer(name, 2, **gains)
+    assert max_diff(core.run(obs, friction_terms, 4e-4), run_reference(obs, friction_terms, 4e-4)) <= TOL
+
+
+def test_jittered_time_base_matches_reference(paper_run: SimRun) -> None:
+    samples = paper_run.samples
+    rng = np.random.default_rng(3)
+    t = samples.t + rng.uniform(-2e-4, 2e-4, len(samples))
+    t[0] = 0.0
+    jittered = ObserverTerms(t, *(getattr(compute_terms(paper_scenario().robot(), samples), f)
+                                  for f in ("p", "tau_p", "q", "qd", "tau_a", "M", "Minv")))
+    for name in ("FTO", "GMO", "NDOB", "FTO_basic"):
+        obs = make_observer(name, 2)
+        assert max_diff(core.run(obs, jittered, 3e-4), run_reference(obs, jittered, 3e-4)) <= TOL
+
+
+def random_terms(n: int, rows: int, seed: int) -> ObserverTerms:
+    """Synthetic terms for an n-joint robot: smooth signals, a random SPD inertia per sample."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, rows))
+    base = rng.standard_normal((rows, n)).cumsum(axis=0) * 0.01
+    a = rng.standard_normal((rows, n, n)) * 0.1
+    m = a @ np.swapaxes(a, 1, 2) + np.eye(n)
+    return ObserverTerms(t, base, np.sin(base), base, np.cos(base), rng.standard_normal((rows, n)), m,
+                         np.linalg.inv(m))
+
+
+@pytest.mark.parametrize("n", [1, 3, 7, core.MAX_JOINTS])
+def test_n_joints_match_reference(n: int) -> None:
+    x = random_terms(n, 400, seed=n)
+    for name in OBSERVERS:
+        obs = make_observer(name, n)
+        assert max_diff(core.run(obs, x, 5e-4), run_reference(obs, x, 5e-4)) <= TOL, name
+
+
+def test_pipeline_core_backend_matches_reference(paper_run: SimRun) -> None:
+    robot = paper_scenario().robot()
+    observers = [make_observer(name, 2) for name in OBSERVERS]
+    fast = estimate(paper_run.samples, robot, observers, backend="core", chunk=1000)
+    slow = estimate(paper_run.samples, robot, observers, backend="reference", chunk=1000)
+    for name in OBSERVERS:
+        assert max_diff(fast.tau_ext[name], slow.tau_ext[name]) <= TOL
+        assert fast.metrics[name]["rmse"] == pytest.approx(slow.metrics[name]["rmse"], rel=1e-9)
+
+
+# ---------------------------------------------------------------------- identities of the core
+@pytest.mark.parametrize("name", list(OBSERVERS))
+def test_stream_steps_equal_batch_bit_for_bit(name: str, terms: ObserverTerms) -> None:
+    obs = make_observer(name, 2)
+    part = terms.slice(slice(0, 1500))
+    batch = core.Stream(obs, 3e-4).run(part)
+    stream = core.Stream(obs, 3e-4)
+    steps = np.array([stream.step(part.row(k)) for k in range(len(part))])
+    assert np.array_equal(steps, batch)
+
+
+@pytest.mark.parametrize("name", list(OBSERVERS))
+def test_chunked_batch_equals_one_shot(name: str, terms: ObserverTerms) -> None:
+    obs = make_observer(name, 2)
+    whole = core.run(obs, terms)
+    stream = core.Stream(obs)
+    bounds = [0, 1, 2, 700, 701, 2500, len(terms)]
+    parts = [stream.run(terms.slice(slice(a, b))) for a, b in zip(bounds[:-1], bounds[1:])]
+    parts.append(stream.run(terms.slice(slice(len(terms), len(terms)))))  # empty block: no-op
+    assert np.array_equal(np.concatenate(parts), whole)
+
+
+def test_mixed_step_and_batch_continue_one_state(terms: ObserverTerms) -> None:
+    obs = make_observer("FTO", 2)
+    whole = core.run(obs, terms.slice(slice(0, 300)))
+    stream = core.Stream(obs)
+    a = stream.run(terms.slice(slice(0, 100)))
+    b = np.array([stream.step(terms.row(k)) for k in range(100, 200)])
+    c = stream.run(terms.slice(slice(200, 300)))
+    assert np.array_equal(np.concatenate([a, b, c]), whole)
+
+
+def test_reset_reinitialises(terms: ObserverTerms) -> None:
+    obs = make_observer("FTO", 2)
+    stream = core.Stream(obs)
+    first = stream.run(terms.slice(slice(0, 1200)))
+    later = terms.slice(slice(2000, 3200))
+    stream.reset()
+    assert np.array_equal(stream.run(later), core.run(obs, later))
+    stream.reset()
+    assert np.array_equal(stream.run(terms.slice(slice(0, 1200))), first)
+
+
+def test_eso_is_fto_with_alpha_one_bit_identical(terms: ObserverTerms) -> None:
+    eso = core.run(make_observer("ESO", 2), terms, 3e-4)
+    fto1 = core.run(make_observer("FTO", 2, alpha=1.0), terms, 3e-4)
+    assert np.array_equal(eso, fto1)
+    assert not np.array_equal(eso, core.run(make_observer("FTO", 2, alpha=0.9), terms, 3e-4))
+
+
+def test_signed_power() -> None:
+    rng = np.random.default_rng(0)
+    for x in np.concatenate([rng.standard_normal(200) * 10, [0.0, -0.0, 1e-300, -1e300]]):
+        assert core.spow(x, 1.0) == x
+        assert core.spow(x, 0.5) == math.copysign(math.sqrt(abs(x)), x) or x == 0
+        assert core.spow(x, 0.9) == pytest.approx(math.copysign(abs(x) ** 0.9, x), rel=1e-15)
+    assert core.spow(0.0, 0.8) == 0.0
+    assert core.spow(-2.0, 0.0) == -1.0
+    assert math.isnan(core.spow(float("nan"), 0.9))
+
+
+@pytest.mark.parametrize("name", list(OBSERVERS))
+def test_fmu_style_stepping_equals_stream(name: str, terms: ObserverTerms) -> None:
+    obs = make_observer(name, 2)
+    part = terms.slice(slice(0, 400))
+    expected = core.Stream(obs, 3e-4).run(part)
+    s = core.Stream(obs, 3e-4)
+    s.start(part.row(0))
+    got = [s.estimate(part.row(0))]
+    for k in range(1, len(part)):
+        s.advance(part.row(k - 1), float(part.t[k] - part.t[k - 1]))
+        got.append(s.estimate(part.row(k)))
+    assert np.array_equal(np.array(got), expected)
+
+
+def test_state_round_trip(terms: ObserverTerms) -> None:
+    obs = make_observer("FTO_basic", 2)
+    s = core.Stream(obs)
+    s.run(terms.slice(slice(0, 1000)))
+    saved = s.get_state()
+    assert len(saved) == core.state_size()
+    a = s.run(terms.slice(slice(1000, 2000)))
+    s.set_state(saved)
+    b = s.run(terms.slice(slice(1000, 2000)))
+    assert np.array_equal(a, b)
+    other = core.Stream(make_observer("FTO_basic", 2, alpha=0.8))
+    with pytest.raises(CoreError, match="other parameters"):
+        other.set_state(saved)
+    with pytest.raises(CoreError, match="bytes"):
+        s.set_state(saved[:-8])
+
+
+def test_kinds_match_reference_classes() -> None:
+    info = core.kinds()
+    assert [k.name for k in info] == list(OBSERVERS)
+    for k in info:
+        cls = OBSERVERS[k.name]
+        assert k.family == cls.family
+        assert k.n_states == len(cls.state_names)
+        assert k.gains == {key: spec.default for key, spec in cls.gains.items()}
+        if cls.alpha_range is None:
+            assert k.alpha_low is None and k.alpha_default == 1.0
+        else:
+            assert k.alpha_low == cls.alpha_range[0]
+            assert k.alpha_default == cls.alpha_default
+
+
+# ---------------------------------------------------------------------- errors
+def test_c_rejects_alpha_out_of_range(terms: ObserverTerms) -> None:
+    with pytest.raises(ParameterError, match="alpha"):
+        make_observer("FTO", 2, alpha=1.2)  # the reference validates first
+    for name, bad, text in (("FTO", 0.5, "0.5 < alpha <= 1"), ("FTO", 1.01, "0.5 < alpha"),
+                            ("FTO_basic", 0.66, "0.6667 < alpha <= 1"), ("FTO_reduced", math.nan, "alpha")):
+        obs = make_observer(name, 2)
+        obs.alpha = bad  # bypass the Python check: the C core is the second line of defence
+        with pytest.raises(CoreError, match=text):
+            core.Stream(obs)
+
+
+def test_c_rejects_bad_gains() -> None:
+    obs = make_observer("FTO", 2)
+    obs.params["K2"] = np.array([1e4, -1.0])
+    with pytest.raises(CoreError, match="gain K2 of joint 2 must be finite and > 0, got -1"):
+        core.Stream(obs)
+    obs = make_observer("STA", 2)
+    obs.params["S1"] = np.array([np.inf, 1.0])
+    with pytest.raises(CoreError, match="gain S1 of joint 1"):
+        core.Stream(obs)
+    obs = make_observer("GMO", 2)
+    obs.params["K"] = np.ones(3)
+    with pytest.raises(CoreError, match="gain K has 3 values for 2 joints"):
+        core.Stream(obs)
+    with pytest.raises(ParameterError, match="needs 1 or 2 values"):
+        make_observer("GMO", 2, K=[1.0, 2.0, 3.0])
+
+
+def test_too_many_joints() -> None:
+    with pytest.raises(CoreError, match=f"1..{core.MAX_JOINTS} joints"):
+        core.Stream(make_observer("FTO", core.MAX_JOINTS + 1))
+
+
+def test_bad_max_step() -> None:
+    with pytest.raises(ParameterError, match="max_step"):
+        core.Stream(make_observer("FTO", 2), -1e-3)
+    x = random_terms(2, 3, seed=1)
+    with pytest.raises(CoreError, match="raise max_step"):
+        core.run(make_observer("FTO", 2), x, 1e-12)
+
+
+@pytest.mark.parametrize(("name", "field"), [("FTO", "p"), ("GMO", "tau_p"), ("FTO_reduced", "M"),
+                                             ("NDOB", "qd"), ("FTO_basic", "q")])
+def test_nan_input_is_an_error(name: str, field: str, terms: ObserverTerms) -> None:
+    part = terms.slice(slice(0, 200))
+    bad = getattr(part, field).copy()
+    bad[123].flat[0] = np.nan
+    fields = {f: getattr(part, f) for f in ("p", "tau_p", "q", "qd", "tau_a", "M", "Minv")}
+    fields[field] = bad
+    broken = ObserverTerms(part.t, **fields)
+    stream = core.Stream(make_observer(name, 2))
+    with pytest.raises(CoreError, match=rf"sample 123: {field}\[0\] is not finite"):
+        stream.run(broken)
+    # the 123 good samples were consumed: the state continues from them, not from garbage
+    rest = stream.run(part.slice(slice(123, 200)))
+    assert np.array_equal(rest, core.run(make_observer(name, 2), part)[123:])
+
+
+def test_time_must_increase(terms: ObserverTerms) -> None:
+    part = terms.slice(slice(0, 50))
+    t = part.t.copy()
+    t[20] = t[19]
+    fields = {f: getattr(part, f) for f in ("p", "tau_p", "q", "qd", "tau_a", "M", "Minv")}
+    with pytest.raises(CoreError, match="sample 20: time step h = 0 s must be finite and > 0"):
+        core.run(make_observer("FTO", 2), ObserverTerms(t, **fields))
+    t[20] = np.inf
+    with pytest.raises(CoreError, match="sample 20: time t = inf is not finite"):
+        core.run(make_observer("FTO", 2), ObserverTerms(t, **fields))
+
+
+def test_missing_family_and_wrong_shape(terms: ObserverTerms) -> None:
+    momentum_only = ObserverTerms(terms.t, terms.p, terms.tau_p)
+    with pytest.raises(CoreError, match="needs the velocity terms"):
+        core.run(make_observer("NDOB", 2), momentum_only)
+    with pytest.raises(CoreError, match=r"term p has shape \(4001, 2\), expected \(4001, 3\)"):
+        core.run(make_observer("FTO", 3), momentum_only)
+
+
+def test_divergence_is_an_error() -> None:
+    x = random_terms(2, 400, seed=2)
+    with pytest.raises(CoreError, match="diverged"):
+        core.run(make_observer("GMO", 2, K=1e5), x)
+
+
+def test_fmu_style_errors(terms: ObserverTerms) -> None:
+    s = core.Stream(make_observer("FTO", 2))
+    with pytest.raises(CoreError, match="advance before start"):
+        s.advance(terms.row(0), 1e-3)
+    with pytest.raises(CoreError, match="estimate before start"):
+        s.estimate()
+    s.start(terms.row(0))
+    with pytest.raises(CoreError, match="h = -0.001 s"):
+        s.advance(terms.row(0), -1e-3)
+    g = core.Stream(make_observer("GMO", 2))
+    g.start(terms.row(0))
+    with pytest.raises(CoreError, match="needs the term p"):
+        g.estimate()
