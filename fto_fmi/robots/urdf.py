@@ -512,6 +512,29 @@ class URDFRobot(RigidBodyModel):
             out[k] = pin.aba(self.model, self.data, self._config(qf[k]), qdf[k], net[k])
         return out.reshape(lead + (self.n,))
 
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Names of the URDF links (pinocchio body frames) of the (reduced) model."""
+        pin = _pin()
+        return tuple(f.name for f in self.model.frames if f.type == pin.FrameType.BODY)
+
+    def point_jacobian(self, q: np.ndarray, link: str,
+                       point: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+        """Linear Jacobian [3, n] (m/rad) of a point of ``link`` (offset in the link frame, m), world axes:
+        a force F (N, world axes) on that point acts on the joints as ``J(q)ᵀ F`` (N·m). q [n] rad."""
+        pin = _pin()
+        if not self.model.existFrame(link):
+            raise ParameterError(f"{self.name}: no link {link!r}; links are {list(self.link_names)}")
+        fid = self.model.getFrameId(link)
+        cfg = self._config(np.asarray(q, dtype=float))
+        J = pin.computeFrameJacobian(self.model, self.data, cfg, fid, pin.LOCAL_WORLD_ALIGNED)
+        offset = np.asarray(point, dtype=float)
+        if not offset.any():
+            return np.array(J[:3])
+        R = pin.updateFramePlacement(self.model, self.data, fid).rotation
+        # v_point = v_origin + ω × (R offset) = v_origin − [R offset]× ω
+        return np.array(J[:3]) - _skew(R @ offset) @ np.array(J[3:])
+
     def describe(self) -> dict[str, object]:
         """Name, source, joints (kept and locked) and friction, JSON-ready."""
         return {"robot": self.name, "source": self.source, "joints": list(self.joint_names),

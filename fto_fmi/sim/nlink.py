@@ -1,0 +1,167 @@
+"""n-DOF simulated arm scenarios (any :class:`RobotModel`, e.g. a URDF robot): computed-torque tracking of
+a quintic, collisions on chosen links (a force pulse through the link's Jacobian, ``τ_d = Jᵀ F``) and
+joint-torque disturbances, seeded noise, ground truth. The plant is :func:`fto_fmi.sim.arm.simulate`
+(a URDF robot integrates with pinocchio's ABA).
+
+``panda_collision``: the Franka Panda (preset ``panda``) moving from its ready pose, hit on ``panda_link5``
+at 1.2 s and on ``panda_link3`` at 2.3 s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import InitVar, asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..robots.base import RobotModel
+from .arm import Noise, SimRun, simulate
+from .disturbances import Disturbances, Profile
+from .trajectory import Quintic
+
+
+@dataclass(frozen=True)
+class LinkCollision:
+    """A collision on ``link``: a half-sine force pulse, peak ``force`` (N, world axes) at ``point`` (m, in
+    the link frame) lasting ``width`` s from ``onset`` s, acting on every joint as ``J(q)ᵀ F(t)`` (N·m).
+
+    ``robot`` must provide ``point_jacobian(q, link, point)`` (a URDF robot does)."""
+
+    link: str
+    force: tuple[float, float, float]
+    onset: float
+    width: float = 0.05
+    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    joint: int = -1
+    robot: InitVar[Any] = None
+
+    def __post_init__(self, robot: Any) -> None:
+        if robot is None or not hasattr(robot, "point_jacobian"):
+            raise ParameterError(f"collision on {self.link!r}: needs a robot with point_jacobian (a URDF robot)")
+        if not self.width > 0:
+            raise ParameterError(f"collision on {self.link!r}: width must be > 0 s, got {self.width}")
+        robot.point_jacobian(np.zeros(robot.n), self.link, self.point)  # fails early on an unknown link
+        object.__setattr__(self, "_robot", robot)
+
+    def shape(self, t: np.ndarray) -> np.ndarray:
+        """Pulse shape in [0, 1] at times t (s)."""
+        phase = (np.asarray(t, dtype=float) - self.onset) / self.width
+        return np.where((phase >= 0) & (phase < 1), np.sin(np.pi * np.clip(phase, 0.0, 1.0)), 0.0)
+
+    def value(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """τ_d = J(q)ᵀ F(t), N·m, shape [..., n] (the Jacobian is evaluated only where the pulse is on)."""
+        robot = self._robot  # type: ignore[attr-defined]
+        q = np.asarray(q, dtype=float)
+        t_arr = np.broadcast_to(np.asarray(t, dtype=float), q.shape[:-1])
+        s = self.shape(t_arr)
+        out = np.zeros(q.shape)
+        flat_q, flat_s, flat_out = q.reshape(-1, q.shape[-1]), s.reshape(-1), out.reshape(-1, q.shape[-1])
+        force = np.asarray(self.force, dtype=float)
+        for k in np.flatnonzero(flat_s):
+            flat_out[k] = robot.point_jacobian(flat_q[k], self.link, self.point).T @ (flat_s[k] * force)
+        return out
+
+
+@dataclass
+class ComputedTorque:
+    """``τ = M(q) (q̈_ff + Kp e + Kd ė) + C(q, q̇) q̇ + G(q) + τ_f(q̇)`` on the measured state, per joint gains
+    Kp = w² (1/s²), Kd = 2ζw (1/s). The feed-forward q̈_ff is the backward difference of the reference
+    velocity over the sample (the simulated arm passes q_ref, q̇_ref), so the loop needs no model of time."""
+
+    w: float = 25.0
+    zeta: float = 1.0
+    _qd_ref_prev: np.ndarray | None = field(default=None, init=False, repr=False)
+
+    def reset(self) -> None:
+        """Forget the previous reference velocity."""
+        self._qd_ref_prev = None
+
+    def __call__(self, q_ref: np.ndarray, qd_ref: np.ndarray, q: np.ndarray, qd: np.ndarray, dt: float,
+                 robot: RobotModel | None = None) -> np.ndarray:
+        """Joint torque (N·m) for this sample."""
+        if robot is None:
+            raise ParameterError("computed torque needs the robot model")
+        qdd_ff = np.zeros_like(qd_ref) if self._qd_ref_prev is None else (qd_ref - self._qd_ref_prev) / dt
+        self._qd_ref_prev = np.array(qd_ref, dtype=float)
+        a = qdd_ff + self.w**2 * (q_ref - q) + 2 * self.zeta * self.w * (qd_ref - qd)
+        return (robot.mass_matrix(q) @ a + robot.coriolis_qd(q, qd) + robot.gravity(q)
+                + robot.friction_torque(qd))
+
+    def describe(self) -> dict[str, object]:
+        """Gains as JSON-ready data."""
+        return {"controller": "computed_torque", "w": self.w, "zeta": self.zeta}
+
+
+@dataclass(frozen=True)
+class NLinkScenario:
+    """A simulated study on an n-joint robot: motion, controller bandwidth, noise, disturbances."""
+
+    name: str
+    robot: Callable[[], RobotModel]
+    q_start: tuple[float, ...]
+    q_end: tuple[float, ...]
+    move_time: float = 2.0          #: s
+    duration: float = 3.0           #: s
+    dt: float = 1e-3                #: s
+    plant_substeps: int = 2
+    bandwidth: float = 25.0         #: computed-torque w, rad/s
+    noise: Noise = Noise(q_var=1e-12, tau_var=0.01)  #: encoder σ 1 µrad, torque σ 0.1 N·m
+    #: profiles taking the built robot: (robot) -> Profile (collisions need the robot's Jacobian)
+    disturbances: tuple[Callable[[RobotModel], Profile | LinkCollision], ...] = ()
+
+    def run(self, seed: int | None = 0, robot: RobotModel | None = None) -> SimRun:
+        """Simulate with noise seed ``seed`` (on ``robot``, default a fresh one from the factory)."""
+        robot = robot or self.robot()
+        if len(self.q_start) != robot.n or len(self.q_end) != robot.n:
+            raise ParameterError(f"scenario {self.name}: poses have {len(self.q_start)}/{len(self.q_end)} "
+                                 f"values, the robot {list(robot.joint_names)} has {robot.n} joints")
+        profiles: Sequence[Any] = [make(robot) for make in self.disturbances]
+        return simulate(robot, duration=self.duration, dt=self.dt, q0=np.asarray(self.q_start),
+                        reference=Quintic(self.q_start, self.q_end, self.move_time),
+                        controller=ComputedTorque(self.bandwidth),  # type: ignore[arg-type]
+                        disturbances=Disturbances(robot.n, profiles), noise=self.noise,
+                        plant_substeps=self.plant_substeps, seed=seed,
+                        source=f"scenario:{self.name}:seed{seed}")
+
+    def to_dict(self, robot: RobotModel | None = None) -> dict[str, object]:
+        """Every parameter as JSON-ready data."""
+        robot = robot or self.robot()
+        dist = []
+        for make in self.disturbances:
+            prof = make(robot)
+            d: dict[str, object] = {"kind": type(prof).__name__}
+            d.update({k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(prof).items()  # type: ignore[call-overload]
+                      if not callable(v)})
+            dist.append(d)
+        return {"name": self.name, "joints": list(robot.joint_names), "q_start": list(self.q_start),
+                "q_end": list(self.q_end), "move_time": self.move_time, "duration": self.duration,
+                "dt": self.dt, "plant_substeps": self.plant_substeps,
+                "controller": ComputedTorque(self.bandwidth).describe(), "noise": asdict(self.noise),
+                "disturbances": dist}
+
+
+#: The Panda's "ready" pose, rad.
+PANDA_READY = (0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4)
+
+
+def _panda() -> RobotModel:
+    from ..robots.presets import load_preset
+    return load_preset("panda")  # type: ignore[no-any-return]
+
+
+def panda_collision_scenario() -> NLinkScenario:
+    """The Panda's 7 joints moving 2 s from the ready pose; collisions on link 5 (1.2 s, 40 N peak) and
+    link 3 (2.3 s, 30 N peak), 50 ms half-sine pulses; encoder noise 1e-6 rad, torque noise 0.1 N·m."""
+    q_end = tuple(float(a + b) for a, b in zip(PANDA_READY, (0.6, 0.3, -0.4, 0.5, 0.4, -0.3, 0.5)))
+    return NLinkScenario(
+        name="panda_collision", robot=_panda, q_start=tuple(float(x) for x in PANDA_READY), q_end=q_end,
+        disturbances=(
+            lambda r: LinkCollision("panda_link5", (-30.0, 20.0, 20.0), onset=1.2, robot=r),
+            lambda r: LinkCollision("panda_link3", (0.0, -30.0, 0.0), onset=2.3, point=(0.0, 0.0, 0.1), robot=r),
+        ),
+    )
+
+
+NLINK_SCENARIOS: dict[str, Callable[[], NLinkScenario]] = {"panda_collision": panda_collision_scenario}
