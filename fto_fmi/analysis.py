@@ -261,12 +261,60 @@ def _safe(name: str) -> str:
     return keep or "joint"
 
 
-def write_overlay(analysis: Analysis, source: Path, target: Path) -> None:
-    """``overlay.mcap``: the input's messages, ``/fto/<observer>/tau_ext`` JointState (effort = τ̂_ext,
-    N·m, stamped at the input's times), ``/fto/events`` (JSON) and the observer parameters as metadata."""
-    from .logs.overlay import write_overlay_mcap  # type: ignore[import-not-found]
+#: JSON schema of the ``/fto/events`` messages (so Foxglove shows typed fields).
+EVENT_SCHEMA: dict[str, object] = {
+    "title": "fto_fmi/CollisionEvent",
+    "type": "object",
+    "properties": {
+        "observer": {"type": "string"}, "joint": {"type": "string"}, "joint_index": {"type": "integer"},
+        "level": {"type": "string", "enum": ["contact", "collision"]},
+        "onset": {"type": "number", "description": "s, the log's t"},
+        "end": {"type": ["number", "null"], "description": "s"},
+        "duration": {"type": ["number", "null"], "description": "s"},
+        "peak": {"type": "number", "description": "N·m"},
+        "peak_time": {"type": "number", "description": "s"},
+    },
+}
 
-    write_overlay_mcap(source, target, analysis)
+#: Topic of the collision events in the overlay, and of each observer's estimate.
+EVENTS_TOPIC = "/fto/events"
+
+
+def estimate_topic(observer: str) -> str:
+    """The overlay topic of an observer's estimate: ``/fto/<observer>/tau_ext``."""
+    return f"/fto/{observer}/tau_ext"
+
+
+def write_overlay(analysis: Analysis, source: Path, target: Path) -> dict[str, int]:
+    """``overlay.mcap``: the input's messages and metadata copied raw, ``/fto/<observer>/tau_ext`` as
+    JointState (effort = τ̂_ext in N·m, stamped at the input samples' times), one ``/fto/events`` JSON
+    message per event (at its onset) and the observer parameters as the metadata record ``fto_observers``.
+    Returns topic → messages copied from the input."""
+    from .logs.assemble import T0_KEY
+    from .logs.mcap_io import McapWriter, seconds_to_ns
+
+    s = analysis.samples
+    t0_ns = int(s.meta.get(T0_KEY, 0))  # type: ignore[call-overload]
+    t_ns = seconds_to_ns(s.t, t0_ns)
+    empty = np.zeros((len(s), 0))
+    with McapWriter(target) as writer:
+        copied = writer.copy_from(source)
+        for name, tau in analysis.estimates.tau_ext.items():
+            writer.write_joint_states(estimate_topic(name), t_ns, s.joint_names, empty, None, tau)
+        events = [(name, ev) for name, det in analysis.detections.items() for ev in det.events]
+        events.sort(key=lambda item: (item[1].onset_index, item[0]))
+        for name, ev in events:
+            msg = {"observer": name, "joint": ev.joint_name, "joint_index": ev.joint, "level": ev.level,
+                   "onset": ev.onset, "end": ev.end, "duration": ev.duration, "peak": ev.peak,
+                   "peak_time": ev.peak_time}
+            writer.write_json(EVENTS_TOPIC, int(seconds_to_ns(ev.onset, t0_ns)), msg,
+                              schema_name="fto_fmi/CollisionEvent", json_schema=EVENT_SCHEMA)
+        meta = {name: json.dumps(params, sort_keys=True)
+                for name, params in analysis.estimates.params.items()}
+        meta["backend"] = str(analysis.summary.get("backend"))
+        meta["fto_fmi_version"] = __version__
+        writer.add_metadata("fto_observers", meta)
+    return copied
 
 
 def _replace_dir(tmp: Path, final: Path) -> None:
