@@ -1,0 +1,490 @@
+/*
+ * fmi3_glue.c — the FMI 3.0 co-simulation API of an fto-fmi FMU over model_common.c.
+ *
+ * One value reference per variable (arrays are read and written whole, nValues = the sum of the sizes);
+ * 0 is `time`. Float64 → fmi3Get/SetFloat64, Boolean → fmi3Get/SetBoolean, Int32 → fmi3Get/SetInt32,
+ * Enumeration → fmi3Get/SetInt64. Model exchange, scheduled execution, clocks, event mode and the other
+ * types exist as symbols (hosts resolve all of them) and return fmi3Error with a message.
+ */
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "model_common.h"
+
+static void emit3(const mc_instance *inst, int status, const char *category, const char *msg) {
+    fmi3LogMessageCallback cb;
+    if (inst->host == NULL) return;
+    memcpy(&cb, inst->host, sizeof cb);
+    if (cb != NULL) cb(inst->env, (fmi3Status)status, category, msg);
+}
+
+#define INST ((mc_instance *)instance)
+#define GUARD(fn, phases)                                                                                     \
+    do {                                                                                                      \
+        if (mc_allowed(INST, fn, phases) != MC_OK) return fmi3Error;                                         \
+    } while (0)
+
+/* the host's log callback is kept (as data) in a small heap cell owned by the instance */
+typedef struct {
+    fmi3LogMessageCallback cb;
+} log_cell;
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
+                               const fmi3String categories[]) {
+    (void)nCategories;
+    (void)categories;
+    GUARD("fmi3SetDebugLogging", PH_ANY);
+    INST->logging_on = loggingOn;
+    return fmi3OK;
+}
+
+static void log_without_instance(fmi3InstanceEnvironment env, fmi3LogMessageCallback cb, const char *msg) {
+    if (cb != NULL) cb(env, fmi3Error, "logStatusError", msg);
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
+    log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateModelExchange: " MODEL_IDENTIFIER_STR
+                         " supports co-simulation only; use fmi3InstantiateCoSimulation");
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
+                                         fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                         fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+                                         const fmi3ValueReference requiredIntermediateVariables[],
+                                         size_t nRequiredIntermediateVariables,
+                                         fmi3InstanceEnvironment instanceEnvironment,
+                                         fmi3LogMessageCallback logMessage,
+                                         fmi3IntermediateUpdateCallback intermediateUpdate) {
+    log_cell *cell;
+    mc_instance *inst;
+    (void)resourcePath, (void)visible, (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
+    (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
+    if (eventModeUsed) {
+        log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: "
+                             MODEL_IDENTIFIER_STR " has no event mode (hasEventMode=false); pass eventModeUsed=false");
+        return NULL;
+    }
+    if ((cell = (log_cell *)malloc(sizeof *cell)) == NULL) {
+        log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: out of memory");
+        return NULL;
+    }
+    cell->cb = logMessage;
+    inst = mc_new(instanceName, instantiationToken, 3, emit3, cell, instanceEnvironment, loggingOn);
+    if (inst == NULL) free(cell);
+    return (fmi3Instance)inst;
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
+                                               fmi3String resourcePath, fmi3Boolean visible,
+                                               fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                               fmi3LogMessageCallback logMessage,
+                                               fmi3ClockUpdateCallback clockUpdate,
+                                               fmi3LockPreemptionCallback lockPreemption,
+                                               fmi3UnlockPreemptionCallback unlockPreemption) {
+    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
+    (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
+    log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateScheduledExecution: "
+                         MODEL_IDENTIFIER_STR " supports co-simulation only");
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) {
+    void *cell;
+    if (INST == NULL || INST->magic != MC_MAGIC) return;
+    cell = (void *)INST->host;
+    mc_free(INST);
+    free(cell);
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
+    return (fmi3Status)mc_enter_init(INST, startTime);
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { return (fmi3Status)mc_exit_init(INST); }
+fmi3Status fmi3Terminate(fmi3Instance instance) { return (fmi3Status)mc_terminate(INST); }
+fmi3Status fmi3Reset(fmi3Instance instance) { return (fmi3Status)mc_reset(INST); }
+
+/* ---- get / set ---- */
+static int var_of(fmi3Instance instance, const char *fn, fmi3ValueReference vr, int type) {
+    int v = mc_var_of_fmi3(vr);
+    if (vr == 0 && type == MV_FLOAT64) return -2; /* time */
+    if (v < 0) mc_log(INST, MC_ERROR, "%s: unknown value reference %u", fn, vr);
+    return v;
+}
+
+/* Walk the value references: each variable takes `size` consecutive values; nValues must add up. */
+#define WALK(fn, type, body)                                                                                  \
+    size_t k, pos = 0;                                                                                        \
+    GUARD(fn, PH_ANY);                                                                                        \
+    if (nValueReferences > 0 && (valueReferences == NULL || values == NULL)) {                               \
+        mc_log(INST, MC_ERROR, fn ": NULL value reference or value array");                                  \
+        return fmi3Error;                                                                                     \
+    }                                                                                                         \
+    for (k = 0; k < nValueReferences; k++) {                                                                  \
+        int var = var_of(instance, fn, valueReferences[k], type), e, size;                                    \
+        if (var == -1) return fmi3Error;                                                                      \
+        size = var == -2 ? 1 : MODEL_VARS[var].size;                                                          \
+        if (pos + (size_t)size > nValues) {                                                                   \
+            mc_log(INST, MC_ERROR, fn ": %lu values given for more elements; the arrays need one value "     \
+                   "per element", (unsigned long)nValues);                                                    \
+            return fmi3Error;                                                                                 \
+        }                                                                                                     \
+        for (e = 0; e < size; e++, pos++) {                                                                   \
+            body                                                                                              \
+        }                                                                                                     \
+    }                                                                                                         \
+    if (pos != nValues) {                                                                                     \
+        mc_log(INST, MC_ERROR, fn ": %lu values for %lu elements", (unsigned long)nValues,                  \
+               (unsigned long)pos);                                                                           \
+        return fmi3Error;                                                                                     \
+    }                                                                                                         \
+    return fmi3OK;
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
+    WALK("fmi3GetFloat64", MV_FLOAT64, {
+        if (var == -2) values[pos] = INST->d.t_now;
+        else if (mc_get_real(INST, var, e, &values[pos]) != MC_OK) return fmi3Error;
+    })
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
+    WALK("fmi3SetFloat64", MV_FLOAT64, {
+        if (var == -2) {
+            mc_log(INST, MC_ERROR, "fmi3SetFloat64: time (vr 0) is independent and cannot be set");
+            return fmi3Error;
+        }
+        if (mc_set_real(INST, var, e, values[pos]) != MC_OK) return fmi3Error;
+    })
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
+    WALK("fmi3GetBoolean", MV_BOOLEAN, {
+        int b;
+        if (mc_get_bool(INST, var, e, &b) != MC_OK) return fmi3Error;
+        values[pos] = b ? fmi3True : fmi3False;
+    })
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
+    WALK("fmi3SetBoolean", MV_BOOLEAN, {
+        if (mc_set_bool(INST, var, e, values[pos] ? 1 : 0) != MC_OK) return fmi3Error;
+    })
+}
+
+static int check_type(fmi3Instance instance, const char *fn, int var, int want) {
+    if (var >= 0 && MODEL_VARS[var].type != want) {
+        mc_log(INST, MC_ERROR, "%s: %s is not of this type; use fmi3Get/Set%s", fn, MODEL_VARS[var].name,
+               MODEL_VARS[var].type == MV_ENUM ? "Int64 (enumeration)" :
+               MODEL_VARS[var].type == MV_INT32 ? "Int32" :
+               MODEL_VARS[var].type == MV_BOOLEAN ? "Boolean" : "Float64");
+        return 0;
+    }
+    return 1;
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Int32 values[], size_t nValues) {
+    WALK("fmi3GetInt32", MV_INT32, {
+        long long v;
+        if (!check_type(instance, "fmi3GetInt32", var, MV_INT32) || mc_get_int(INST, var, e, &v) != MC_OK)
+            return fmi3Error;
+        values[pos] = (fmi3Int32)v;
+    })
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, const fmi3Int32 values[], size_t nValues) {
+    WALK("fmi3SetInt32", MV_INT32, {
+        if (!check_type(instance, "fmi3SetInt32", var, MV_INT32) ||
+            mc_set_int(INST, var, e, values[pos]) != MC_OK)
+            return fmi3Error;
+    })
+}
+
+fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Int64 values[], size_t nValues) {
+    WALK("fmi3GetInt64", MV_ENUM, {
+        long long v;
+        if (!check_type(instance, "fmi3GetInt64", var, MV_ENUM) || mc_get_int(INST, var, e, &v) != MC_OK)
+            return fmi3Error;
+        values[pos] = (fmi3Int64)v;
+    })
+}
+
+fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, const fmi3Int64 values[], size_t nValues) {
+    WALK("fmi3SetInt64", MV_ENUM, {
+        if (!check_type(instance, "fmi3SetInt64", var, MV_ENUM) ||
+            mc_set_int(INST, var, e, (long long)values[pos]) != MC_OK)
+            return fmi3Error;
+    })
+}
+
+/* types this FMU has no variables of */
+static fmi3Status no_such_type(fmi3Instance instance, const char *fn, size_t n) {
+    GUARD(fn, PH_ANY);
+    if (n == 0) return fmi3OK;
+    mc_log(INST, MC_ERROR, "%s: " MODEL_IDENTIFIER_STR " has no variables of this type", fn);
+    return fmi3Error;
+}
+
+#define NO_TYPE(name, ctype)                                                                                  \
+    fmi3Status fmi3Get##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],             \
+                             size_t nValueReferences, ctype values[], size_t nValues) {                      \
+        (void)valueReferences, (void)values, (void)nValues;                                                   \
+        return no_such_type(instance, "fmi3Get" #name, nValueReferences);                                    \
+    }                                                                                                         \
+    fmi3Status fmi3Set##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],             \
+                             size_t nValueReferences, const ctype values[], size_t nValues) {                \
+        (void)valueReferences, (void)values, (void)nValues;                                                   \
+        return no_such_type(instance, "fmi3Set" #name, nValueReferences);                                    \
+    }
+
+NO_TYPE(Float32, fmi3Float32)
+NO_TYPE(Int8, fmi3Int8)
+NO_TYPE(UInt8, fmi3UInt8)
+NO_TYPE(Int16, fmi3Int16)
+NO_TYPE(UInt16, fmi3UInt16)
+NO_TYPE(UInt32, fmi3UInt32)
+NO_TYPE(UInt64, fmi3UInt64)
+NO_TYPE(String, fmi3String)
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues) {
+    (void)valueReferences, (void)valueSizes, (void)values, (void)nValues;
+    return no_such_type(instance, "fmi3GetBinary", nValueReferences);
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[],
+                         size_t nValues) {
+    (void)valueReferences, (void)valueSizes, (void)values, (void)nValues;
+    return no_such_type(instance, "fmi3SetBinary", nValueReferences);
+}
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, fmi3Clock values[]) {
+    (void)valueReferences, (void)values;
+    return no_such_type(instance, "fmi3GetClock", nValueReferences);
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                        size_t nValueReferences, const fmi3Clock values[]) {
+    (void)valueReferences, (void)values;
+    return no_such_type(instance, "fmi3SetClock", nValueReferences);
+}
+
+/* ---- FMU state ---- */
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    mc_data *copy;
+    GUARD("fmi3GetFMUState", PH_ANY);
+    if (FMUState == NULL) {
+        mc_log(INST, MC_ERROR, "fmi3GetFMUState: NULL state pointer");
+        return fmi3Error;
+    }
+    copy = (mc_data *)*FMUState;
+    if (copy == NULL && (copy = (mc_data *)malloc(sizeof *copy)) == NULL) {
+        mc_log(INST, MC_ERROR, "fmi3GetFMUState: out of memory");
+        return fmi3Error;
+    }
+    *copy = INST->d;
+    *FMUState = copy;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+    return (fmi3Status)mc_restore(INST, (const mc_data *)FMUState);
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    GUARD("fmi3FreeFMUState", PH_ANY);
+    if (FMUState != NULL) {
+        free(*FMUState);
+        *FMUState = NULL;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
+    (void)FMUState;
+    GUARD("fmi3SerializedFMUStateSize", PH_ANY);
+    if (size == NULL) {
+        mc_log(INST, MC_ERROR, "fmi3SerializedFMUStateSize: NULL size pointer");
+        return fmi3Error;
+    }
+    *size = mc_serialized_size();
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
+                                 size_t size) {
+    GUARD("fmi3SerializeFMUState", PH_ANY);
+    return (fmi3Status)mc_serialize(INST, (const mc_data *)FMUState, (unsigned char *)serializedState, size);
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
+                                   fmi3FMUState *FMUState) {
+    mc_data tmp, *copy;
+    GUARD("fmi3DeserializeFMUState", PH_ANY);
+    if (FMUState == NULL) {
+        mc_log(INST, MC_ERROR, "fmi3DeserializeFMUState: NULL state pointer");
+        return fmi3Error;
+    }
+    if (mc_deserialize(INST, (const unsigned char *)serializedState, size, &tmp) != MC_OK) return fmi3Error;
+    copy = (mc_data *)*FMUState;
+    if (copy == NULL && (copy = (mc_data *)malloc(sizeof *copy)) == NULL) {
+        mc_log(INST, MC_ERROR, "fmi3DeserializeFMUState: out of memory");
+        return fmi3Error;
+    }
+    *copy = tmp;
+    *FMUState = copy;
+    return fmi3OK;
+}
+
+/* ---- co-simulation ---- */
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    GUARD("fmi3EnterStepMode", PH_STEP);
+    return fmi3OK; /* no event mode: exitInitializationMode already enters step mode */
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
+                      fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    int st;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (eventHandlingNeeded != NULL) *eventHandlingNeeded = fmi3False;
+    if (terminateSimulation != NULL) *terminateSimulation = fmi3False;
+    if (earlyReturn != NULL) *earlyReturn = fmi3False;
+    st = mc_do_step(INST, currentCommunicationPoint, communicationStepSize);
+    if (lastSuccessfulTime != NULL && INST != NULL && INST->magic == MC_MAGIC) *lastSuccessfulTime = INST->d.t_now;
+    return (fmi3Status)st;
+}
+
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                    size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
+                                    size_t nValues) {
+    (void)valueReferences, (void)orders, (void)values, (void)nValues;
+    return no_such_type(instance, "fmi3GetOutputDerivatives", nValueReferences + 1);
+}
+
+/* ---- unsupported: dependencies, derivatives, configuration, clocks, events, model exchange ---- */
+static fmi3Status unsupported(fmi3Instance instance, const char *fn) {
+    GUARD(fn, PH_ANY);
+    mc_log(INST, MC_ERROR, "%s: not supported by " MODEL_IDENTIFIER_STR " (co-simulation only)", fn);
+    return fmi3Error;
+}
+
+#define UNSUPPORTED(decl, name, ...)                                                                          \
+    fmi3Status decl {                                                                                         \
+        __VA_ARGS__;                                                                                          \
+        return unsupported(instance, name);                                                                   \
+    }
+
+UNSUPPORTED(fmi3EnterEventMode(fmi3Instance instance), "fmi3EnterEventMode", (void)0)
+UNSUPPORTED(fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
+                                                size_t *nDependencies),
+            "fmi3GetNumberOfVariableDependencies", (void)valueReference, (void)nDependencies)
+UNSUPPORTED(fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                        size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
+                                        size_t elementIndicesOfIndependents[],
+                                        fmi3DependencyKind dependencyKinds[], size_t nDependencies),
+            "fmi3GetVariableDependencies", (void)dependent, (void)elementIndicesOfDependent, (void)independents,
+            (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies)
+UNSUPPORTED(fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
+                                         size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+                                         const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
+                                         size_t nSensitivity),
+            "fmi3GetDirectionalDerivative", (void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns,
+            (void)seed, (void)nSeed, (void)sensitivity, (void)nSensitivity)
+UNSUPPORTED(fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
+                                     size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+                                     const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
+                                     size_t nSensitivity),
+            "fmi3GetAdjointDerivative", (void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns,
+            (void)seed, (void)nSeed, (void)sensitivity, (void)nSensitivity)
+UNSUPPORTED(fmi3EnterConfigurationMode(fmi3Instance instance), "fmi3EnterConfigurationMode", (void)0)
+UNSUPPORTED(fmi3ExitConfigurationMode(fmi3Instance instance), "fmi3ExitConfigurationMode", (void)0)
+UNSUPPORTED(fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                   size_t nValueReferences, fmi3Float64 intervals[],
+                                   fmi3IntervalQualifier qualifiers[]),
+            "fmi3GetIntervalDecimal", (void)valueReferences, (void)nValueReferences, (void)intervals,
+            (void)qualifiers)
+UNSUPPORTED(fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                    size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                    fmi3IntervalQualifier qualifiers[]),
+            "fmi3GetIntervalFraction", (void)valueReferences, (void)nValueReferences, (void)counters,
+            (void)resolutions, (void)qualifiers)
+UNSUPPORTED(fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                size_t nValueReferences, fmi3Float64 shifts[]),
+            "fmi3GetShiftDecimal", (void)valueReferences, (void)nValueReferences, (void)shifts)
+UNSUPPORTED(fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                 size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]),
+            "fmi3GetShiftFraction", (void)valueReferences, (void)nValueReferences, (void)counters,
+            (void)resolutions)
+UNSUPPORTED(fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                   size_t nValueReferences, const fmi3Float64 intervals[]),
+            "fmi3SetIntervalDecimal", (void)valueReferences, (void)nValueReferences, (void)intervals)
+UNSUPPORTED(fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                    size_t nValueReferences, const fmi3UInt64 counters[],
+                                    const fmi3UInt64 resolutions[]),
+            "fmi3SetIntervalFraction", (void)valueReferences, (void)nValueReferences, (void)counters,
+            (void)resolutions)
+UNSUPPORTED(fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                size_t nValueReferences, const fmi3Float64 shifts[]),
+            "fmi3SetShiftDecimal", (void)valueReferences, (void)nValueReferences, (void)shifts)
+UNSUPPORTED(fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                 size_t nValueReferences, const fmi3UInt64 counters[],
+                                 const fmi3UInt64 resolutions[]),
+            "fmi3SetShiftFraction", (void)valueReferences, (void)nValueReferences, (void)counters,
+            (void)resolutions)
+UNSUPPORTED(fmi3EvaluateDiscreteStates(fmi3Instance instance), "fmi3EvaluateDiscreteStates", (void)0)
+UNSUPPORTED(fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                     fmi3Boolean *terminateSimulation,
+                                     fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                     fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+                                     fmi3Float64 *nextEventTime),
+            "fmi3UpdateDiscreteStates", (void)discreteStatesNeedUpdate, (void)terminateSimulation,
+            (void)nominalsOfContinuousStatesChanged, (void)valuesOfContinuousStatesChanged,
+            (void)nextEventTimeDefined, (void)nextEventTime)
+UNSUPPORTED(fmi3EnterContinuousTimeMode(fmi3Instance instance), "fmi3EnterContinuousTimeMode", (void)0)
+UNSUPPORTED(fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation),
+            "fmi3CompletedIntegratorStep", (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode,
+            (void)terminateSimulation)
+UNSUPPORTED(fmi3SetTime(fmi3Instance instance, fmi3Float64 time), "fmi3SetTime", (void)time)
+UNSUPPORTED(fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                    size_t nContinuousStates),
+            "fmi3SetContinuousStates", (void)continuousStates, (void)nContinuousStates)
+UNSUPPORTED(fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                              size_t nContinuousStates),
+            "fmi3GetContinuousStateDerivatives", (void)derivatives, (void)nContinuousStates)
+UNSUPPORTED(fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators),
+            "fmi3GetEventIndicators", (void)eventIndicators, (void)nEventIndicators)
+UNSUPPORTED(fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
+                                    size_t nContinuousStates),
+            "fmi3GetContinuousStates", (void)continuousStates, (void)nContinuousStates)
+UNSUPPORTED(fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                              size_t nContinuousStates),
+            "fmi3GetNominalsOfContinuousStates", (void)nominals, (void)nContinuousStates)
+UNSUPPORTED(fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators),
+            "fmi3GetNumberOfEventIndicators", (void)nEventIndicators)
+UNSUPPORTED(fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates),
+            "fmi3GetNumberOfContinuousStates", (void)nContinuousStates)
+UNSUPPORTED(fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
+                                       fmi3Float64 activationTime),
+            "fmi3ActivateModelPartition", (void)clockReference, (void)activationTime)

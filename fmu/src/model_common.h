@@ -1,0 +1,145 @@
+/*
+ * model_common.h — the FMI-version-independent half of every fto-fmi FMU (Reference-FMUs style).
+ *
+ * Layers:  fmi2_glue.c / fmi3_glue.c  (FMI API, argument checks, value-reference mapping)
+ *            └─ model_common.c        (instance, life cycle, variable slots, checks, logging, FMU state)
+ *                 └─ model_<x>.c      (the per-model maths: configure, start, step, outputs)
+ *
+ * The variables live in typed slot arrays (real, int, bool) laid out by the generated model_config.h and
+ * described by the generated MODEL_VARS table (both from fmu/variables.toml). All of an instance's run-time
+ * data is the plain struct mc_data (no pointers), so FMU state get/set/serialize is a copy.
+ *
+ * Life cycle (phases): INSTANTIATED → (enter init) INIT → (exit init) STEP → (terminate) TERMINATED;
+ * reset → INSTANTIATED from any phase; a model failure in exitInitializationMode/doStep → ERROR (only get,
+ * reset, set-state, terminate and free are then accepted). A call in the wrong phase, or a value rejected by
+ * a setter, returns an error status with a logged message and leaves the instance unchanged.
+ */
+#ifndef MODEL_COMMON_H
+#define MODEL_COMMON_H
+
+#include <stdarg.h>
+#include <stddef.h>
+
+#include "model_config.h"
+#include MODEL_HEADER /* the model's ModelState */
+
+typedef enum { MV_FLOAT64 = 0, MV_BOOLEAN = 1, MV_INT32 = 2, MV_ENUM = 3 } mv_type;
+typedef enum { MV_PARAMETER = 0, MV_INPUT = 1, MV_OUTPUT = 2 } mv_causality;
+typedef enum { MV_FIXED = 0, MV_TUNABLE = 1, MV_CONTINUOUS = 2, MV_DISCRETE = 3 } mv_variability;
+
+typedef struct {
+    const char *name;
+    int type, causality, variability;
+    int size; /* elements */
+    int slot; /* first element in the typed slot array */
+    int has_min;
+    double min;
+    int has_max;
+    double max;
+    int positive; /* value must be > 0 */
+} mv_var;
+
+typedef struct {
+    int var, elem;
+} mv_ref;
+
+/* An observer gain variable: the core's gain slot `gain` when the observer kind (0-based) is `kind`. */
+typedef struct {
+    int var, kind, gain;
+} mv_gain;
+
+extern const mv_var MODEL_VARS[MODEL_N_VARS];
+extern const double MODEL_START_REAL[];
+extern const long long MODEL_START_INT[];
+extern const int MODEL_START_BOOL[];
+extern const mv_ref MODEL_FMI2_REFS[MODEL_N_FMI2_VRS];
+extern const mv_gain MODEL_GAINS[];
+
+/* Status codes: the same numbers as fmi2Status and fmi3Status. */
+typedef enum { MC_OK = 0, MC_WARNING = 1, MC_DISCARD = 2, MC_ERROR = 3, MC_FATAL = 4 } mc_status;
+
+typedef enum { PH_INSTANTIATED = 1, PH_INIT = 2, PH_STEP = 4, PH_TERMINATED = 8, PH_ERROR = 16 } mc_phase;
+#define PH_ANY (PH_INSTANTIATED | PH_INIT | PH_STEP | PH_TERMINATED | PH_ERROR)
+
+#define MC_NZ(n) ((n) > 0 ? (n) : 1)
+
+/* Everything an FMU state holds: plain data, copied as a whole. */
+typedef struct {
+    double r[MC_NZ(MODEL_N_REAL)];
+    long long i[MC_NZ(MODEL_N_INT)];
+    int b[MC_NZ(MODEL_N_BOOL)];
+    int phase;
+    int dirty;                  /* outputs must be recomputed before the next get */
+    unsigned long long n_steps; /* completed doStep calls since initialisation */
+    double t_start;             /* s */
+    double h0;                  /* s, the first step size */
+    int uniform;                /* every step so far had size h0: t = t_start + n_steps * h0 */
+    double t_now;               /* s, the FMU's time (from the counter while uniform) */
+    ModelState m;
+} mc_data;
+
+struct mc_instance;
+/* Forward one formatted message to the host's logger (set by the FMI 2 / FMI 3 glue). */
+typedef void (*mc_emit_fn)(const struct mc_instance *inst, int status, const char *category, const char *msg);
+
+#define MC_MAGIC 0x46544f31u /* "FTO1" */
+
+typedef struct mc_instance {
+    unsigned magic;
+    mc_data d;
+    char *name;
+    int logging_on;
+    int fmi_version;         /* 2 or 3 */
+    mc_emit_fn emit;
+    const void *host;        /* FMI 2: the fmi2CallbackFunctions; FMI 3: the log callback (as data) */
+    void *env;               /* the host's instance environment */
+} mc_instance;
+
+/* ---- logging ---- */
+void mc_log(const mc_instance *inst, int status, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+/* ---- instances ---- */
+/* Allocate an instance (start values set, phase INSTANTIATED); NULL (after logging through `emit`) on a bad
+ * token or no memory. */
+mc_instance *mc_new(const char *name, const char *token, int fmi_version, mc_emit_fn emit, const void *host,
+                    void *env, int logging_on);
+void mc_free(mc_instance *inst);
+/* MC_OK if inst is a live instance in one of the `phases` (bit mask); else log "<fn> not allowed …". */
+int mc_allowed(const mc_instance *inst, const char *fn, int phases);
+
+/* ---- life cycle ---- */
+int mc_enter_init(mc_instance *inst, double t_start);
+int mc_exit_init(mc_instance *inst);
+int mc_do_step(mc_instance *inst, double t, double h);
+int mc_terminate(mc_instance *inst);
+int mc_reset(mc_instance *inst);
+
+/* ---- variables (var = variable id, elem = element) ---- */
+int mc_set_real(mc_instance *inst, int var, int elem, double value);
+int mc_set_int(mc_instance *inst, int var, int elem, long long value); /* Int32 and Enumeration */
+int mc_set_bool(mc_instance *inst, int var, int elem, int value);
+int mc_get_real(mc_instance *inst, int var, int elem, double *value);
+int mc_get_int(mc_instance *inst, int var, int elem, long long *value);
+int mc_get_bool(mc_instance *inst, int var, int elem, int *value);
+/* The variable id for an FMI 3 value reference (-1 if none; 0 is time) and for an FMI 2 one. */
+int mc_var_of_fmi3(unsigned vr);
+const mv_ref *mc_ref_of_fmi2(unsigned vr);
+
+/* ---- FMU state ---- */
+size_t mc_serialized_size(void);
+int mc_serialize(const mc_instance *inst, const mc_data *data, unsigned char *buf, size_t size);
+int mc_deserialize(mc_instance *inst, const unsigned char *buf, size_t size, mc_data *data);
+/* Restore a saved state (must come from an instance of the same model). */
+int mc_restore(mc_instance *inst, const mc_data *data);
+
+/* ---- implemented by each model (model_<x>.c); return MC_OK, or MC_ERROR after mc_log ---- */
+int model_configure(mc_instance *inst);            /* parameters → inst->d.m (checked) */
+int model_start(mc_instance *inst);                /* initialise the state from the inputs */
+int model_step(mc_instance *inst, double t, double h); /* advance over [t, t + h], inputs held */
+int model_outputs(mc_instance *inst);              /* outputs from the state and the current inputs */
+
+#endif /* MODEL_COMMON_H */
