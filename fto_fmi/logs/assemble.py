@@ -86,3 +86,31 @@ def finish_samples(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, tau: np.
     full_meta: dict[str, object] = dict(meta or {})
     full_meta["read_report"] = report
     return JointSamples(t, q, qd, tau, tuple(names), ref, source=source, meta=full_meta)
+
+
+def apply_joint_map(samples: JointSamples, joint_map: object) -> JointSamples:
+    """Convert a JointState/table record with a joint map (matched by joint name; the map's message and
+    signal names are CAN-only and ignored here): ``SI = gain · value + offset`` for position, velocity
+    and effort, where effort as motor current uses ``gain = sign · scale · torque_constant · gear_ratio``.
+    The result has the map's joints, in the map's order; a joint the log lacks is a :class:`LogError`."""
+    from dataclasses import replace
+
+    from .joint_map import JointMap
+    from .velocity import backward_difference
+
+    assert isinstance(joint_map, JointMap)
+    missing = [nm for nm in joint_map.joint_names if nm not in samples.joint_names]
+    if missing:
+        raise LogError(f"{samples.source}: joint map {joint_map.source} names joints {missing} that the log "
+                       f"lacks; log has {list(samples.joint_names)}, map has {list(joint_map.joint_names)}")
+    s = samples.reorder(joint_map.joint_names)
+    q, qd, tau = s.q.copy(), s.qd.copy(), s.tau.copy()
+    for j, joint in enumerate(joint_map.joints):
+        q[:, j] = joint.position.gain * q[:, j] + joint.position.offset
+        tau[:, j] = joint.effort.gain * tau[:, j] + joint.effort.offset
+        if joint.velocity is not None:
+            qd[:, j] = joint.velocity.gain * qd[:, j] + joint.velocity.offset
+    report = s.meta.get("read_report")
+    if isinstance(report, ReadReport) and report["velocity_derived"]:
+        qd = backward_difference(s.t, q)
+    return replace(s, q=q, qd=qd, tau=tau, meta=dict(s.meta) | {"joint_map": joint_map.source})

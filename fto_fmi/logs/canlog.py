@@ -1,0 +1,192 @@
+"""CAN logs → joint samples: python-can's ``LogReader`` → the live :class:`CycleAssembler` → samples.
+
+Formats by suffix: candump ``.log``, Vector ``.asc`` (absolute timestamps), ``.blf``, ``.trc``, python-can
+``.csv`` (header ``timestamp,arbitration_id,...``), each optionally ``.gz``. Frames are decoded with the DBC
+(cantools) through a joint map (:class:`~fto_fmi.logs.joint_map.JointMap`); the assembler's rules apply
+(unknown IDs, bad DLC, error and remote frames ignored; a cycle missing a joint dropped) and every count
+lands in the :class:`ReadReport`. Cycle time is the earliest frame's timestamp (1 µs resolution); samples
+are in seconds since the first cycle, its absolute time in ns is ``meta["t0_ns"]``.
+:func:`write_can_log` writes frames in any of these formats, atomically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import LogError
+from ..samples import JointSamples
+from .assemble import T0_KEY, finish_samples, relative_seconds
+from .atomic import atomic_path
+from .joint_map import JointMap
+from .report import ReadReport
+
+SUFFIXES = (".log", ".asc", ".blf", ".trc", ".csv")
+CAN_CSV_HEADER = "timestamp,arbitration_id"
+
+#: Assembler counter → (report key, warning text); counted only when non-zero.
+_COUNTERS = {
+    "unknown_ids": "frame(s) with IDs the joint map does not use, ignored",
+    "bad_dlc": "frame(s) whose length differs from the DBC, ignored",
+    "error_frames": "CAN error frame(s), ignored",
+    "remote_frames": "remote frame(s), ignored",
+    "dropped_cycles": "cycle(s) missing a joint's frame, dropped",
+    "orphan_frames": "frame(s) outside any complete cycle, ignored",
+    "truth_missing": "cycle(s) without the ground-truth frame",
+    "gaps": "silence(s) longer than the assembler's gap",
+    "time_jumps": "time jump(s) backwards",
+    "restarts": "position jump(s) (arm restart?)",
+}
+
+
+def base_suffix(path: str | Path) -> str:
+    """The format suffix, ignoring a trailing ``.gz``: ``x.log.gz`` → ``.log``."""
+    p = Path(path)
+    suffixes = [s.lower() for s in p.suffixes]
+    if suffixes and suffixes[-1] == ".gz":
+        suffixes = suffixes[:-1]
+    return suffixes[-1] if suffixes else ""
+
+
+def is_can_csv(path: str | Path) -> bool:
+    """True if a ``.csv`` file is a python-can CAN log (its header starts ``timestamp,arbitration_id``)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            return fh.readline().strip().replace(" ", "").startswith(CAN_CSV_HEADER)
+    except OSError:
+        return False
+
+
+def resolve_map(joint_map: JointMap | str | Path | None, dbc: Any) -> tuple[JointMap, Any]:
+    """(joint map, cantools database): the map from a path or object (default: the simulated arm's), the DBC
+    from ``dbc`` (path or database), else the map's ``dbc`` entry, else the packaged arm DBC."""
+    from ..live.protocol import load_dbc
+
+    if joint_map is None:
+        jm = JointMap.default()
+    elif isinstance(joint_map, JointMap):
+        jm = joint_map
+    else:
+        jm = JointMap.load(joint_map)
+    if dbc is None or isinstance(dbc, str | Path):
+        db = load_dbc(dbc if dbc is not None else jm.dbc_path)
+    else:
+        db = dbc
+    jm.validate(db)
+    return jm, db
+
+
+def _reader(path: Path) -> Any:
+    import can
+
+    kwargs: dict[str, Any] = {}
+    if base_suffix(path) == ".asc":
+        kwargs["relative_timestamp"] = False
+    try:
+        return can.LogReader(path, **kwargs)
+    except FileNotFoundError:
+        raise LogError(f"{path}: file not found") from None
+    except (OSError, ValueError) as exc:
+        raise LogError(f"{path}: cannot open as a CAN log ({exc})") from None
+
+
+def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = None, dbc: Any = None,
+                 cutoff_hz: float | None = None, report: ReadReport | None = None,
+                 **assembler_options: float) -> JointSamples:
+    """Joint samples from a CAN log (see the module docstring); ``assembler_options``: ``gap``, ``jump``,
+    ``span_fraction`` of :class:`~fto_fmi.live.assembler.CycleAssembler`."""
+    from ..live.assembler import CycleAssembler
+
+    path = Path(path)
+    report = report or ReadReport(str(path))
+    jm, db = resolve_map(joint_map, dbc)
+    asm = CycleAssembler(jm, db, **assembler_options)
+    n = jm.n_joints
+    t_us: list[int] = []
+    rows: list[np.ndarray] = []   # per cycle: q, qd, tau, ref stacked [4, n]
+    resets: list[tuple[int, str]] = []
+    truth_rows = 0
+    frames = 0
+
+    def take(cycles: Iterable[Any]) -> None:
+        nonlocal truth_rows
+        for c in cycles:
+            t_us.append(int(round(c.t * 1e6)))
+            row = np.full((4, n), np.nan)
+            row[0], row[2] = c.q, c.tau
+            if c.qd is not None:
+                row[1] = c.qd
+            if c.tau_ext_ref is not None:
+                row[3] = c.tau_ext_ref
+                truth_rows += 1
+            rows.append(row)
+            if c.reset and c.index > 0:
+                resets.append((len(rows) - 1, str(c.reason)))
+
+    reader = _reader(path)
+    try:
+        for msg in reader:
+            frames += 1
+            take(asm.feed(msg))
+    except LogError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - python-can readers raise ValueError/struct.error/...
+        raise LogError(f"{path}: cannot parse frame {frames} ({type(exc).__name__}: {exc}); "
+                       "the log is damaged or not in the format its suffix says") from None
+    finally:
+        stop = getattr(reader, "stop", None)
+        if stop is not None:
+            stop()
+    take(asm.flush())
+    counters = asm.counters.as_dict()
+    for key, text in _COUNTERS.items():
+        value = int(counters.get(key, 0))  # type: ignore[call-overload]
+        report.count(key, value, f"{value} {text}" if value else None)
+    missing = {k: v for k, v in counters.get("missing", {}).items() if v}  # type: ignore[union-attr]
+    if missing:
+        report.info["dropped_cycles_by_joint"] = missing
+    report.info.update({"frames": frames, "cycles": len(rows)})
+    if not rows:
+        raise LogError(f"{path}: no complete cycle in {frames} frame(s) (counters: "
+                       f"{ {k: v for k, v in counters.items() if v and k != 'missing'} }); check the joint map "
+                       f"{jm.source} and the DBC")
+    arr = np.stack(rows)
+    ref = None
+    if jm.has_truth:
+        if truth_rows == len(rows):
+            ref = arr[:, 3]
+        else:
+            report.count("reference_missing", 1, f"ground truth missing in {len(rows) - truth_rows} of "
+                         f"{len(rows)} cycles; no reference torque")
+    t, t0 = relative_seconds(np.asarray(t_us, dtype=np.int64) * 1000)
+    meta: dict[str, object] = {T0_KEY: t0, "format": "can", "joint_map": jm.source, "resets": resets}
+    return finish_samples(t, arr[:, 0], arr[:, 1] if jm.has_velocity else None, arr[:, 2], jm.joint_names,
+                          source=str(path), report=report, ref=ref, meta=meta, record="cycle",
+                          cutoff_hz=cutoff_hz)
+
+
+def write_can_log(frames: Iterable[Any], path: str | Path, *, channel: str = "can0") -> int:
+    """Write python-can messages to a log whose format the suffix picks (see :data:`SUFFIXES`),
+    atomically. Returns the number of frames written."""
+    import can
+
+    path = Path(path)
+    suffix = base_suffix(path)
+    writers = {".log": can.CanutilsLogWriter, ".asc": can.ASCWriter, ".blf": can.BLFWriter,
+               ".trc": can.TRCWriter, ".csv": can.CSVWriter}
+    if suffix not in writers or path.suffix.lower() == ".gz":
+        raise LogError(f"{path}: CAN log suffix must be one of {', '.join(SUFFIXES)}")
+    count = 0
+    with atomic_path(path) as tmp:
+        kwargs: dict[str, Any] = {"channel": channel} if suffix == ".log" else {}
+        writer = writers[suffix](tmp, **kwargs)
+        try:
+            for msg in frames:
+                writer.on_message_received(msg)
+                count += 1
+        finally:
+            writer.stop()
+    return count

@@ -1,0 +1,220 @@
+"""Joint-state tables: CSV and Parquet (pyarrow) with documented columns.
+
+Columns (one row per sample; joint order = order of the ``q_`` columns):
+
+=====================  ========  ==========================================================
+``t``                  s         time, strictly increasing (duplicates dropped and counted)
+``q_<joint>``          rad       position (required, one per joint)
+``qd_<joint>``         rad/s     velocity (optional: all joints or none; derived if absent)
+``tau_<joint>``        N·m       joint torque (required)
+``tau_ext_<joint>``    N·m       reference external torque (optional: all joints or none)
+=====================  ========  ==========================================================
+
+A column name may carry its unit in brackets, ``q_joint1 [rad]``; the writer writes CSV headers that way.
+Accepted units: ``s``; ``rad`` or ``deg`` (converted); ``rad/s`` or ``deg/s`` (converted); ``N·m``,
+``N*m``, ``Nm`` or ``N m``. Other columns are ignored and named in a warning. Rows are counted from 0 after
+the header in error messages. Parquet stores plain names and the unit in each field's metadata.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import LogError
+from ..samples import JointSamples
+from .assemble import finish_samples
+from .atomic import atomic_path
+from .report import ReadReport
+
+SUFFIXES = (".csv", ".parquet", ".pq")
+_UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "tau": "N*m", "tau_ext": "N*m"}
+_SCALE = {"s": 1.0, "rad": 1.0, "deg": math.pi / 180, "rad/s": 1.0, "deg/s": math.pi / 180,
+          "N*m": 1.0, "N·m": 1.0, "Nm": 1.0, "N m": 1.0}
+_ALLOWED = {"s": {"s"}, "rad": {"rad", "deg"}, "rad/s": {"rad/s", "deg/s"},
+            "N*m": {"N*m", "N·m", "Nm", "N m"}}
+_NAME = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(?:\[(?P<unit>[^\]]*)\])?\s*$")
+
+
+def column_name(kind: str, joint: str | None = None, *, unit: bool = True) -> str:
+    """Header of a column: ``column_name("q", "joint1")`` → ``"q_joint1 [rad]"``."""
+    base = "t" if joint is None else f"{kind}_{joint}"
+    return f"{base} [{_UNITS[kind]}]" if unit else base
+
+
+def _split(header: str, source: str) -> tuple[str, str | None]:
+    m = _NAME.match(str(header))
+    if m is None:
+        raise LogError(f"{source}: cannot parse column name {header!r}")
+    return m.group("name"), (m.group("unit").strip() if m.group("unit") else None)
+
+
+def _columns_from(headers: Sequence[str], source: str, report: ReadReport
+                  ) -> tuple[str, list[str], dict[tuple[str, str], str], dict[str, str | None]]:
+    """(time column, joint names, (kind, joint) → column, column → unit)."""
+    plain: dict[str, str] = {}
+    units: dict[str, str | None] = {}
+    for h in headers:
+        name, unit = _split(h, source)
+        if name in plain:
+            raise LogError(f"{source}: column {name!r} appears twice")
+        plain[name] = h
+        units[h] = unit
+    if "t" not in plain:
+        raise LogError(f"{source}: no time column 't' (columns: {list(headers)}); see logs/README.md")
+    joints = [n[2:] for n in plain if n.startswith("q_") and len(n) > 2]
+    if not joints:
+        raise LogError(f"{source}: no position columns 'q_<joint>' (columns: {list(headers)})")
+    cols: dict[tuple[str, str], str] = {}
+    used = {plain["t"]}
+    for kind in ("q", "qd", "tau", "tau_ext"):
+        for j in joints:
+            key = f"{kind}_{j}"
+            if key in plain:
+                cols[(kind, j)] = plain[key]
+                used.add(plain[key])
+    missing_tau = [f"tau_{j}" for j in joints if ("tau", j) not in cols]
+    if missing_tau:
+        raise LogError(f"{source}: no torque column(s) {missing_tau}; every joint needs tau_<joint> (N·m)")
+    extra = [h for h in headers if h not in used]
+    if extra:
+        report.count("ignored_columns", len(extra), f"ignored column(s) {extra}")
+    return plain["t"], joints, cols, units
+
+
+def _unit_scale(column: str, unit: str | None, kind: str, source: str) -> float:
+    if unit is None:
+        return 1.0
+    expected = _UNITS[kind]
+    if unit not in _ALLOWED[expected]:
+        raise LogError(f"{source}: column {column!r} has unit [{unit}], expected "
+                       f"{' or '.join(sorted(_ALLOWED[expected]))}")
+    return _SCALE[unit]
+
+
+def _samples_from_columns(get: Mapping[str, np.ndarray] | object, headers: Sequence[str], source: str,
+                          report: ReadReport, field_units: Mapping[str, str] | None = None,
+                          cutoff_hz: float | None = None) -> JointSamples:
+    t_col, joints, cols, units = _columns_from(headers, source, report)
+    for h, u in (field_units or {}).items():
+        if units.get(h) is None and h in units:
+            units[h] = u
+
+    def column(kind: str, col: str) -> np.ndarray:
+        raw = get[col]  # type: ignore[index]
+        try:
+            arr = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError):
+            values = list(raw)
+            for i, v in enumerate(values):
+                try:
+                    float(v)
+                except (TypeError, ValueError):
+                    raise LogError(f"{source}: column {col!r} row {i}: {v!r} is not a number") from None
+            raise LogError(f"{source}: column {col!r} is not numeric") from None
+        return arr * _unit_scale(col, units[col], kind, source)
+
+    def block(kind: str) -> np.ndarray | None:
+        have = [j for j in joints if (kind, j) in cols]
+        if not have:
+            return None
+        if len(have) != len(joints):
+            lacking = [f"{kind}_{j}" for j in joints if j not in have]
+            if kind == "tau_ext":
+                report.count("reference_missing", 1, f"reference columns {lacking} missing; no reference")
+                return None
+            raise LogError(f"{source}: column(s) {lacking} missing; give {kind}_<joint> for every joint or none")
+        return np.stack([column(kind, cols[(kind, j)]) for j in joints], axis=1)
+
+    t = column("t", t_col)
+    q, qd, tau, ref = block("q"), block("qd"), block("tau"), block("tau_ext")
+    assert q is not None and tau is not None
+    return finish_samples(t, q, qd, tau, joints, source=source, report=report, ref=ref,
+                          meta={"format": "table"}, record="row", cutoff_hz=cutoff_hz)
+
+
+def read_csv(path: str | Path, *, cutoff_hz: float | None = None,
+             report: ReadReport | None = None) -> JointSamples:
+    """Joint samples from a CSV file with the documented columns (comment lines start with ``#``)."""
+    import pandas as pd
+
+    path = Path(path)
+    report = report or ReadReport(str(path))
+    try:
+        frame = pd.read_csv(path, comment="#", skipinitialspace=True)
+    except FileNotFoundError:
+        raise LogError(f"{path}: file not found") from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise LogError(f"{path}: not a readable CSV table ({first})") from None
+    headers = [str(c) for c in frame.columns]
+    data = {str(c): frame[c].to_numpy() for c in frame.columns}
+    return _samples_from_columns(data, headers, str(path), report, cutoff_hz=cutoff_hz)
+
+
+def read_parquet(path: str | Path, *, cutoff_hz: float | None = None,
+                 report: ReadReport | None = None) -> JointSamples:
+    """Joint samples from a Parquet file with the documented columns (needs pyarrow)."""
+    pq = _pyarrow_parquet(path)
+    path = Path(path)
+    report = report or ReadReport(str(path))
+    try:
+        table = pq.read_table(path)
+    except FileNotFoundError:
+        raise LogError(f"{path}: file not found") from None
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises ArrowInvalid/OSError on damage
+        raise LogError(f"{path}: not a readable Parquet file ({str(exc).splitlines()[0]})") from None
+    units = {}
+    for fld in table.schema:
+        meta = fld.metadata or {}
+        if b"unit" in meta:
+            units[fld.name] = meta[b"unit"].decode()
+    data = {name: table.column(name).to_numpy() for name in table.column_names}
+    return _samples_from_columns(data, list(table.column_names), str(path), report, units, cutoff_hz)
+
+
+def _pyarrow_parquet(path: str | Path):  # noqa: ANN202 - module object
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise LogError(f"{path}: Parquet needs pyarrow; pip install 'fto-fmi[parquet]'") from None
+    return pq
+
+
+def table_columns(samples: JointSamples, *, unit: bool) -> list[tuple[str, str, np.ndarray]]:
+    """The documented columns of ``samples`` in order: (header, kind, values)."""
+    out = [(column_name("t", unit=unit), "t", samples.t)]
+    blocks = [("q", samples.q), ("qd", samples.qd), ("tau", samples.tau)]
+    if samples.tau_ext_ref is not None:
+        blocks.append(("tau_ext", samples.tau_ext_ref))
+    for kind, arr in blocks:
+        for j, name in enumerate(samples.joint_names):
+            out.append((column_name(kind, name, unit=unit), kind, arr[:, j]))
+    return out
+
+
+def write_table(samples: JointSamples, path: str | Path) -> Path:
+    """Write ``samples`` as CSV (headers with units, full float precision) or Parquet, by suffix;
+    atomically (temporary file, then rename)."""
+    import pandas as pd
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise LogError(f"{path}: table suffix must be one of {', '.join(SUFFIXES)}")
+    with atomic_path(path) as tmp:
+        if suffix == ".csv":
+            frame = pd.DataFrame({h: v for h, _k, v in table_columns(samples, unit=True)})
+            frame.to_csv(tmp, index=False, float_format="%.17g")
+        else:
+            pq = _pyarrow_parquet(path)
+            import pyarrow as pa
+
+            cols = table_columns(samples, unit=False)
+            schema = pa.schema([pa.field(h, pa.float64(), metadata={"unit": _UNITS[k]}) for h, k, _v in cols])
+            pq.write_table(pa.Table.from_arrays([pa.array(v) for _h, _k, v in cols], schema=schema), tmp)
+    return path
