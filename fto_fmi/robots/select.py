@@ -101,6 +101,11 @@ def _urdf_robot(preset: str | None, description: str | None, joint_names: Sequen
         model = URDFRobot.from_xml(description, source=source, name="robot_description", **kwargs)
     else:
         model = URDFRobot.from_file(str(path), **kwargs)
+    if preset is None and joint_names is None and samples is not None:
+        # a whole-robot description and a log of some of its joints: model the logged joints, lock the rest
+        logged = [j for j in model.joint_names if j in samples.joint_names]
+        if logged and tuple(logged) != model.joint_names:
+            model = model.with_joints(logged)
     if samples is not None:
         model.check_log_joints(samples.joint_names)
     return model  # type: ignore[no-any-return]
