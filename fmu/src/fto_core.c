@@ -114,6 +114,31 @@ double fto_spow(double x, double a)
 
 static double sgn(double x) { return (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : 0.0); }
 
+/* Signed powers of one error e at the chained exponents of the FTO family, expo[i] = a + i·(a − 1)
+ * (α, 2α − 1, 3α − 2): one pow per joint, |e|^expo[i] = |e|^expo[i-1] · |e|^α / |e| (≤ ~3 ulp).
+ * α = 1 (ESO) and |e| outside [1e-100, 1e100] (no under/overflow of the products) take fto_spow,
+ * so exponent 1 stays exact. */
+#define FTO_CHAIN_LO 1e-100
+#define FTO_CHAIN_HI 1e100
+static void spow_chain(double e, const double *expo, int count, double *out)
+{
+    const double ax = fabs(e);
+    int i;
+    if (expo[0] == 1.0 || !(ax >= FTO_CHAIN_LO && ax <= FTO_CHAIN_HI)) {
+        for (i = 0; i < count; ++i) out[i] = fto_spow(e, expo[i]);
+        return;
+    }
+    {
+        const double sg = (e > 0.0) ? 1.0 : -1.0, base = pow(ax, expo[0]);
+        double mag = base;
+        out[0] = mag * sg;
+        for (i = 1; i < count; ++i) {
+            mag = mag * base / ax;
+            out[i] = mag * sg;
+        }
+    }
+}
+
 /* y = A x for packed row-major n×n A (sum over j in order, as a dot product). */
 static void matvec(int n, const double *A, const double *x, double *y)
 {
@@ -316,24 +341,27 @@ static void derivative(const fto_state *s, const double z[FTO_MAX_STATES][FTO_MA
     case FTO_ESO:
     case FTO_FTO:
         for (j = 0; j < n; ++j) {
-            const double e = x->p[j] - z[0][j];
-            d[0][j] = z[1][j] + x->tau_p[j] + g[0][j] * fto_spow(e, ex[0]);
-            d[1][j] = g[1][j] * fto_spow(e, ex[1]);
+            double sp[2];
+            spow_chain(x->p[j] - z[0][j], ex, 2, sp);
+            d[0][j] = z[1][j] + x->tau_p[j] + g[0][j] * sp[0];
+            d[1][j] = g[1][j] * sp[1];
         }
         break;
     case FTO_FTO_REDUCED:
         for (j = 0; j < n; ++j) {
-            const double e = x->qd[j] - z[0][j];
-            d[0][j] = z[1][j] + minv_tau_a[j] + g[0][j] * fto_spow(e, ex[0]);
-            d[1][j] = g[1][j] * fto_spow(e, ex[1]);
+            double sp[2];
+            spow_chain(x->qd[j] - z[0][j], ex, 2, sp);
+            d[0][j] = z[1][j] + minv_tau_a[j] + g[0][j] * sp[0];
+            d[1][j] = g[1][j] * sp[1];
         }
         break;
     case FTO_FTO_BASIC:
         for (j = 0; j < n; ++j) {
-            const double e = x->q[j] - z[0][j];
-            d[0][j] = z[1][j] + g[0][j] * fto_spow(e, ex[0]);
-            d[1][j] = z[2][j] + minv_tau_a[j] + g[1][j] * fto_spow(e, ex[1]);
-            d[2][j] = g[2][j] * fto_spow(e, ex[2]);
+            double sp[3];
+            spow_chain(x->q[j] - z[0][j], ex, 3, sp);
+            d[0][j] = z[1][j] + g[0][j] * sp[0];
+            d[1][j] = z[2][j] + minv_tau_a[j] + g[1][j] * sp[1];
+            d[2][j] = g[2][j] * sp[2];
         }
         break;
     case FTO_NDOB: /* ż = −Y M⁻¹ (z + Y q̇ + τ_a) */

@@ -9,6 +9,11 @@
  *   GMO, ESO, FTO (modified, momentum form), FTO_reduced, FTO_basic, NDOB, STA (super-twisting).
  * ESO is the FTO code path with alpha = 1 (one implementation).
  *
+ * Signed powers: fto_spow is |x|^a sgn(x) with libm's pow (exact for a = 1, sqrt for a = 0.5). Inside the
+ * FTO family the chained exponents of one error e share one pow per joint: ⌈e⌋^(2α−1) from
+ * |e|^α·|e|^α/|e| and ⌈e⌋^(3α−2) from |e|^(2α−1)·|e|^α/|e| (within ~3 ulp of pow; α = 1 and
+ * |e| outside [1e-100, 1e100] use fto_spow). This halves the FTO's pow cost.
+ *
  * Discretisation (exactly fto_fmi/observers/discrete.py): explicit Euler over each sample interval h,
  * split into m = max(1, ceil(h / max_step - 1e-9)) equal sub-steps when max_step > 0 and h > max_step,
  * with the inputs (robot terms) of the earlier sample held over the interval. The estimate reported at t_k
@@ -33,6 +38,7 @@
  *
  * API changes (announce additions here; existing signatures stay):
  *   v1  initial API.
+ *   v1  (no signature change) FTO-family exponent chain with one pow per joint, see above.
  */
 #ifndef FTO_CORE_H
 #define FTO_CORE_H
