@@ -21,3 +21,7 @@ class LogError(FtoError):
 
 class CoreError(FtoError):
     """The compiled observer core or an FMU reported an error."""
+
+
+class BusError(FtoError):
+    """A CAN bus cannot be opened or used (interface missing, channel down, server unreachable)."""

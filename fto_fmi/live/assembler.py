@@ -5,13 +5,17 @@ The same code serves the CAN-log reader and the live listener. Rules:
 - A frame whose ID the joint map does not use is ignored and counted (``unknown_ids``); error frames,
   remote frames and frames whose length differs from the DBC's (``bad_dlc``) likewise.
 - A cycle is **complete** when every message the map needs for position/velocity/effort has arrived, plus
-  every truth message that is currently being received. Frames may arrive in any order (bursts, reordering)
-  as long as a cycle's frames come within ``span_fraction`` (default ½) of the cycle period of its first
-  frame; the period is the median interval of the first mapped message's repeats.
-- A cycle is **closed early** when a message already in it arrives again, or a frame comes later than the
-  span allows: if it lacks a required message it is dropped and counted (``dropped_cycles``, and per joint
-  in ``missing``); a missing truth message only makes that cycle's ``tau_ext_ref`` None (``truth_missing``),
-  and a truth message missing three cycles in a row is no longer waited for.
+  every truth message that is currently being received. Within a cycle frames may arrive in any order and
+  with any delay (bursts, reordering).
+- A cycle is **closed early** when a message already in it arrives again: if it lacks a required message it
+  is dropped and counted (``dropped_cycles``, and per joint in ``missing``); a missing truth message only
+  makes that cycle's ``tau_ext_ref`` None (``truth_missing``), and a truth message missing three cycles in
+  a row is no longer waited for.
+- Alignment: the protocol carries no cycle counter, so at the start, after a dropped cycle and after a gap
+  the assembler is *unaligned* and also closes the open cycle at a silence longer than ``span_fraction``
+  (default ½) of the cycle period (the median interval of the first mapped message's repeats); frames of
+  a partial cycle closed that way are counted as ``orphan_frames``. Once a cycle starts after such a
+  silence the assembler is aligned and splits cycles by content only.
 - Cycle time ``t`` is the earliest frame timestamp of the cycle rounded to 1 µs (the resolution of candump
   logs and SocketCAN), so a live run and its candump log give bit-identical cycles.
 - Continuity: a cycle is flagged ``reset`` (the observer must re-initialise) when it is the first, when
@@ -128,6 +132,8 @@ class CycleAssembler:
         self._intervals: deque[float] = deque(maxlen=9)
         self.period: float | None = None   #: estimated cycle period, s
         self._last_ts: float | None = None
+        self._first_ts: float | None = None
+        self._aligned = False
         self._prev: Cycle | None = None
         self._pending_reason: str | None = "start"
         #: timestamp (s) of the last frame that carried data of each joint
@@ -154,22 +160,29 @@ class CycleAssembler:
         ts = float(msg.timestamp)
         fid = msg.arbitration_id
         out: list[Cycle] = []
-        if self._last_ts is not None:
-            if ts < self._last_ts:
-                out += self._close()
-                self._pending_reason = "time_jump"
-                self._last_ref_ts = None
-            elif ts - self._last_ts > self.gap:
-                out += self._close()
-                self._pending_reason = "gap"
-                self._last_ref_ts = None
+        prev_ts = self._last_ts
+        if prev_ts is None:
+            self._first_ts = ts
+        elif ts < prev_ts:
+            out += self._close()
+            self._pending_reason = "time_jump"
+            self._unalign()
+        elif ts - prev_ts > self.gap:
+            out += self._close()
+            self._pending_reason = "gap"
+            self._unalign()
         self._last_ts = ts
         if fid == self._ref_id:
             self._note_period(ts)
         if self._open:
-            span = None if self.period is None else self.span_fraction * self.period
-            if fid in self._open or (span is not None and ts - self._open_t > span):
+            if fid in self._open:
                 out += self._close()
+            elif (not self._aligned and self.period is not None and prev_ts is not None
+                  and ts - prev_ts > self.span_fraction * self.period):
+                out += self._close(realign=True)
+        if not self._open and not self._aligned and self.period is not None and prev_ts is not None \
+                and ts - prev_ts > self.span_fraction * self.period:
+            self._aligned = True
         values = route.message.decode(bytes(msg.data), decode_choices=False, scaling=True)
         if not self._open:
             self._open_t = ts
@@ -183,6 +196,10 @@ class CycleAssembler:
             out += self._close()
         return out
 
+    def _unalign(self) -> None:
+        self._aligned = False
+        self._last_ref_ts = None
+
     def flush(self) -> list[Cycle]:
         """Close the open cycle (end of log or bus): complete → returned, incomplete → dropped and counted."""
         return self._close()
@@ -192,7 +209,9 @@ class CycleAssembler:
         if self._last_ts is None:
             return []
         now = self._last_ts
-        return [j for j, seen in enumerate(self.last_seen) if seen is None or now - seen > timeout]
+        first = self._first_ts if self._first_ts is not None else now
+        return [j for j, seen in enumerate(self.last_seen)
+                if (first if seen is None else seen) < now - timeout]
 
     # ---------------------------------------------------------------- internal
     def _note_period(self, ts: float) -> None:
@@ -202,7 +221,7 @@ class CycleAssembler:
             self._intervals.append(ts - last)
             self.period = float(np.median(self._intervals))
 
-    def _close(self) -> list[Cycle]:
+    def _close(self, realign: bool = False) -> list[Cycle]:
         if not self._open:
             return []
         got = self._open
@@ -213,8 +232,12 @@ class CycleAssembler:
             c.orphan_frames += len(got)
             return []
         missing = self._required.difference(got)
+        if missing and realign:
+            c.orphan_frames += len(got)
+            return []
         if missing:
             c.dropped_cycles += 1
+            self._aligned = False
             for fid in missing:
                 for j in self._joints_of[fid]:
                     c.missing[self.joint_map.joints[j].name] += 1

@@ -84,7 +84,7 @@ def _clamped(message: Any, values: dict[str, float]) -> dict[str, float]:
 
 
 def _frame(message: Any, values: dict[str, float], t: float) -> can.Message:
-    data = message.encode(_clamped(message, values), scaling=True, strict=True)
+    data = message.encode(_clamped(message, values), scaling=True, strict=False)  # clamped above
     return can.Message(timestamp=float(t), arbitration_id=message.frame_id,
                        is_extended_id=message.is_extended_frame, dlc=message.length, data=data)
 

@@ -1,0 +1,134 @@
+"""``fto-fmi listen``: live external-torque estimation and collision alarm on a CAN bus."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from types import FrameType
+
+from ._bus import add_bus_arguments, bus_opener
+from ._common import add_robot_arguments, parse_floats, parse_observers
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``listen``."""
+    p = sub.add_parser("listen", help="estimate external torque live from CAN frames, flag collisions",
+                       description=__doc__)
+    add_bus_arguments(p)
+    p.add_argument("--joint-map", metavar="FILE", help="joint map TOML (default: the simulated arm's)")
+    p.add_argument("--dbc", metavar="FILE", help="DBC (default: the joint map's, else the packaged arm.dbc)")
+    add_robot_arguments(p)
+    p.add_argument("--observer", default="FTO",
+                   help="comma-separated observers; the first drives alarms and --send (default FTO)")
+    p.add_argument("--backend", choices=("core", "reference"), default="core",
+                   help="observer implementation: compiled core (default) or the NumPy reference")
+    p.add_argument("--contact", metavar="NM", help="contact threshold(s), N·m (default: from noise)")
+    p.add_argument("--collision", metavar="NM", help="collision threshold(s), N·m (default: from noise)")
+    p.add_argument("--joint-timeout", type=float, default=0.05, metavar="S",
+                   help="alarm when a joint sends nothing for this long, default %(default)s s")
+    p.add_argument("--send", action="store_true", help="send estimate and alarm frames back on the bus")
+    p.add_argument("--record", metavar="OUT.mcap", help="record joint states, estimates and events as MCAP")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--summary", metavar="FILE", help="write the exit summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=run)
+
+
+def _status_line(st: dict[str, object]) -> str:
+    tau = st["tau_ext"]
+    tau_s = "-" if tau is None else " ".join(f"{v:+7.3f}" for v in tau)  # type: ignore[union-attr]
+    stale = f" stale {','.join(st['stale'])}" if st["stale"] else ""  # type: ignore[arg-type]
+    return (f"{st['elapsed']:7.1f} s  cycles {st['cycles']}  dropped {st['dropped']}  unknown {st['unknown']}"
+            f"  p99 {st['p99_ms']} ms  tau_ext [{tau_s}] N.m  alarm {st['alarm']}{stale}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Open the bus, listen until the duration, Ctrl-C or SIGTERM, print (and write) the summary."""
+    from ..atomic import write_text_atomic
+    from ..detect import DetectorConfig, Thresholds
+    from ..errors import ParameterError
+    from ..live.assembler import CycleAssembler
+    from ..live.listener import LiveEstimator
+    from ..live.listener import run as listen
+    from ..live.protocol import load_dbc
+    from ..logs.joint_map import JointMap
+    from ..pipeline import StreamingEstimator, build_observers
+    from ..robots.select import robot_from_args
+
+    jm = JointMap.load(args.joint_map) if args.joint_map else JointMap.default()
+    db = load_dbc(args.dbc or jm.dbc_path)
+    robot = robot_from_args(args.robot, args.urdf, joint_names=jm.joint_names, params=args.robot_params)
+    observers = build_observers(parse_observers(args.observer, ("FTO",)), robot.n)
+    estimator = StreamingEstimator(robot, observers, backend=args.backend)
+    contact, collision = parse_floats(args.contact, "--contact"), parse_floats(args.collision, "--collision")
+    config = DetectorConfig()
+    if (contact is None) != (collision is None):
+        raise ParameterError("give both --contact and --collision thresholds, or neither")
+    if contact is not None and collision is not None:
+        config = DetectorConfig(thresholds=Thresholds.explicit(robot.n, contact, collision))
+    if args.duration is not None and not args.duration > 0:
+        raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    recorder = None
+    if args.record:
+        from ..live.recorder import McapRecorder
+        recorder = McapRecorder(args.record, tuple(robot.joint_names), [o.name for o in observers],
+                                {o.name: o.describe() for o in observers})
+    listener = LiveEstimator(CycleAssembler(jm, db), estimator, detector=config,
+                             joint_timeout=args.joint_timeout, send=args.send, recorder=recorder)
+    open_bus = bus_opener(args)
+    first = open_bus()  # a bus that cannot be opened at all is an error, not a reconnect loop
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    tty = sys.stdout.isatty() and not args.quiet
+    print(f"listen: {', '.join(o.name for o in observers)} on {first.channel_info}, joints "
+          f"{', '.join(robot.joint_names)}", flush=True)
+    pending = [first]
+
+    def opener():  # noqa: ANN202 - first call hands over the bus opened above
+        return pending.pop() if pending else open_bus()
+
+    def status(st: dict[str, object]) -> None:
+        if tty:
+            print("\r" + _status_line(st), end="", flush=True)
+
+    try:
+        listen(opener, listener, duration=args.duration, stop=stop, on_status=status)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    if tty:
+        print()
+    summary = listener.summary()
+    if recorder is not None:
+        summary["record"] = {"path": args.record, "cycles": recorder.written, "dropped": recorder.dropped}
+    print(_summary_text(summary), flush=True)
+    if args.summary:
+        write_text_atomic(args.summary, json.dumps(summary, indent=2, default=str) + "\n")
+    return 0
+
+
+def _summary_text(s: dict[str, object]) -> str:
+    a, li, lat = s["assembler"], s["listener"], s["latency"]
+    lines = [
+        f"listen: {a['frames']} frames, {a['cycles']} cycles, {a['dropped_cycles']} dropped, "  # type: ignore[index]
+        f"{a['unknown_ids']} unknown, {a['bad_dlc']} bad DLC, {a['error_frames']} error frames, "  # type: ignore[index]
+        f"{li['bus_errors']} bus errors, {li['reconnects']} reconnects, {li['resets']} observer resets",  # type: ignore[index]
+        f"listen: latency frame->estimate p50 {lat['p50_ms']} ms, p99 {lat['p99_ms']} ms, "  # type: ignore[index]
+        f"max {lat['max_ms']} ms",  # type: ignore[index]
+    ]
+    dets = [e for e in s["events"] if e.get("kind") == "detection" and e.get("phase") == "onset"]  # type: ignore[union-attr,attr-defined]
+    for e in dets:
+        lines.append(f"listen: {e['level']} on {e['joint_name']} at {e['onset']:.3f} s (peak so far "
+                     f"{e['peak']:+.2f} N.m)")
+    others = [e for e in s["events"] if e.get("kind") != "detection"]  # type: ignore[union-attr,attr-defined]
+    for e in others:
+        lines.append(f"listen: {e['kind']} at {e['t']:.3f} s {json.dumps({k: v for k, v in e.items() if k not in ('t', 'kind')})}")
+    return "\n".join(lines)

@@ -1,0 +1,67 @@
+"""``fto-fmi sim-arm``: the simulated arm as its own process, sending protocol frames in real time."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import threading
+import time
+from types import FrameType
+
+from ..sim.scenarios import SCENARIOS
+from ._bus import add_bus_arguments, bus_opener
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``sim-arm``."""
+    p = sub.add_parser("sim-arm", help="the simulated arm on a CAN bus (feedback + ground-truth frames)",
+                       description=__doc__)
+    add_bus_arguments(p)
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="collision",
+                   help="simulated study to play, default %(default)s")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="cycle rate (the scenario is simulated at this sample rate), default 1000")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="seconds to run (without --loop: the scenario is simulated this long, holding the "
+                        "end pose); default the scenario's own (4 s), or forever with --loop")
+    p.add_argument("--loop", action="store_true", help="start the scenario over after its end (arm restart)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed, default 0")
+    p.add_argument("--no-truth", action="store_true", help="do not send the ground-truth frames")
+    p.add_argument("--dbc", metavar="FILE", help="DBC of the protocol (default: the packaged arm.dbc)")
+    p.add_argument("--summary", metavar="FILE", help="write the transmit counts as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate, encode, open the bus, send paced against a monotonic clock, report the counts."""
+    from ..atomic import write_text_atomic
+    from ..live.protocol import load_dbc
+    from ..live.transmitter import Transmitter, scenario_for, scenario_frames
+
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    db = load_dbc(args.dbc)
+    scenario = scenario_for(args.scenario, args.rate, None if args.loop else args.duration)
+    cycles = scenario_frames(db, scenario, seed=args.seed, truth=not args.no_truth)
+    bus = bus_opener(args)()
+    print(f"sim-arm: {args.scenario}, {len(cycles)} cycles of {len(cycles[0])} frames at "
+          f"{1 / scenario.dt:g} Hz on {bus.channel_info}{' (looping)' if args.loop else ''}", flush=True)
+    t0 = time.monotonic()
+    try:
+        stats = Transmitter(bus, cycles, scenario.dt).run(args.duration if args.loop else None, args.loop, stop)
+    finally:
+        bus.shutdown()
+    elapsed = time.monotonic() - t0
+    out = stats.as_dict() | {"elapsed_s": elapsed, "scenario": args.scenario, "rate_hz": 1 / scenario.dt}
+    print(f"sim-arm: sent {stats.frames} frames in {stats.cycles} cycles over {elapsed:.2f} s; "
+          f"late cycles {stats.late_cycles} (worst {stats.max_lateness * 1e3:.2f} ms), "
+          f"send errors {stats.send_errors}", flush=True)
+    if args.summary:
+        write_text_atomic(args.summary, json.dumps(out, indent=2) + "\n")
+    return 0 if stats.send_errors == 0 else 1

@@ -1,0 +1,365 @@
+"""The live listener: CAN frames → :class:`CycleAssembler` → :class:`StreamingEstimator` → detection.
+
+:class:`LiveEstimator` is a python-can ``Listener`` (give it to a ``can.Notifier``): every frame goes
+through the cycle assembler; every completed cycle through the streaming observers (re-initialised when
+the assembler flags a reset), the streaming collision detector, and optionally back onto the bus as
+estimate/alarm frames, to a recorder and to a callback. :func:`run` owns the bus: it opens it, runs the
+Notifier, reconnects with exponential back-off when the bus goes away, and stops on a duration or an event.
+
+Latency is measured from the arrival of the frame that completed a cycle (``perf_counter`` when the
+Notifier hands it over) to the estimate of that cycle, in a fixed 1 µs histogram (bounded memory).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import can
+import numpy as np
+
+from ..detect import Detector, DetectorConfig, Episode, Event, Thresholds, score_detection
+from ..errors import FtoError, SampleError
+from ..pipeline import StreamingEstimator
+from .assembler import Cycle, CycleAssembler
+from .protocol import alarm_frame, estimate_frames
+
+#: Reference |τ_d| (N·m) above which the truth counts as a collision episode when scoring detection.
+TRUTH_LEVEL = 0.1
+
+
+class LatencyStats:
+    """Latencies in a histogram of 1 µs bins up to ``limit`` s (larger ones counted as overflow)."""
+
+    def __init__(self, limit: float = 0.1) -> None:
+        self.bins = np.zeros(int(round(limit * 1e6)) + 1, dtype=np.int64)
+        self.count = 0
+        self.max = 0.0
+        self.overflow = 0
+
+    def add(self, seconds: float) -> None:
+        """Record one latency (s)."""
+        self.count += 1
+        if seconds > self.max:
+            self.max = seconds
+        i = int(seconds * 1e6)
+        if i < 0:
+            i = 0
+        if i >= self.bins.size:
+            self.overflow += 1
+            i = self.bins.size - 1
+        self.bins[i] += 1
+
+    def quantile(self, p: float) -> float | None:
+        """The p-quantile (0 … 1), s, to 1 µs (None when empty)."""
+        if self.count == 0:
+            return None
+        rank = max(1, int(np.ceil(p * self.count)))
+        return float(np.searchsorted(np.cumsum(self.bins), rank)) * 1e-6
+
+    def describe(self) -> dict[str, object]:
+        """p50, p99 and max in ms, and the count."""
+        def ms(x: float | None) -> float | None:
+            return None if x is None else round(x * 1e3, 4)
+        return {"count": self.count, "p50_ms": ms(self.quantile(0.5)), "p99_ms": ms(self.quantile(0.99)),
+                "max_ms": ms(self.max if self.count else None), "over_limit": self.overflow}
+
+
+class Recorder(Protocol):
+    """Where a listener writes decoded joint states, estimates and events (e.g. an MCAP file)."""
+
+    def write_cycle(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                    tau_ext_ref: np.ndarray | None, estimates: dict[str, np.ndarray]) -> None: ...
+
+    def write_event(self, t: float, event: dict[str, object]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class LiveCounters:
+    """What the listener itself counted (the assembler has its own counters)."""
+
+    estimates: int = 0
+    resets: int = 0
+    bus_errors: int = 0
+    reconnects: int = 0
+    processing_errors: int = 0
+    joint_timeouts: int = 0
+    frames_sent: int = 0
+    send_errors: int = 0
+
+
+class LiveEstimator(can.Listener):
+    """Frames in, estimates and events out (see the module docstring).
+
+    ``estimator`` works in the robot's joint order; the joint map's order is mapped onto it by name.
+    The first observer of the estimator drives detection, alarms and the estimate frames.
+    ``joint_timeout``: s without frames of a joint before a joint-timeout alarm.
+    """
+
+    def __init__(self, assembler: CycleAssembler, estimator: StreamingEstimator, *,
+                 detector: DetectorConfig | None = None, joint_timeout: float = 0.05,
+                 send: bool = False, recorder: Recorder | None = None,
+                 on_estimate: Callable[[float, dict[str, np.ndarray]], None] | None = None) -> None:
+        self.assembler = assembler
+        self.estimator = estimator
+        robot_names = tuple(estimator.robot.joint_names)
+        map_names = assembler.joint_map.joint_names
+        if set(robot_names) != set(map_names) or len(robot_names) != len(map_names):
+            raise SampleError(f"listen: joint map joints {list(map_names)} do not match the robot's "
+                              f"{list(robot_names)}; rename them in the joint map")
+        self.joint_names = robot_names
+        self._order = np.array([map_names.index(name) for name in robot_names])
+        self.primary = estimator.observers[0].name
+        self.detector = Detector(robot_names, detector)
+        n = len(robot_names)
+        self._truth = Detector(robot_names, DetectorConfig(
+            thresholds=Thresholds.explicit(n, TRUTH_LEVEL, TRUTH_LEVEL, hysteresis=1.0)))
+        self._truth_seen = False
+        self.joint_timeout = float(joint_timeout)
+        self.send = send
+        self.bus: can.BusABC | None = None
+        self.recorder = recorder
+        self.on_estimate = on_estimate
+        self.counters = LiveCounters()
+        self.latency = LatencyStats()
+        self.bus_latency = LatencyStats(limit=1.0)
+        self.events: list[dict[str, object]] = []
+        self.last: dict[str, np.ndarray] = {}
+        self.alarm = "none"
+        self.stale: list[int] = []
+        self.bus_failed = threading.Event()
+        self.last_error: str | None = None
+        self._alarm_counter = 0
+        self._prev_q: np.ndarray | None = None
+        self._prev_t: float | None = None
+        self._lock = threading.Lock()
+        self.started = time.monotonic()
+        #: absolute time (µs, the bus clock) of the first cycle; times in estimates and events are relative
+        self.t0_us: int | None = None
+
+    # -------------------------------------------------------------- can.Listener
+    def on_message_received(self, msg: can.Message) -> None:
+        """One frame from the Notifier: assemble, estimate every completed cycle, check stale joints."""
+        arrival = time.perf_counter()
+        with self._lock:
+            try:
+                for cycle in self.assembler.feed(msg):
+                    self._process(cycle, arrival, float(msg.timestamp))
+                self._check_stale(float(msg.timestamp))
+            except FtoError as exc:
+                self.counters.processing_errors += 1
+                self.last_error = str(exc)
+
+    def on_error(self, exc: Exception) -> None:
+        """The bus failed under the Notifier: count it and let :func:`run` reconnect."""
+        self.counters.bus_errors += 1
+        self.last_error = f"{type(exc).__name__}: {exc}"
+        self.bus_failed.set()
+
+    # ----------------------------------------------------------------- process
+    def _relative(self, t: float) -> float:
+        """Cycle time (absolute, s) → s since the first cycle, exactly as the CAN-log reader computes it
+        (integer µs → ns → float64 / 1e9), so live and logged runs are bit-identical."""
+        t_us = int(round(t * 1e6))
+        if self.t0_us is None:
+            self.t0_us = t_us
+            if self.recorder is not None and hasattr(self.recorder, "t0_ns"):
+                self.recorder.t0_ns = t_us * 1000
+        return float((t_us - self.t0_us) * 1000) / 1e9
+
+    def _process(self, cycle: Cycle, arrival: float, stamp: float) -> None:
+        t = self._relative(cycle.t)
+        if cycle.reset:
+            if cycle.reason != "start":
+                self.counters.resets += 1
+                self._note(t, {"kind": "observer_reset", "reason": cycle.reason})
+            self.estimator.reset()
+            self._prev_q = None
+        order = self._order
+        q, tau = cycle.q[order], cycle.tau[order]
+        if cycle.qd is not None:
+            qd = cycle.qd[order]
+        elif self._prev_q is None or self._prev_t is None:
+            qd = np.zeros_like(q)  # backward difference, q̇[0] = 0 (as the log readers derive it)
+        else:
+            qd = (q - self._prev_q) / (t - self._prev_t)
+        self._prev_q, self._prev_t = q, t
+        est = self.estimator.step(t, q, qd, tau)
+        primary = est[self.primary]
+        changed = self.detector.feed(t, primary)
+        self.latency.add(time.perf_counter() - arrival)
+        lag = time.time() - stamp
+        if 0.0 <= lag < 10.0:
+            self.bus_latency.add(lag)
+        self.counters.estimates += 1
+        self.last = est
+        if cycle.tau_ext_ref is not None:
+            self._truth_seen = True
+            self._truth.feed(t, cycle.tau_ext_ref[order])
+        for ev in changed:
+            self._on_event(ev)
+        if self.send and self.bus is not None:
+            self._send(estimate_frames(self.assembler.db, time.time(), primary))
+        if self.recorder is not None:
+            self.recorder.write_cycle(t, q, qd, tau, None if cycle.tau_ext_ref is None
+                                      else cycle.tau_ext_ref[order], est)
+        if self.on_estimate is not None:
+            self.on_estimate(t, est)
+
+    def _on_event(self, ev: Event) -> None:
+        started = ev.end is None
+        self._note(ev.onset if started else float(ev.end or ev.onset),
+                   {"kind": "detection", "phase": "onset" if started else "end", **ev.to_dict()})
+        open_levels = [e for e in self.detector.finish()]
+        level = "collision" if any(e.level == "collision" for e in open_levels) else (
+            "contact" if open_levels else "none")
+        if level != self.alarm:
+            self.alarm = level
+            top = max(open_levels, key=lambda e: abs(e.peak), default=None)
+            self._send_alarm(ev.onset, level, None if top is None else top.joint,
+                             0.0 if top is None else top.peak)
+
+    def _check_stale(self, now: float) -> None:
+        stale = self.assembler.stale_joints(self.joint_timeout)
+        if stale == self.stale:
+            return
+        t = now
+        if stale and not self.stale:
+            self.counters.joint_timeouts += 1
+        names = [self.assembler.joint_map.joint_names[j] for j in stale]
+        t = self._relative(t) if self.t0_us is not None else 0.0
+        self._note(t, {"kind": "joint_timeout" if stale else "joints_reporting", "joints": names})
+        self.stale = stale
+        self._send_alarm(t, "joint_timeout" if stale else self.alarm, None, 0.0)
+
+    def _note(self, t: float, event: dict[str, object]) -> None:
+        record = {"t": t, **event}
+        self.events.append(record)
+        if self.recorder is not None:
+            self.recorder.write_event(t, record)
+
+    def _send_alarm(self, t: float, state: str, joint: int | None, peak: float) -> None:
+        if not (self.send and self.bus is not None):
+            return
+        self._alarm_counter += 1
+        self._send([alarm_frame(self.assembler.db, time.time(), state, joint, peak, self.stale,
+                                self._alarm_counter)])
+
+    def _send(self, frames: list[can.Message]) -> None:
+        assert self.bus is not None
+        for frame in frames:
+            try:
+                self.bus.send(frame)
+                self.counters.frames_sent += 1
+            except can.CanError:
+                self.counters.send_errors += 1
+
+    # ------------------------------------------------------------------ views
+    def finish(self) -> None:
+        """End of input: close the open cycle and process it."""
+        with self._lock:
+            arrival = time.perf_counter()
+            for cycle in self.assembler.flush():
+                self._process(cycle, arrival, cycle.t)
+
+    def detection_score(self) -> dict[str, object] | None:
+        """Detection delays / misses / false alarms against the truth frames (None without truth)."""
+        if not self._truth_seen:
+            return None
+        episodes = [Episode(e.joint, e.onset, e.end, e.peak, e.onset_index, e.end_index or -1)
+                    for e in self._truth.events() if e.level == "collision"]
+        return score_detection(self.detector.events(), episodes, self.joint_names)  # type: ignore[return-value]
+
+    def status(self) -> dict[str, object]:
+        """A snapshot for the status line: counts, latency, the last estimate, alarm."""
+        with self._lock:
+            a = self.assembler.counters
+            return {"elapsed": time.monotonic() - self.started, "frames": a.frames, "cycles": a.cycles,
+                    "dropped": a.dropped_cycles, "unknown": a.unknown_ids, "bad_dlc": a.bad_dlc,
+                    "p99_ms": self.latency.describe()["p99_ms"], "alarm": self.alarm,
+                    "stale": [self.joint_names[j] for j in self.stale] if self.stale else [],
+                    "tau_ext": None if not self.last else self.last[self.primary].tolist(),
+                    "reconnects": self.counters.reconnects}
+
+    def summary(self) -> dict[str, object]:
+        """Everything counted, latency p50/p99/max, events and the detection score, as JSON-ready data."""
+        with self._lock:
+            a = self.assembler.counters
+            return {
+                "joints": list(self.joint_names), "observers": [o.name for o in self.estimator.observers],
+                "primary": self.primary, "duration_s": time.monotonic() - self.started,
+                "assembler": a.as_dict(), "listener": self.counters.__dict__.copy(),
+                "period_s": self.assembler.period,
+                "t0_s": None if self.t0_us is None else self.t0_us * 1e-6,
+                "latency": self.latency.describe(), "bus_latency": self.bus_latency.describe(),
+                "thresholds": None if self.detector.thresholds is None
+                else self.detector.thresholds.describe(self.joint_names),
+                "events": [e for e in self.events],
+                "detections": [e.to_dict() for e in self.detector.events()],
+                "detection_score": self.detection_score(),
+                "last_error": self.last_error,
+            }
+
+
+def _shutdown(bus: can.BusABC, timeout: float = 2.0) -> None:
+    """Shut a bus down without letting a dead connection hang the caller for more than ``timeout`` s."""
+    worker = threading.Thread(target=lambda: _quiet(bus.shutdown), daemon=True)
+    worker.start()
+    worker.join(timeout)
+
+
+def _quiet(func: Callable[[], Any]) -> None:
+    try:
+        func()
+    except Exception:  # noqa: BLE001 - a failing shutdown of a dead bus is expected
+        pass
+
+
+def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration: float | None = None,
+        stop: threading.Event | None = None, on_status: Callable[[dict[str, object]], None] | None = None,
+        status_every: float = 0.5, backoff: tuple[float, float] = (0.1, 5.0)) -> LiveEstimator:
+    """Listen until ``duration`` s passed or ``stop`` is set; reconnect (back-off from ``backoff[0]`` doubling
+    to ``backoff[1]`` s) when opening or reading the bus fails. Returns the listener (ask it for a summary)."""
+    stop = stop or threading.Event()
+    deadline = None if duration is None else time.monotonic() + duration
+
+    def remaining() -> float:
+        return np.inf if deadline is None else deadline - time.monotonic()
+
+    delay = backoff[0]
+    connected = False
+    while not stop.is_set() and remaining() > 0:
+        try:
+            bus = open_bus()
+        except Exception as exc:  # noqa: BLE001 - any interface may fail in its own way
+            listener.counters.bus_errors += 1
+            listener.last_error = f"{type(exc).__name__}: {exc}"
+            stop.wait(min(delay, max(0.0, remaining())))
+            delay = min(2 * delay, backoff[1])
+            continue
+        if connected:
+            listener.counters.reconnects += 1
+        connected = True
+        delay = backoff[0]
+        listener.bus = bus
+        listener.bus_failed.clear()
+        notifier = can.Notifier(bus, [listener], timeout=0.05)
+        try:
+            while not stop.is_set() and remaining() > 0 and not listener.bus_failed.is_set():
+                stop.wait(min(status_every, max(0.0, remaining())))
+                if on_status is not None:
+                    on_status(listener.status())
+        finally:
+            notifier.stop(timeout=1.0)
+            listener.bus = None
+            _shutdown(bus)
+        if listener.bus_failed.is_set():
+            stop.wait(min(delay, max(0.0, remaining())))
+            delay = min(2 * delay, backoff[1])
+    listener.finish()
+    return listener

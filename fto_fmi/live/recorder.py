@@ -1,0 +1,132 @@
+"""``listen --record OUT.mcap``: the live run as MCAP, on the topics of ``analyze``'s overlay.
+
+- ``/joint_states`` — sensor_msgs/msg/JointState: decoded q (rad), q̇ (rad/s), τ (N·m) per cycle;
+- ``/ground_truth/tau_ext`` — JointState, effort = τ_d (N·m) when the arm sends truth frames;
+- ``/fto/<observer>/tau_ext`` — JointState, effort = τ̂_ext (N·m);
+- ``/fto/events`` — collision events (JSON, the overlay's schema), written when each event ends;
+- ``/fto/listener`` — the listener's other notes (observer resets, joint timeouts), JSON.
+
+Times are the bus clock (ns). Writing happens on a background thread fed through a bounded queue, so the
+estimation thread never waits for the disk; a full queue drops records and counts them (``dropped``).
+The file appears under its name only when :meth:`McapRecorder.close` succeeds (the writer is atomic).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis import EVENT_SCHEMA, EVENTS_TOPIC, estimate_topic
+from ..logs.mcap_io import GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, McapWriter
+
+#: Topic of the listener's own notes (resets, joint timeouts).
+LISTENER_TOPIC = "/fto/listener"
+_BATCH = 500
+
+
+class McapRecorder:
+    """Record cycles, estimates and events to ``path`` (see the module docstring); ``t0_ns`` is the bus
+    time of t = 0 s; ``params``: observer parameters for the ``fto_observers`` metadata record."""
+
+    def __init__(self, path: str | Path, joint_names: tuple[str, ...], observers: list[str],
+                 params: dict[str, dict[str, object]] | None = None, max_queue: int = 200_000) -> None:
+        self.path = Path(path)
+        self.joint_names = tuple(joint_names)
+        self.observers = list(observers)
+        self.t0_ns = 0
+        self.dropped = 0
+        self.written = 0
+        self._writer = McapWriter(self.path)
+        if params:
+            self._writer.add_metadata("fto_observers", {k: json.dumps(v, sort_keys=True, default=str)
+                                                        for k, v in params.items()})
+        self._queue: queue.Queue[tuple[str, object] | None] = queue.Queue(max_queue)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="fto-mcap-recorder", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------ Recorder protocol
+    def write_cycle(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                    tau_ext_ref: np.ndarray | None, estimates: dict[str, np.ndarray]) -> None:
+        """Queue one cycle (t in s since t0, arrays in the robot's joint order)."""
+        self._put(("cycle", (t, q, qd, tau, tau_ext_ref, {k: np.array(v) for k, v in estimates.items()})))
+
+    def write_event(self, t: float, event: dict[str, object]) -> None:
+        """Queue one listener event (detections are written when they end, with their duration)."""
+        self._put(("event", (t, dict(event))))
+
+    def close(self) -> None:
+        """Finish writing and put the file in place (raises if writing failed)."""
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is not None:
+            self._writer.abort()
+            raise self._error
+        self._writer.close()
+
+    # ---------------------------------------------------------------- internal
+    def _put(self, item: tuple[str, object]) -> None:
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def _work(self) -> None:
+        cycles: list[tuple] = []  # type: ignore[type-arg]
+        try:
+            while True:
+                item = self._queue.get()
+                if item is None:
+                    break
+                kind, payload = item
+                if kind == "cycle":
+                    cycles.append(payload)  # type: ignore[arg-type]
+                    if len(cycles) >= _BATCH:
+                        self._flush(cycles)
+                        cycles = []
+                else:
+                    self._flush(cycles)
+                    cycles = []
+                    self._event(*payload)  # type: ignore[misc]
+            self._flush(cycles)
+        except BaseException as exc:  # noqa: BLE001 - reported by close()
+            self._error = exc
+
+    def _ns(self, t: np.ndarray | float) -> np.ndarray:
+        return self.t0_ns + np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
+
+    def _flush(self, cycles: list[tuple]) -> None:  # type: ignore[type-arg]
+        if not cycles:
+            return
+        w = self._writer
+        t_ns = self._ns(np.array([c[0] for c in cycles]))
+        names = self.joint_names
+        w.write_joint_states(JOINT_STATES_TOPIC, t_ns, names, np.array([c[1] for c in cycles]),
+                             np.array([c[2] for c in cycles]), np.array([c[3] for c in cycles]))
+        with_ref = [i for i, c in enumerate(cycles) if c[4] is not None]
+        if with_ref:
+            w.write_joint_states(GROUND_TRUTH_TOPIC, t_ns[with_ref], names, np.zeros((len(with_ref), 0)), None,
+                                 np.array([cycles[i][4] for i in with_ref]))
+        empty = np.zeros((len(cycles), 0))
+        for name in self.observers:
+            w.write_joint_states(estimate_topic(name), t_ns, names, empty, None,
+                                 np.array([c[5][name] for c in cycles]))
+        self.written += len(cycles)
+
+    def _event(self, t: float, event: dict[str, object]) -> None:
+        t_ns = int(self._ns(t))
+        if event.get("kind") == "detection":
+            if event.get("phase") != "end":
+                return
+            msg = {"observer": self.observers[0], "joint": event["joint_name"], "joint_index": event["joint"],
+                   "level": event["level"], "onset": event["onset"], "end": event["end"],
+                   "duration": event["duration"], "peak": event["peak"], "peak_time": event["peak_time"]}
+            onset_ns = int(self._ns(float(event["onset"])))  # type: ignore[arg-type]
+            self._writer.write_json(EVENTS_TOPIC, onset_ns, msg, schema_name="fto_fmi/CollisionEvent",
+                                    json_schema=EVENT_SCHEMA)
+        else:
+            self._writer.write_json(LISTENER_TOPIC, t_ns, event, schema_name="fto_fmi/ListenerNote")

@@ -1,0 +1,129 @@
+"""The simulated arm on a CAN bus: a scenario's measured samples sent as protocol frames in real time.
+
+Each cycle k sends the truth frame(s) (``ARM_TRUTH_A/B``, τ_d at t_k) and then one ``JOINT<k>_FEEDBACK``
+frame per joint (measured q, q̇, τ at t_k). Cycle k is due at ``start + k · period`` on a monotonic clock
+(absolute deadlines, so sleeping never accumulates drift); a cycle that is late is sent at once and counted
+(``late_cycles``), never skipped. With ``loop`` the scenario starts over after its last sample (the arm
+"restarts": positions jump back to the start pose).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import can
+import numpy as np
+
+from ..errors import ParameterError
+from ..sim import Scenario
+from ..sim.scenarios import get_scenario
+from .protocol import feedback_frames, truth_frames
+
+
+def scenario_for(name: str, rate: float | None = None, duration: float | None = None) -> Scenario:
+    """Scenario ``name`` sampled at ``rate`` Hz (default its own, 1 kHz) lasting ``duration`` s (default its own)."""
+    scenario = get_scenario(name)
+    if rate is not None:
+        if not (np.isfinite(rate) and 1.0 <= rate <= 20000.0):
+            raise ParameterError(f"sim-arm: rate must be in 1 … 20000 Hz, got {rate}")
+        scenario = replace(scenario, dt=1.0 / rate)
+    if duration is not None:
+        if not (np.isfinite(duration) and duration > 0):
+            raise ParameterError(f"sim-arm: duration must be > 0 s, got {duration}")
+        scenario = replace(scenario, duration=duration)
+    return scenario
+
+
+def encode_run(db: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+               tau_d: np.ndarray | None) -> list[list[can.Message]]:
+    """Frames of every cycle (truth first, then feedback per joint), stamped with the sample times t (s)."""
+    cycles = []
+    for k in range(len(t)):
+        frames = [] if tau_d is None else truth_frames(db, float(t[k]), tau_d[k])
+        frames += feedback_frames(db, float(t[k]), q[k], qd[k], tau[k])
+        cycles.append(frames)
+    return cycles
+
+
+def scenario_frames(db: Any, scenario: Scenario, seed: int | None = 0,
+                    truth: bool = True) -> list[list[can.Message]]:
+    """Simulate ``scenario`` and encode what the arm measured (and τ_d when ``truth``), cycle by cycle."""
+    run = scenario.run(seed=seed)
+    s = run.samples
+    return encode_run(db, s.t, s.q, s.qd, s.tau, run.tau_d if truth else None)
+
+
+@dataclass
+class TransmitStats:
+    """What the transmitter did: cycles and frames sent, late cycles (> 1 period behind), worst lateness (s),
+    send errors, loops started."""
+
+    cycles: int = 0
+    frames: int = 0
+    late_cycles: int = 0
+    max_lateness: float = 0.0
+    send_errors: int = 0
+    loops: int = 0
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready copy."""
+        return asdict(self)
+
+
+class Transmitter:
+    """Send pre-encoded cycles on ``bus`` every ``period`` s against a monotonic clock."""
+
+    def __init__(self, bus: can.BusABC, cycles: list[list[can.Message]], period: float, *,
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        if not cycles:
+            raise ParameterError("sim-arm: nothing to send (the scenario has no samples)")
+        if not (np.isfinite(period) and period > 0):
+            raise ParameterError(f"sim-arm: period must be > 0 s, got {period}")
+        self.bus = bus
+        self.cycles = cycles
+        self.period = float(period)
+        self.clock = clock
+        self.sleep = sleep
+        self.stats = TransmitStats()
+
+    def run(self, duration: float | None = None, loop: bool = False,
+            stop: threading.Event | None = None) -> TransmitStats:
+        """Send until the cycles run out (or, with ``loop``, until ``duration`` s or ``stop`` is set)."""
+        st = self.stats
+        n_cycles = len(self.cycles)
+        limit = None if duration is None else max(1, int(round(duration / self.period)))
+        if not loop:
+            limit = n_cycles if limit is None else min(limit, n_cycles)
+        start = self.clock()
+        k = 0
+        while limit is None or k < limit:
+            if stop is not None and stop.is_set():
+                break
+            due = start + k * self.period
+            wait = due - self.clock()
+            if wait > 0:
+                self.sleep(wait)
+            else:
+                lateness = -wait
+                st.max_lateness = max(st.max_lateness, lateness)
+                if lateness > self.period:
+                    st.late_cycles += 1
+            i = k % n_cycles
+            if i == 0:
+                st.loops += 1
+            stamp = time.time()
+            for msg in self.cycles[i]:
+                msg.timestamp = stamp
+                try:
+                    self.bus.send(msg)
+                    st.frames += 1
+                except can.CanError:
+                    st.send_errors += 1
+            st.cycles += 1
+            k += 1
+        return st
