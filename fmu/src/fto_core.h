@@ -31,7 +31,7 @@
  * Matrices are row-major n×n, packed (element (i, j) at [i*n + j]).
  *
  * State: fto_state is a plain struct (no pointers inside): an FMU may memcpy it to get/set/serialize its
- * state. sizeof(fto_state) is about 5.3 kB with FTO_MAX_JOINTS = 16 (fto_state_size() returns it).
+ * state. sizeof(fto_state) is 5712 bytes on LP64 with FTO_MAX_JOINTS = 16 (fto_state_size() returns it).
  *
  * Build: compile with -ffp-contract=off (no fused multiply-add) so that every caller of this file (the
  * Python fast path, the FMUs) gets bit-identical results.
