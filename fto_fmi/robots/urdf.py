@@ -136,6 +136,11 @@ class _Vectorised:
         # R_i = R_parent · (P + sin q · P[a]× + (1 − cos q) · P[a]×²), P the placement rotation
         self._k = [tuple(m[:, :, None] for m in (j.rot, j.rot @ _skew(j.axis),
                                                  j.rot @ _skew(j.axis) @ _skew(j.axis))) for j in joints]
+        # I_c = Σ_k u_k u_kᵀ with u_k = √λ_k e_k (eigen-decomposition), so R I_c Rᵀ = Σ_k (R u_k)(R u_k)ᵀ
+        self._u = []
+        for j in joints:
+            lam, vec = np.linalg.eigh(j.inertia)
+            self._u.append([np.sqrt(lam[k]) * vec[:, k] for k in range(3) if lam[k] > 0])
         self.ancestors: list[list[int]] = []
         for i in range(len(joints)):
             chain = [i]
@@ -143,9 +148,13 @@ class _Vectorised:
                 chain.append(joints[chain[-1]].parent)
             self.ancestors.append(chain)
 
-    def run(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
-        """Terms for q, q̇ given as [n, N] (joint-major); results [N, n] (M: [N, n, n])."""
+    def run(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
+        """Terms for q, q̇ given as [n, N] (joint-major); results [N, n] (M: [N, n, n]).
+        With ``qd`` None only M is computed."""
         joints, n, N = self.joints, len(self.joints), q.shape[1]
+        mass_only = qd is None
+        if qd is None:
+            qd = np.zeros_like(q)
         R: list[np.ndarray] = []
         S_lin, S_ang, V_lin, V_ang, C_w = [], [], [], [], []
         P: list[np.ndarray] = []
@@ -180,6 +189,9 @@ class _Vectorised:
             V_lin.append(v_lin + s_lin * qd[i])
             V_ang.append(v_ang + s_ang * qd[i])
             C_w.append(_mv(Ri, np.broadcast_to(j.lever[:, None], (3, N))) + pi)
+
+        if mass_only:
+            return {"M": self._mass(R, S_lin, S_ang, C_w)}
 
         def rot_inertia(i: int, x: np.ndarray) -> np.ndarray:
             """I_w x = R I_c Rᵀ x (rotational inertia about the centre of mass, world axes)."""
@@ -249,24 +261,27 @@ class _Vectorised:
         eye = np.eye(3)[:, :, None]
         for i, j in enumerate(joints):
             c = C_w[i]
-            i_w = _mm(_mm(R[i], np.broadcast_to(j.inertia[:, :, None], (3, 3, N))), R[i].transpose(1, 0, 2))
-            rot.append(i_w + j.mass * (_dot(c, c) * eye - c[:, None] * c[None, :]))
+            acc = j.mass * (_dot(c, c) * eye - c[:, None] * c[None, :])
+            for u in self._u[i]:
+                ru = _mv(R[i], np.broadcast_to(u[:, None], (3, N)))
+                acc += ru[:, None] * ru[None, :]
+            rot.append(acc)
         for i in range(n - 1, -1, -1):
             par = joints[i].parent
             if par >= 0:
                 mass[par] = mass[par] + mass[i]
                 mc[par] = mc[par] + mc[i]
                 rot[par] = rot[par] + rot[i]
-        M = np.zeros((N, n, n))
+        M = np.zeros((n, n, N))
         for k in range(n):
             # f = I^c S_k: linear m s_lin − (m c) × s_ang, angular I_O s_ang + (m c) × s_lin
             f_lin = mass[k] * S_lin[k] - _cross(mc[k], S_ang[k])
             f_ang = _mv(rot[k], S_ang[k]) + _cross(mc[k], S_lin[k])
             for j in self.ancestors[k]:
                 val = _dot(S_lin[j], f_lin) + _dot(S_ang[j], f_ang)
-                M[:, j, k] = val
-                M[:, k, j] = val
-        return M
+                M[j, k] = val
+                M[k, j] = val
+        return np.ascontiguousarray(M.transpose(2, 0, 1))
 
 
 class URDFRobot(RigidBodyModel):
@@ -328,7 +343,7 @@ class URDFRobot(RigidBodyModel):
         #: joint torque per unit of the log's effort: 1, or k_t·N (N·m/A) when the effort is motor current
         self.effort_gain = (np.ones(self.n) if self.params.effort == "torque"
                             else self.params.torque_per_amp(self.joint_names))
-        self._cache: tuple[np.ndarray, np.ndarray, bool, bool, dict[str, np.ndarray]] | None = None
+        self._cache: tuple[np.ndarray, np.ndarray | None, bool, bool, dict[str, np.ndarray]] | None = None
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -406,21 +421,25 @@ class URDFRobot(RigidBodyModel):
                               f"got shape {shape}")
         return shape[:-1], [np.ascontiguousarray(np.broadcast_to(a, shape).reshape(-1, self.n)) for a in arrs]
 
-    def _terms(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
-        """p, Cᵀq̇, G (and Cq̇, M) for flat [N, n] inputs; the last result is kept for the next call."""
+    def _terms(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool,
+               want_m: bool) -> dict[str, np.ndarray]:
+        """p, Cᵀq̇, G (and Cq̇, M) for flat [N, n] inputs; the last result is kept for the next call.
+        ``qd`` None: M only."""
         c = self._cache
         if (c is not None and c[0].shape == q.shape and (c[2] or not want_cqd) and (c[3] or not want_m)
-                and np.array_equal(c[0], q) and np.array_equal(c[1], qd)):
+                and (c[1] is None) == (qd is None) and np.array_equal(c[0], q)
+                and (qd is None or np.array_equal(c[1], qd))):
             return c[4]
         if self._use_vectorised(q.shape[0]):
             assert self._vec is not None
             parts = [self._vec.run(np.ascontiguousarray(q[s:s + BLOCK].T),
-                                   np.ascontiguousarray(qd[s:s + BLOCK].T), want_cqd, want_m)
+                                   None if qd is None else np.ascontiguousarray(qd[s:s + BLOCK].T),
+                                   want_cqd, want_m)
                      for s in range(0, q.shape[0], BLOCK)]
             out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if len(parts) > 1 else parts[0]
         else:
-            out = self._terms_pinocchio(q, qd, want_cqd, want_m)
-        self._cache = (q.copy(), qd.copy(), want_cqd, want_m, out)
+            out = self._terms_pinocchio(q, np.zeros_like(q) if qd is None else qd, want_cqd, want_m)
+        self._cache = (q.copy(), None if qd is None else qd.copy(), want_cqd, want_m, out)
         return out
 
     def _terms_pinocchio(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool,
@@ -451,7 +470,7 @@ class URDFRobot(RigidBodyModel):
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q), kg·m², shape [..., n, n]."""
         lead, (qf,) = self._flat(q)
-        return self._terms(qf, np.zeros_like(qf), False, True)["M"].reshape(lead + (self.n, self.n))
+        return self._terms(qf, None, False, True)["M"].reshape(lead + (self.n, self.n))
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, q̇) as pinocchio computes it (Ṁ = C + Cᵀ), kg·m²/s, shape [..., n, n]."""
