@@ -29,7 +29,7 @@ from .report import ReadReport
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 0x07, 0x0C, 0x0F
 #: Message record: opcode u8, length u64, channel u16, sequence u32, log_time u64, publish_time u64, data
 MESSAGE_HEADER = 31
 #: Largest record this reader loads (a corrupt length field must not allocate the machine away).
@@ -64,9 +64,34 @@ class MessageBatch:
         return self.buf[start:start + int(self.sizes[i])].tobytes()
 
     def payload_rows(self, index: np.ndarray, size: int) -> np.ndarray:
-        """Payloads of records ``index`` (all ``size`` bytes long) as a [len(index), size] uint8 array."""
+        """Payloads of records ``index`` (all ``size`` bytes long) as a [len(index), size] uint8 array.
+
+        Runs of evenly spaced records (the usual layout) are copied through strided views; irregular
+        layouts fall back to one fancy-index gather."""
         starts = self.offsets[index] + MESSAGE_HEADER
-        return self.buf[starts[:, None] + np.arange(size)]
+        n = starts.size
+        if n < 3:
+            return self.buf[starts[:, None] + np.arange(size)]
+        step = np.diff(starts)
+        # run boundaries: where the spacing changes
+        cuts = np.flatnonzero(step[1:] != step[:-1]) + 1
+        if cuts.size > n // 8:
+            return self.buf[starts[:, None] + np.arange(size)]
+        out = np.empty((n, size), dtype=np.uint8)
+        bounds = np.concatenate([[0], cuts, [n]])
+        i = 0
+        for k in range(bounds.size - 1):
+            lo, hi = max(int(bounds[k]), i), int(bounds[k + 1]) + 1
+            hi = min(hi, n)
+            if hi - lo <= 0:
+                continue
+            stride = int(starts[lo + 1] - starts[lo]) if hi - lo > 1 else size
+            if stride < size:
+                return self.buf[starts[:, None] + np.arange(size)]
+            out[lo:hi] = np.lib.stride_tricks.as_strided(self.buf[int(starts[lo]):], shape=(hi - lo, size),
+                                                         strides=(stride, 1), writeable=False)
+            i = hi
+        return out
 
     def records(self) -> tuple[np.ndarray, np.ndarray]:
         """(bytes of all records back to back, start of each in it) — for copying raw messages."""
@@ -77,18 +102,23 @@ class MessageBatch:
         return self.buf[gather], starts
 
 
-def _gather(buf: np.ndarray, offsets: np.ndarray, width: int, dtype: str) -> np.ndarray:
-    return buf[offsets[:, None] + np.arange(width)].copy().view(dtype)[:, 0]
+def _gather(buf: np.ndarray, offsets: np.ndarray, width: int) -> np.ndarray:
+    """Little-endian unsigned integers of ``width`` bytes at byte ``offsets`` of ``buf`` (as uint64)."""
+    out = np.zeros(offsets.size, dtype=np.uint64)
+    for i in range(width):
+        out |= buf[offsets + i].astype(np.uint64) << np.uint64(8 * i)
+    return out
 
 
-def _batch(buf: np.ndarray, offsets: list[int], file_offset: int) -> MessageBatch:
+def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
+           log_times: np.ndarray | None = None) -> MessageBatch:
     off = np.asarray(offsets, dtype=np.int64)
     if off.size == 0:
         empty = np.zeros(0, dtype=np.int64)
         return MessageBatch(buf, empty, np.zeros(0, dtype=np.uint16), empty, empty, file_offset)
-    length = _gather(buf, off + 1, 8, "<u8").astype(np.int64)
-    chan = _gather(buf, off + 9, 2, "<u2")
-    log_time = _gather(buf, off + 15, 8, "<u8").astype(np.int64)
+    length = _gather(buf, off + 1, 8).astype(np.int64)
+    chan = _gather(buf, off + 9, 2).astype(np.uint16)
+    log_time = _gather(buf, off + 15, 8).astype(np.int64) if log_times is None else log_times
     return MessageBatch(buf, off, chan, log_time, length - 22, file_offset)
 
 
@@ -125,6 +155,8 @@ class McapScanner:
         self.allow_truncated = allow_truncated
         self.messages_seen = 0
         self.complete = False  #: True once the footer was reached
+        self.indexed_chunks = 0  #: chunks located through their message indexes (no record walk)
+        self._known: set[int] = set()
 
     def _truncated(self, where: int, what: str) -> None:
         msg = (f"{self.path}: file ends inside {what} at byte {where} (after {self.messages_seen} "
@@ -149,13 +181,14 @@ class McapScanner:
             raise LogError(f"{self.path}: not an MCAP file (bad magic bytes {magic[:8]!r}); "
                            "check the file name and format")
         pos = 8
+        pending: tuple[bytes, int] | None = None   # a chunk waiting for the message indexes after it
+        indexes: list[bytes] = []
         while True:
             head = fh.read(9)
-            if len(head) == 0:
-                self._truncated(pos, "the data section (no footer)")
-                return
             if len(head) < 9:
-                self._truncated(pos, "a record header")
+                if pending is not None:  # its indexes may be cut off: walk it instead
+                    yield from self._chunk(pending[0], pending[1], None)
+                self._truncated(pos, "the data section (no footer)" if not head else "a record header")
                 return
             opcode, length = _BQ.unpack(head)
             if length > RECORD_LIMIT:
@@ -163,8 +196,17 @@ class McapScanner:
                                "damaged")
             content = fh.read(length)
             if len(content) < length:
+                if pending is not None:
+                    yield from self._chunk(pending[0], pending[1], None)
                 self._truncated(pos, f"a record (opcode 0x{opcode:02x})")
                 return
+            if opcode == OP_MESSAGE_INDEX and pending is not None:
+                indexes.append(content)
+                pos += 9 + length
+                continue
+            if pending is not None:
+                yield from self._chunk(pending[0], pending[1], indexes)
+                pending, indexes = None, []
             if opcode == OP_FOOTER:
                 self.complete = True
                 return
@@ -175,17 +217,43 @@ class McapScanner:
                 self.messages_seen += 1
                 yield _batch(buf, [0], pos)
             elif opcode == OP_CHUNK:
-                yield from self._chunk(content, pos)
+                pending = (content, pos)
             pos += 9 + length
 
     def _small(self, opcode: int, content: bytes, pos: int) -> Item:
         cls = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata}[opcode]
         try:
-            return _parse(cls, content)  # type: ignore[return-value]
+            record = _parse(cls, content)
         except Exception as exc:  # noqa: BLE001 - mcap raises struct/Unicode errors on damage
             raise LogError(f"{self.path}: malformed {cls.__name__} record at byte {pos} ({exc})") from None
+        if isinstance(record, Channel):
+            self._known.add(record.id)
+        return record  # type: ignore[return-value]
 
-    def _chunk(self, content: bytes, pos: int) -> Iterator[Item]:
+    def _indexed(self, raw: bytes, indexes: list[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
+        """(record offsets in file order, log times) from the chunk's message indexes, or None when they
+        cannot be trusted (a channel not yet defined, an offset that is not a message record)."""
+        offs, times = [], []
+        for content in indexes:
+            if len(content) < 6:
+                return None
+            cid, nbytes = struct.unpack_from("<HI", content, 0)
+            if cid not in self._known or nbytes % 16 or 6 + nbytes > len(content):
+                return None
+            pairs = np.frombuffer(content, dtype="<u8", count=nbytes // 8, offset=6).reshape(-1, 2)
+            times.append(pairs[:, 0])
+            offs.append(pairs[:, 1])
+        if not offs:
+            return None
+        off = np.concatenate(offs).astype(np.int64)
+        order = np.argsort(off, kind="stable")
+        off = off[order]
+        buf = np.frombuffer(raw, dtype=np.uint8)
+        if off.size and (off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
+            return None
+        return off, np.concatenate(times).astype(np.int64)[order]
+
+    def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None) -> Iterator[Item]:
         where = f"{self.path}: chunk at byte {pos}"
         try:
             _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
@@ -202,6 +270,12 @@ class McapScanner:
             raise LogError(f"{where}: decompressed to {len(raw)} bytes, header says {size}; damaged")
         if crc and zlib.crc32(raw) != crc:
             raise LogError(f"{where}: CRC mismatch; the file is damaged")
+        located = self._indexed(raw, indexes) if indexes else None
+        if located is not None:
+            self.indexed_chunks += 1
+            self.messages_seen += located[0].size
+            yield _batch(np.frombuffer(raw, dtype=np.uint8), located[0], pos, located[1])
+            return
         offsets: list[int] = []
         off, n = 0, len(raw)
         unpack = _BQ.unpack_from
