@@ -22,6 +22,7 @@ The first half of this module is the variable table itself (:func:`load_table`),
 from __future__ import annotations
 
 import copy
+import ctypes
 import hashlib
 import math
 import tomllib
@@ -34,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from . import core as core_types
 from .errors import CoreError, ParameterError
 
 #: The variable table, next to the FMU sources in the checkout.
@@ -234,3 +236,268 @@ def check_value(var: Variable, value: Any) -> str | None:
     if var.max is not None and x > var.max:
         return f"{x:g} is above the maximum {var.max:g}"
     return None
+
+
+# ------------------------------------------------------------------------------------------ the block
+class _StateHead(ctypes.Structure):
+    """The leading fields of the core's fto_state (fto_core.h), to read the observer states z."""
+
+    _fields_ = [("par", core_types._Params), ("n_states", ctypes.c_int), ("expo", ctypes.c_double * 3),
+                ("started", ctypes.c_int), ("has_held", ctypes.c_int), ("t_last", ctypes.c_double),
+                ("n_samples", ctypes.c_ulonglong),
+                ("z", (ctypes.c_double * core_types.MAX_JOINTS) * core_types.MAX_STATES)]
+
+
+PHASES = ("instantiated", "initialization mode", "step mode", "terminated", "error")
+
+
+@dataclass
+class BlockState:
+    """A saved state of an :class:`ObserverBlock` (what ``get_state`` returns and ``set_state`` takes)."""
+
+    values: dict[str, np.ndarray]
+    phase: str
+    counters: tuple[int, float, float, bool, float]
+    core_state: bytes | None
+    config: Any
+
+
+class ObserverBlock:
+    """``FtoObserver`` as a Python object with the FMI 3 co-simulation life cycle and variable names.
+
+    Parameters are given at construction (or set before :meth:`exit_initialization_mode`) by their table
+    names, scalars applying to every joint. Errors raise :class:`~fto_fmi.errors.ParameterError` (bad value,
+    nothing changed) or :class:`~fto_fmi.errors.CoreError` (wrong phase, or the core failed, which puts the
+    block in ``"error"`` like the FMU).
+    """
+
+    MODEL = "FtoObserver"
+
+    def __init__(self, **parameters: Any) -> None:
+        self.model = load_table().models[self.MODEL]
+        self._vars = {v.name: v for v in self.model.variables}
+        self._start = {v.name: np.array(v.start, dtype=_DTYPE[v.type]) for v in self.model.variables}
+        self.reset()
+        self.set(**parameters)
+
+    # ------------------------------------------------------------------ life cycle
+    @property
+    def phase(self) -> str:
+        """One of ``instantiated``, ``initialization mode``, ``step mode``, ``terminated``, ``error``."""
+        return self._phase
+
+    @property
+    def time(self) -> float:
+        """The block's time, s (from the step counter while every step had the same size)."""
+        return self._t_now
+
+    def _allowed(self, fn: str, *phases: str) -> None:
+        if self._phase not in phases:
+            raise CoreError(f"{self.MODEL}.{fn}: not allowed in {self._phase}; see the FMI life cycle "
+                            "(instantiate, enter/exit initialization mode, do_step …, terminate)")
+
+    def reset(self) -> None:
+        """Back to the instantiated phase with every variable at its start value."""
+        self._values = {k: v.copy() for k, v in self._start.items()}
+        self._phase = "instantiated"
+        self._stream: Any = None
+        self._config: Any = None
+        self._dirty = True
+        self._n_steps, self._t_start, self._h0, self._uniform, self._t_now = 0, 0.0, 0.0, True, 0.0
+
+    def enter_initialization_mode(self, start_time: float = 0.0) -> None:
+        """Enter initialisation at ``start_time`` s (parameters and inputs may still be set)."""
+        self._allowed("enter_initialization_mode", "instantiated")
+        if not math.isfinite(start_time):
+            raise ParameterError(f"{self.MODEL}.enter_initialization_mode: start time {start_time} is not finite")
+        self._t_start = self._t_now = float(start_time)
+        self._phase = "initialization mode"
+        self._dirty = True
+
+    def exit_initialization_mode(self) -> None:
+        """Check the parameters, build the observer and initialise its state from the inputs set now."""
+        self._allowed("exit_initialization_mode", "initialization mode")
+        try:
+            self._configure_and_start()
+        except (CoreError, ParameterError):
+            self._phase = "error"
+            raise
+        self._n_steps, self._uniform, self._t_now = 0, True, self._t_start
+        self._phase = "step mode"
+        self._dirty = True
+
+    def do_step(self, t: float, h: float) -> None:
+        """Advance over [t, t + h] s with the inputs set last held (explicit Euler, ``max_step`` sub-steps)."""
+        self._allowed("do_step", "step mode")
+        if not (math.isfinite(t) and math.isfinite(h) and h > 0):
+            raise ParameterError(f"{self.MODEL}.do_step: need a finite time and a step size > 0 s, "
+                                 f"got t = {t} s, h = {h} s")
+        if abs(t - self._t_now) > 1e-9 * (1.0 + abs(t)):
+            raise ParameterError(f"{self.MODEL}.do_step: communication point t = {t!r} s but the block is at "
+                                 f"t = {self._t_now!r} s; step from where the last step ended")
+        try:
+            self._stream.advance(self._terms(), float(h))
+        except CoreError as exc:
+            self._phase = "error"
+            raise CoreError(f"{self.MODEL}.do_step(t = {t:.9g} s, h = {h:g} s): {exc}") from None
+        if self._n_steps == 0:
+            self._h0 = float(h)
+        elif h != self._h0:
+            self._uniform = False
+        self._n_steps += 1
+        self._t_now = self._t_start + self._n_steps * self._h0 if self._uniform else float(t + h)
+        self._dirty = True
+
+    def terminate(self) -> None:
+        """End the run; outputs stay readable."""
+        self._allowed("terminate", "step mode", "error")
+        if self._phase == "step mode" and self._dirty:
+            self._outputs()
+        self._phase = "terminated"
+
+    # ------------------------------------------------------------------ variables
+    def set(self, **values: Any) -> None:
+        """Set parameters / inputs by name (arrays: a scalar or one value per joint); checked like the FMU."""
+        staged = {name: self._checked(name, value) for name, value in values.items()}
+        self._values.update(staged)
+        if staged:
+            self._dirty = True
+
+    def get(self, name: str) -> Any:
+        """A variable's value: a float/bool/int for scalars, an array for per-joint variables."""
+        var = self._var(name, "get")
+        if self._phase == "instantiated":
+            raise CoreError(f"{self.MODEL}.get: {name} cannot be read before enter_initialization_mode")
+        if var.causality == "output" and self._dirty and self._phase in ("initialization mode", "step mode"):
+            if self._phase == "initialization mode":
+                self._configure_and_start()
+            self._outputs()
+        value = self._values[name]
+        if var.type == "Enumeration":
+            return var.items[int(value[0]) - 1]
+        return value.copy() if var.size > 1 else value[0].item()
+
+    def _var(self, name: str, fn: str) -> Variable:
+        var = self._vars.get(name)
+        if var is None:
+            raise ParameterError(f"{self.MODEL}.{fn}: no variable {name!r}; it has {sorted(self._vars)}")
+        return var
+
+    def _checked(self, name: str, value: Any) -> np.ndarray:
+        var = self._var(name, "set")
+        if var.causality == "output":
+            raise ParameterError(f"{self.MODEL}.set: {name} is an output and cannot be set")
+        ok = self._phase in ("instantiated", "initialization mode") or (
+            self._phase == "step mode" and (var.causality == "input" or var.variability == "tunable"))
+        if not ok:
+            raise CoreError(f"{self.MODEL}.set: {name} ({var.causality}, {var.variability}) cannot be set in "
+                            f"{self._phase}")
+        if var.type == "Enumeration" and isinstance(value, str):
+            if value not in var.items:
+                raise ParameterError(f"{self.MODEL}.set: {name} = {value!r} is not one of {list(var.items)}")
+            value = var.items.index(value) + 1
+        arr = np.asarray(value, dtype=object).reshape(-1)
+        if arr.size == 1 and var.size > 1:
+            arr = np.repeat(arr, var.size)
+        if arr.size != var.size:
+            raise ParameterError(f"{self.MODEL}.set: {name} takes {var.size} value(s), got {arr.size}")
+        out = np.empty(var.size, dtype=_DTYPE[var.type])
+        for j, item in enumerate(arr):
+            if var.type == "Float64" and isinstance(item, (int, np.integer)) and not isinstance(item, bool):
+                item = float(item)
+            problem = check_value(var, item)
+            if problem:
+                elem = f"[{j + 1}]" if var.size > 1 else ""
+                raise ParameterError(f"{self.MODEL}.set: {name}{elem} = {problem}; value rejected")
+            out[j] = item
+        return out
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> BlockState:
+        """A copy of the whole block state (values, phase, counters, core state)."""
+        core_state = None if self._stream is None else self._stream.get_state()
+        return BlockState({k: v.copy() for k, v in self._values.items()}, self._phase,
+                          (self._n_steps, self._t_start, self._h0, self._uniform, self._t_now), core_state,
+                          copy.deepcopy(self._config))
+
+    def set_state(self, state: BlockState) -> None:
+        """Restore a state from :meth:`get_state` of an ``ObserverBlock``."""
+        if not isinstance(state, BlockState):
+            raise ParameterError(f"{self.MODEL}.set_state: expected a BlockState from get_state, "
+                                 f"got {type(state).__name__}")
+        self._values = {k: v.copy() for k, v in state.values.items()}
+        self._phase = state.phase
+        self._n_steps, self._t_start, self._h0, self._uniform, self._t_now = state.counters
+        self._config = copy.deepcopy(state.config)
+        if state.core_state is None:
+            self._stream = None
+        else:
+            self._stream = self._make_stream(self._config)
+            self._stream.set_state(state.core_state)
+        self._dirty = True
+
+    # ------------------------------------------------------------------ the maths (core + C arm terms)
+    def _scalar(self, name: str) -> float:
+        return float(self._values[name][0])
+
+    def observer_spec(self) -> tuple[str, dict[str, Any]]:
+        """The observer name and reference parameters (gains by name, alpha) the current values give."""
+        from .observers import observer_class
+
+        kind = self._vars["observer"].items[int(self._values["observer"][0]) - 1]
+        cls = observer_class(kind)
+        names = list(cls.gains)
+        params: dict[str, Any] = {}
+        for var in self.model.variables:
+            if kind in var.gain:
+                params[names[var.gain[kind]]] = self._values[var.name].astype(float).tolist()
+        if cls.alpha_range is not None:
+            params["alpha"] = self._scalar("alpha")
+        return kind, params
+
+    def _make_stream(self, config: Any) -> Any:
+        from . import core
+        from .observers import make_observer
+
+        kind, params, max_step, _arm, _friction = config
+        return core.Stream(make_observer(kind, self.model.n_joints, **params), max_step or None)
+
+    def _configure_and_start(self) -> None:
+        from .robots.base import Friction
+        from .robots.planar2 import Planar2Link, Planar2Params
+
+        kind, params = self.observer_spec()
+        arm = Planar2Params(*(self._scalar(k) for k in ("l1", "l2", "m1", "m2", "g0")))
+        friction = Friction.of(2, self._values["Fc"].tolist(), self._values["Fv"].tolist())
+        Planar2Link(arm, friction)  # the same checks as fto_arm_check
+        config = (kind, params, self._scalar("max_step"), arm, friction)
+        stream = self._make_stream(config)
+        self._config = config
+        stream.start(self._terms())
+        self._stream = stream
+
+    def _terms(self) -> Any:
+        from . import core
+
+        _, _, _, arm, friction = self._config
+        q, qd, tau = (self._values[k][None, :] for k in ("q", "qd", "tau"))
+        return core.arm_terms_c(np.zeros(1), q, qd, tau, arm, friction).row(0)
+
+    def _outputs(self) -> None:
+        x = self._terms()
+        est = self._stream.estimate(x)
+        head = _StateHead.from_buffer_copy(self._stream.get_state()[:ctypes.sizeof(_StateHead)])
+        kind = self._config[0]
+        z = [np.array(head.z[i][:2]) for i in range(3)]
+        vel = {"FTO_reduced": z[0], "FTO_basic": z[1], "NDOB": self._values["qd"]}.get(kind)
+        if vel is None:
+            p_hat = z[0]
+        else:  # M(q) · velocity, summed in the C order
+            p_hat = np.array([0.0 + x.M[i, 0] * vel[0] + x.M[i, 1] * vel[1] for i in range(2)])
+        self._values["tau_ext"] = np.asarray(est, dtype=float).copy()
+        self._values["p_hat"] = p_hat
+        self._values["collision"] = np.abs(est) > self._values["threshold"]
+        self._dirty = False
+
+
+_DTYPE = {"Float64": np.float64, "Boolean": np.bool_, "Int32": np.int64, "Enumeration": np.int64}

@@ -1,0 +1,226 @@
+"""Helpers of the FMU tests: the four FMUs built once per session, and a small master on fmpy's low-level API.
+
+``built_fmus()`` reuses ``fmu/dist`` when it is up to date with the sources (``make test`` builds it first),
+otherwise builds once into a temporary directory. :class:`Slave` drives one FMU instance by the variable
+table's names (FMI 3 names; for FMI 2 the element scalars ``q[1]`` … are mapped), collecting log messages.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import importlib.util
+import shutil
+import sys
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ("FtoObserver", "TwoLinkArm")
+VERSIONS = (2, 3)
+
+
+def load_tool(name: str) -> Any:
+    """A module of tools/ loaded by path."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@lru_cache(maxsize=1)
+def built_fmus() -> dict[tuple[str, int], Path]:
+    """(model, FMI version) → .fmu path, built at most once per session."""
+    build = load_tool("build_fmu")
+    if build.up_to_date(build.DIST):
+        out = build.DIST
+    else:
+        out = Path(tempfile.mkdtemp(prefix="fto-fmus-"))
+        atexit.register(shutil.rmtree, out, True)
+        build.build(out)
+    return {(m, v): out / build.fmu_name(m, v) for m in MODELS for v in VERSIONS}
+
+
+@lru_cache(maxsize=8)
+def unzipped(model: str, version: int) -> tuple[Path, Any]:
+    """The extracted FMU directory and its fmpy model description (cached)."""
+    from fmpy import extract, read_model_description
+
+    path = built_fmus()[(model, version)]
+    d = Path(extract(str(path)))
+    atexit.register(shutil.rmtree, d, True)
+    return d, read_model_description(str(path))
+
+
+class Slave:
+    """One instance of an FMU on fmpy's low-level API, addressed by table names."""
+
+    def __init__(self, model: str, version: int, name: str = "inst") -> None:
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+
+        from fto_fmi.block import load_table
+
+        self.model_name, self.version = model, version
+        self.table = load_table().models[model]
+        directory, md = unzipped(model, version)
+        self.md = md
+        self.messages: list[tuple[int, str]] = []
+        cls = FMU2Slave if version == 2 else FMU3Slave
+        self.fmu = cls(guid=md.guid if version == 2 else md.instantiationToken, unzipDirectory=str(directory),
+                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self._vr2 = {(var.name, e): vr for vr, var, e in self.table.fmi2_vrs()}
+
+    # ------------------------------------------------------------------ logging
+    def _log3(self, env: Any, status: int, category: bytes, message: bytes) -> None:
+        self.messages.append((int(status), message.decode("utf-8", "replace")))
+
+    def _log2(self, env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+        self.messages.append((int(status), message.decode("utf-8", "replace")))
+
+    def instantiate(self, logging_on: bool = False) -> Slave:
+        """Instantiate with a logger that records (status, message) in ``messages``."""
+        if self.version == 3:
+            from fmpy.fmi3 import fmi3LogMessageCallback  # noqa: F401
+
+            self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
+        else:
+            from fmpy.fmi2 import (
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
+            from fmpy.fmi2 import calloc, free  # type: ignore[attr-defined]
+            from fmpy.logging import addLoggerProxy
+
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(ctypes.byref(cb))
+            self._callbacks = cb
+            self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        return self
+
+    def errors(self) -> list[str]:
+        """Messages logged with status error or worse."""
+        return [m for s, m in self.messages if s >= 3]
+
+    # ------------------------------------------------------------------ life cycle
+    def initialize(self, start_time: float = 0.0, **values: Any) -> None:
+        """Enter initialisation, set ``values`` (parameters and inputs by name), exit initialisation."""
+        if self.version == 2:
+            self.fmu.setupExperiment(startTime=start_time)
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(startTime=start_time)
+        self.set(**values)
+        self.fmu.exitInitializationMode()
+
+    def do_step(self, t: float, h: float) -> None:
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def close(self) -> None:
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()
+
+    # ------------------------------------------------------------------ variables
+    def set(self, **values: Any) -> None:
+        """Set variables by name (a scalar fills an array)."""
+        for name, value in values.items():
+            var = self.table.var(name)
+            if var.type == "Enumeration" and isinstance(value, str):
+                value = var.items.index(value) + 1
+            vals = list(np.broadcast_to(np.asarray(value), (var.size,)).tolist())
+            if self.version == 3:
+                vr = [self.table.fmi3_vr(name)]
+                {"Float64": self.fmu.setFloat64, "Boolean": self.fmu.setBoolean, "Int32": self.fmu.setInt32,
+                 "Enumeration": self.fmu.setInt64}[var.type](vr, vals)
+            else:
+                vrs = [self._vr2[(name, e)] for e in range(var.size)]
+                {"Float64": self.fmu.setReal, "Boolean": self.fmu.setBoolean, "Int32": self.fmu.setInteger,
+                 "Enumeration": self.fmu.setInteger}[var.type](vrs, vals)
+
+    def get(self, name: str) -> np.ndarray:
+        """A variable's values as an array of its size."""
+        var = self.table.var(name)
+        if self.version == 3:
+            vr = [self.table.fmi3_vr(name)]
+            fn = {"Float64": self.fmu.getFloat64, "Boolean": self.fmu.getBoolean, "Int32": self.fmu.getInt32,
+                  "Enumeration": self.fmu.getInt64}[var.type]
+            return np.array(fn(vr, nValues=var.size))
+        vrs = [self._vr2[(name, e)] for e in range(var.size)]
+        fn = {"Float64": self.fmu.getReal, "Boolean": self.fmu.getBoolean, "Int32": self.fmu.getInteger,
+              "Enumeration": self.fmu.getInteger}[var.type]
+        return np.array(fn(vrs))
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> Any:
+        return self.fmu.getFMUstate() if self.version == 2 else self.fmu.getFMUState()
+
+    def set_state(self, state: Any) -> None:
+        (self.fmu.setFMUstate if self.version == 2 else self.fmu.setFMUState)(state)
+
+    def free_state(self, state: Any) -> None:
+        (self.fmu.freeFMUstate if self.version == 2 else self.fmu.freeFMUState)(state)
+
+    def serialize(self, state: Any) -> bytes:
+        return bytes((self.fmu.serializeFMUstate if self.version == 2 else self.fmu.serializeFMUState)(state))
+
+    def deserialize(self, data: bytes) -> Any:
+        return (self.fmu.deSerializeFMUstate if self.version == 2 else self.fmu.deserializeFMUState)(data)
+
+
+def run_observer_open_loop(slave: Slave, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                           **params: Any) -> np.ndarray:
+    """Feed a record to an instantiated FtoObserver: the estimate at every t[k] (inputs of t[k] set, then
+    read before the step, as the reference reports it), [N, 2] N·m."""
+    out = np.empty((len(t), 2))
+    slave.initialize(float(t[0]), q=q[0], qd=qd[0], tau=tau[0], **params)
+    for k in range(len(t)):
+        if k > 0:
+            slave.set(q=q[k], qd=qd[k], tau=tau[k])
+        out[k] = slave.get("tau_ext")
+        if k + 1 < len(t):
+            slave.do_step(float(t[k]), float(t[k + 1] - t[k]))
+    return out
+
+
+def closed_loop(version: int, steps: int, dt: float = 1e-3, arm: dict[str, Any] | None = None,
+                observer: dict[str, Any] | None = None) -> dict[str, np.ndarray]:
+    """TwoLinkArm → FtoObserver on the low-level API: arm outputs of t_k set as observer inputs, the estimate
+    read at t_k, then both step. Returns t, q, qd, tau, tau_d, tau_ext ([steps, 2])."""
+    plant = Slave("TwoLinkArm", version, "arm").instantiate()
+    obs = Slave("FtoObserver", version, "observer").instantiate()
+    rec = {k: np.empty((steps, 2)) for k in ("q", "qd", "tau", "tau_d", "tau_ext")}
+    try:
+        plant.initialize(0.0, **(arm or {}))
+        y = {k: plant.get(k) for k in ("q", "qd", "tau", "tau_d")}
+        obs.initialize(0.0, q=y["q"], qd=y["qd"], tau=y["tau"], **(observer or {}))
+        for k in range(steps):
+            t = k * dt
+            if k > 0:
+                y = {key: plant.get(key) for key in ("q", "qd", "tau", "tau_d")}
+                obs.set(q=y["q"], qd=y["qd"], tau=y["tau"])
+            for key, val in y.items():
+                rec[key][k] = val
+            rec["tau_ext"][k] = obs.get("tau_ext")
+            if k + 1 < steps:
+                plant.do_step(t, dt)
+                obs.do_step(t, dt)
+    finally:
+        plant.close()
+        obs.close()
+    rec["t"] = np.arange(steps) * dt
+    return rec
