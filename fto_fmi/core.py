@@ -64,6 +64,14 @@ class _TermsBuf(ctypes.Structure):
         (name, c_double * (MAX_JOINTS * MAX_JOINTS)) for name in ("M", "Minv")]
 
 
+class _State(ctypes.Structure):
+    """fto_state of fto_core.h (its size is checked against the library's at load time)."""
+
+    _fields_ = [("par", _Params), ("n_states", c_int), ("expo", c_double * MAX_STATES),
+                ("started", c_int), ("has_held", c_int), ("t_last", c_double), ("n_samples", c_ulonglong),
+                ("z", (c_double * MAX_JOINTS) * MAX_STATES), ("held", _TermsBuf)]
+
+
 class _ArmParams(ctypes.Structure):
     _fields_ = [("l1", c_double), ("l2", c_double), ("m1", c_double), ("m2", c_double), ("g0", c_double),
                 ("Fc", c_double * 2), ("Fv", c_double * 2)]
@@ -117,13 +125,13 @@ def _lib() -> ctypes.CDLL:
         "fto_alpha_default": (c_double, [c_int]),
         "fto_spow": (c_double, [c_double, c_double]),
         "fto_params_check": (c_int, [POINTER(_Params), *msg]),
-        "fto_init": (c_int, [c_void_p, POINTER(_Params), *msg]),
-        "fto_reset": (c_int, [c_void_p]),
-        "fto_start": (c_int, [c_void_p, POINTER(_Views), *msg]),
-        "fto_advance": (c_int, [c_void_p, POINTER(_Views), c_double, *msg]),
-        "fto_estimate": (c_int, [c_void_p, POINTER(_Views), dp, *msg]),
-        "fto_stream_step": (c_int, [c_void_p, c_double, POINTER(_Views), dp, *msg]),
-        "fto_run": (c_int, [c_void_p, c_size_t, dp, POINTER(_Views), dp, POINTER(c_size_t), *msg]),
+        "fto_init": (c_int, [POINTER(_State), POINTER(_Params), *msg]),
+        "fto_reset": (c_int, [POINTER(_State)]),
+        "fto_start": (c_int, [POINTER(_State), POINTER(_Views), *msg]),
+        "fto_advance": (c_int, [POINTER(_State), POINTER(_Views), c_double, *msg]),
+        "fto_estimate": (c_int, [POINTER(_State), POINTER(_Views), dp, *msg]),
+        "fto_stream_step": (c_int, [POINTER(_State), c_double, POINTER(_Views), dp, *msg]),
+        "fto_run": (c_int, [POINTER(_State), c_size_t, dp, POINTER(_Views), dp, POINTER(c_size_t), *msg]),
         "fto_arm_terms": (c_int, [POINTER(_ArmParams), dp, dp, dp, POINTER(_TermsBuf), *msg]),
         "fto_plant_pid_from_bandwidth": (None, [POINTER(_PlantParams), dp, c_double]),
         "fto_plant_params_paper": (None, [POINTER(_PlantParams)]),
@@ -136,6 +144,9 @@ def _lib() -> ctypes.CDLL:
         fn.argtypes = args
     if lib.fto_api_version() < 1:
         raise CoreError(f"{path}: core API version {lib.fto_api_version()} is too old; reinstall the package")
+    if lib.fto_state_size() != ctypes.sizeof(_State):
+        raise CoreError(f"{path}: fto_state has {lib.fto_state_size()} bytes, core.py expects "
+                        f"{ctypes.sizeof(_State)}; the library and fto_fmi/core.py are out of step, reinstall")
     return lib
 
 
@@ -224,7 +235,7 @@ class Stream:
             for j, v in enumerate(values):
                 par.gain[g][j] = float(v)
         self._par = par
-        self._state = (c_double * ((lib.fto_state_size() + 7) // 8))()
+        self._state = _State()
         self._msg = ctypes.create_string_buffer(MSG_LEN)
         _check(lib.fto_init(self._state, byref(par), self._msg, MSG_LEN), self._msg, "fto_init")
 
@@ -300,6 +311,22 @@ class Stream:
         _check(rc, self._msg, "fto_estimate")
         return out
 
+    @property
+    def started(self) -> bool:
+        """Whether the state has been initialised (by a first sample or :meth:`start`)."""
+        return bool(self._state.started)
+
+    @property
+    def samples_seen(self) -> int:
+        """Samples consumed by step/run since the last reset."""
+        return int(self._state.n_samples)
+
+    def states(self) -> np.ndarray:
+        """The observer states z [n_states, n] (e.g. FTO: p̂ N·m·s and τ̂_d N·m; see the reference class's
+        ``state_names``), a copy."""
+        z = np.ctypeslib.as_array(self._state.z)
+        return z[: self._state.n_states, : self.n].copy()
+
     def get_state(self) -> bytes:
         """The whole C state (parameters, z, held sample) as bytes."""
         return bytes(self._state)
@@ -312,7 +339,7 @@ class Stream:
         head = ctypes.sizeof(_Params)
         if bytes(data[:head]) != bytes(self._state)[:head]:
             raise CoreError(f"{self.observer.name}: the state belongs to an observer with other parameters")
-        ctypes.memmove(self._state, data, size)
+        ctypes.memmove(ctypes.addressof(self._state), data, size)
 
 
 def run(observer: Observer, terms: ObserverTerms, max_step: float | None = None) -> np.ndarray:

@@ -305,3 +305,14 @@ def test_fmu_style_errors(terms: ObserverTerms) -> None:
     g.start(terms.row(0))
     with pytest.raises(CoreError, match="needs the term p"):
         g.estimate()
+
+
+def test_states_view(terms: ObserverTerms) -> None:
+    s = core.Stream(make_observer("FTO", 2))
+    assert not s.started
+    out = s.run(terms.slice(slice(0, 500)))
+    z = s.states()
+    assert s.started and s.samples_seen == 500 and z.shape == (2, 2)
+    # after sample 499 the state is that before the update at t[499]: z₂ is the estimate, z₁ tracks p
+    assert np.array_equal(z[1], out[-1])
+    assert np.abs(z[0] - terms.p[499]).max() < 0.1 * np.abs(terms.p[499]).max()
