@@ -15,8 +15,12 @@ $(STAMP): pyproject.toml setup.py
 demo: $(STAMP)
 	$(VENV)/bin/fto-fmi reproduce --seeds 5 --out out/reproduce
 
-test: $(STAMP)
+test: $(STAMP) fmu
 	$(PY) -m pytest -q
+
+# the four FMUs (FtoObserver, TwoLinkArm × FMI 2.0, FMI 3.0) into fmu/dist; skipped when up to date
+fmu: $(STAMP)
+	$(PY) tools/build_fmu.py --out fmu/dist
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
