@@ -4,8 +4,8 @@ Per log, in ``OUT/<name>/`` (built in a temporary folder and renamed into place,
 failed run leaves either the complete previous folder or the complete new one, never a half file):
 
 - ``estimates.csv`` (and ``estimates.parquet`` when pyarrow is installed): ``t [s]`` and, per observer
-  and joint, ``tau_ext_<observer>_<joint> [Nm]``, plus ``tau_ext_ref_<joint> [Nm]`` when the log
-  carries a reference;
+  and joint, ``<observer>_tau_ext_<joint> [N*m]``, plus the reference ``tau_ext_<joint> [N*m]`` (the
+  input tables' name for it) when the log carries one;
 - ``summary.json``: record, robot, observer parameters, thresholds, events, per-joint RMSE / peak error /
   noise / settling times (reference known), detection delays, misses, false alarms, reader warnings;
 - ``<joint>.png`` per joint (see :mod:`fto_fmi.plots`);
@@ -207,15 +207,15 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions,
 # ------------------------------------------------------------------ writing
 
 def estimates_table(analysis: Analysis) -> dict[str, np.ndarray]:
-    """Column name (with unit) → values: ``t [s]``, every estimate, the reference if any."""
+    """Column name (with unit) → values: ``t [s]``, every estimate, the reference if any (s, N·m)."""
     s = analysis.samples
     cols: dict[str, np.ndarray] = {"t [s]": s.t}
     for name, tau in analysis.estimates.tau_ext.items():
         for j, jn in enumerate(s.joint_names):
-            cols[f"tau_ext_{name}_{jn} [Nm]"] = tau[:, j]
+            cols[f"{name}_tau_ext_{jn} [N*m]"] = tau[:, j]
     if s.tau_ext_ref is not None:
         for j, jn in enumerate(s.joint_names):
-            cols[f"tau_ext_ref_{jn} [Nm]"] = s.tau_ext_ref[:, j]
+            cols[f"tau_ext_{jn} [N*m]"] = s.tau_ext_ref[:, j]
     return cols
 
 
@@ -276,8 +276,12 @@ EVENT_SCHEMA: dict[str, object] = {
     },
 }
 
-#: Topic of the collision events in the overlay, and of each observer's estimate.
+#: Topic of the collision events in the overlay.
 EVENTS_TOPIC = "/fto/events"
+
+#: Chunk compression of the overlay: lz4 compresses ~4x faster than zstd here (an overlay is a working
+#: file, written often); Foxglove, PlotJuggler and the mcap libraries read both.
+OVERLAY_COMPRESSION = "lz4"
 
 
 def estimate_topic(observer: str) -> str:
@@ -297,7 +301,7 @@ def write_overlay(analysis: Analysis, source: Path, target: Path) -> dict[str, i
     t0_ns = int(s.meta.get(T0_KEY, 0))  # type: ignore[call-overload]
     t_ns = seconds_to_ns(s.t, t0_ns)
     empty = np.zeros((len(s), 0))
-    with McapWriter(target) as writer:
+    with McapWriter(target, compression=OVERLAY_COMPRESSION) as writer:
         copied = writer.copy_from(source)
         for name, tau in analysis.estimates.tau_ext.items():
             writer.write_joint_states(estimate_topic(name), t_ns, s.joint_names, empty, None, tau)

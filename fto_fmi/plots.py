@@ -29,7 +29,7 @@ OBSERVER_STYLES: dict[str, dict[str, object]] = {
 }
 
 #: Envelope buckets per line (about two per pixel column of the default figure).
-BUCKETS = 2000
+BUCKETS = 1000
 
 #: Event onsets marked per observer and joint (beyond this the marks would only blacken the plot).
 MAX_MARKS = 60

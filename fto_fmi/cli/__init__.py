@@ -11,7 +11,7 @@ from .. import __version__
 from ..errors import FtoError
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
-SUBCOMMANDS: tuple[str, ...] = ("reproduce", "analyze", "sim_arm", "listen", "vcan")
+SUBCOMMANDS: tuple[str, ...] = ("reproduce", "analyze", "info", "sim_arm", "listen", "vcan", "fmu")
 
 
 def build_parser() -> argparse.ArgumentParser:
