@@ -15,7 +15,8 @@ The same code serves the CAN-log reader and the live listener. Rules:
   the assembler is *unaligned* and also closes the open cycle at a silence longer than ``span_fraction``
   (default ½) of the cycle period (the median interval of the first mapped message's repeats); frames of
   a partial cycle closed that way are counted as ``orphan_frames``. Once a cycle starts after such a
-  silence the assembler is aligned and splits cycles by content only.
+  silence the assembler is aligned and splits cycles by content only. A cycle that has every required
+  frame and waits only for truth is closed by such a silence too.
 - Cycle time ``t`` is the earliest frame timestamp of the cycle rounded to 1 µs (the resolution of candump
   logs and SocketCAN), so a live run and its candump log give bit-identical cycles.
 - Continuity: a cycle is flagged ``reset`` (the observer must re-initialise) when it is the first, when
@@ -177,9 +178,12 @@ class CycleAssembler:
         if self._open:
             if fid in self._open:
                 out += self._close()
-            elif (not self._aligned and self.period is not None and prev_ts is not None
-                  and ts - prev_ts > self.span_fraction * self.period):
-                out += self._close(realign=True)
+            elif self.period is not None and prev_ts is not None \
+                    and ts - prev_ts > self.span_fraction * self.period:
+                if self._required.issubset(self._open):
+                    out += self._close()  # only optional (truth) frames were missing: the next cycle began
+                elif not self._aligned:
+                    out += self._close(realign=True)
         if not self._open and not self._aligned and self.period is not None and prev_ts is not None \
                 and ts - prev_ts > self.span_fraction * self.period:
             self._aligned = True

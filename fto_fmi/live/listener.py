@@ -45,7 +45,7 @@ class LatencyStats:
         self.count += 1
         if seconds > self.max:
             self.max = seconds
-        i = int(seconds * 1e6)
+        i = int(round(seconds * 1e6))
         if i < 0:
             i = 0
         if i >= self.bins.size:
@@ -157,9 +157,11 @@ class LiveEstimator(can.Listener):
 
     def on_error(self, exc: Exception) -> None:
         """The bus failed under the Notifier: count it and let :func:`run` reconnect."""
-        self.counters.bus_errors += 1
-        self.last_error = f"{type(exc).__name__}: {exc}"
-        self.bus_failed.set()
+        if not self.bus_failed.is_set():  # one failure counts once, however often recv() raises
+            self.counters.bus_errors += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            self.bus_failed.set()
+        time.sleep(0.01)  # the Notifier retries recv() at once; don't spin until run() stops it
 
     # ----------------------------------------------------------------- process
     def _relative(self, t: float) -> float:
@@ -350,9 +352,11 @@ def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration
         listener.bus_failed.clear()
         notifier = can.Notifier(bus, [listener], timeout=0.05)
         try:
+            next_status = time.monotonic() + status_every
             while not stop.is_set() and remaining() > 0 and not listener.bus_failed.is_set():
-                stop.wait(min(status_every, max(0.0, remaining())))
-                if on_status is not None:
+                listener.bus_failed.wait(min(0.05, max(0.0, remaining())))
+                if on_status is not None and time.monotonic() >= next_status:
+                    next_status += status_every
                     on_status(listener.status())
         finally:
             notifier.stop(timeout=1.0)

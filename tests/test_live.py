@@ -1,0 +1,281 @@
+"""Cycle assembly faults and the in-process live listener (python-can ``virtual`` interface)."""
+
+from __future__ import annotations
+
+import sys
+import threading
+from dataclasses import replace
+
+import can
+import numpy as np
+import pytest
+
+from fto_fmi.cli import main
+from fto_fmi.live.assembler import CycleAssembler
+from fto_fmi.live.listener import LatencyStats, LiveEstimator, run
+from fto_fmi.live.protocol import decode_alarm, feedback_frames, load_dbc, truth_frames
+from fto_fmi.live.transmitter import Transmitter, encode_run, scenario_frames
+from fto_fmi.logs.canlog import read_can_log, write_can_log
+from fto_fmi.logs.joint_map import JointMap
+from fto_fmi.pipeline import StreamingEstimator, build_observers, estimate
+from fto_fmi.sim import get_scenario
+
+PERIOD = 1e-3
+
+
+@pytest.fixture(scope="module")
+def db():  # noqa: ANN201
+    return load_dbc()
+
+
+def _cycles(db, n_cycles: int, t0: float = 100.0, truth: bool = True):  # noqa: ANN001, ANN202
+    """Frames of a smooth 2-joint motion, cycle by cycle (truth first), µs-exact timestamps."""
+    k = np.arange(n_cycles)
+    t = t0 + k * PERIOD
+    q = np.stack([0.1 + 0.2 * k * PERIOD, 0.5 - 0.1 * k * PERIOD], axis=1)
+    qd = np.tile([0.2, -0.1], (n_cycles, 1))
+    tau = np.stack([np.sin(k / 50), np.cos(k / 50)], axis=1)
+    tau_d = np.tile([0.0, 1.0], (n_cycles, 1)) if truth else None
+    return encode_run(db, t, q, qd, tau, tau_d)
+
+
+def _feed(asm: CycleAssembler, frames):  # noqa: ANN001, ANN202
+    out = []
+    for f in frames:
+        out += asm.feed(f)
+    return out + asm.flush()
+
+
+def test_clean_stream_gives_one_cycle_per_period(db) -> None:  # noqa: ANN001
+    asm = CycleAssembler(JointMap.default(), db)
+    cycles = _feed(asm, [f for c in _cycles(db, 50) for f in c])
+    assert len(cycles) == 50 and asm.counters.dropped_cycles == 0
+    assert [c.reset for c in cycles] == [True] + [False] * 49
+    assert np.allclose(np.diff([c.t for c in cycles]), PERIOD)
+    assert all(c.tau_ext_ref is not None and c.tau_ext_ref[1] == pytest.approx(1.0) for c in cycles)
+
+
+def test_reordering_and_bursts_within_a_cycle_change_nothing(db) -> None:  # noqa: ANN001
+    cycles = _cycles(db, 40)
+    ref = _feed(CycleAssembler(JointMap.default(), db), [f for c in cycles for f in c])
+    rng = np.random.default_rng(3)
+    shuffled = []
+    for c in cycles:
+        order = rng.permutation(len(c))
+        stamps = sorted(f.timestamp for f in c)
+        for i, f in zip(order, stamps):
+            g = c[i]
+            shuffled.append(can.Message(timestamp=f, arbitration_id=g.arbitration_id, data=g.data,
+                                        is_extended_id=False))
+    got = _feed(CycleAssembler(JointMap.default(), db), shuffled)
+    assert len(got) == len(ref)
+    for a, b in zip(ref, got):
+        assert a.t == b.t and np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)
+
+
+def test_unknown_ids_bad_dlc_error_frames_are_counted(db) -> None:  # noqa: ANN001
+    frames = [f for c in _cycles(db, 10) for f in c]
+    noise = [can.Message(timestamp=100.0002, arbitration_id=0x555, data=bytes(8), is_extended_id=False),
+             can.Message(timestamp=100.0003, arbitration_id=0x101, data=bytes(5), is_extended_id=False),
+             can.Message(timestamp=100.0004, is_error_frame=True),
+             can.Message(timestamp=100.0005, arbitration_id=0x101, is_remote_frame=True, is_extended_id=False)]
+    asm = CycleAssembler(JointMap.default(), db)
+    cycles = _feed(asm, frames[:3] + noise + frames[3:])
+    c = asm.counters
+    assert (c.unknown_ids, c.bad_dlc, c.error_frames, c.remote_frames) == (1, 1, 1, 1)
+    assert len(cycles) == 10 and c.dropped_cycles == 0
+
+
+def test_missing_joint_drops_the_cycle_and_counts_it(db) -> None:  # noqa: ANN001
+    cycles = _cycles(db, 30)
+    frames = [f for k, c in enumerate(cycles) for f in c if not (k in (10, 11, 20) and f.arbitration_id == 0x102)]
+    asm = CycleAssembler(JointMap.default(), db)
+    got = _feed(asm, frames)
+    assert len(got) == 27
+    assert asm.counters.dropped_cycles == 3 and asm.counters.missing == {"joint1": 0, "joint2": 3}
+
+
+def test_missing_truth_keeps_the_cycle_without_reference(db) -> None:  # noqa: ANN001
+    cycles = _cycles(db, 12)
+    frames = [f for k, c in enumerate(cycles) for f in c if not (k == 5 and f.arbitration_id == 0x181)]
+    asm = CycleAssembler(JointMap.default(), db)
+    got = _feed(asm, frames)
+    assert len(got) == 12 and asm.counters.truth_missing == 1
+    assert got[5].tau_ext_ref is None and got[6].tau_ext_ref is not None
+
+
+@pytest.mark.parametrize("fault,reason", [("time_jump", "time_jump"), ("gap", "gap"), ("restart", "restart")])
+def test_time_jumps_gaps_and_restarts_flag_a_reset(db, fault: str, reason: str) -> None:  # noqa: ANN001
+    first = _cycles(db, 20)
+    if fault == "time_jump":
+        second = _cycles(db, 20, t0=50.0)
+    elif fault == "gap":
+        second = _cycles(db, 20, t0=100.0 + 20 * PERIOD + 0.5)
+    else:  # the arm restarted: time goes on, positions jump back to a start pose
+        k = np.arange(20)
+        second = encode_run(db, 100.0 + (20 + k) * PERIOD, np.tile([1.0, -1.0], (20, 1)),
+                            np.zeros((20, 2)), np.zeros((20, 2)), np.zeros((20, 2)))
+    asm = CycleAssembler(JointMap.default(), db)
+    got = _feed(asm, [f for c in first + second for f in c])
+    assert len(got) == 40
+    assert [c.index for c in got if c.reset] == [0, 20]
+    assert got[20].reason == reason and getattr(asm.counters, reason + "s") == 1
+
+
+def _listener(db, scenario, **kw):  # noqa: ANN001, ANN202
+    obs = build_observers({"FTO": scenario.observers["FTO"], "GMO": scenario.observers["GMO"]}, 2)
+    est = StreamingEstimator(scenario.robot(), obs, backend="core")
+    return LiveEstimator(CycleAssembler(JointMap.default(), db), est, **kw)
+
+
+def test_listener_equals_batch_estimate_of_its_candump_log(db, tmp_path) -> None:  # noqa: ANN001
+    """Frames over the virtual bus → live estimates; the same frames as a candump log → read_can_log →
+    pipeline.estimate: bit-identical times and estimates (same cycles, same core)."""
+    sys.setswitchinterval(2e-4)
+    scenario = replace(get_scenario("collision"), duration=1.5)
+    cycles = scenario_frames(db, scenario)
+    live: list[tuple[float, dict[str, np.ndarray]]] = []
+    li = _listener(db, scenario, on_estimate=lambda t, e: live.append((t, {k: v.copy() for k, v in e.items()})))
+    received: list[can.Message] = []
+    channel = f"bitid-{id(li)}"
+    rx = can.Bus(interface="virtual", channel=channel)
+    tx = can.Bus(interface="virtual", channel=channel)
+    notifier = can.Notifier(rx, [li, received.append], timeout=0.05)
+    try:
+        Transmitter(tx, cycles, scenario.dt).run()
+        for _ in range(100):
+            if len(received) == sum(len(c) for c in cycles):
+                break
+            threading.Event().wait(0.02)
+    finally:
+        notifier.stop()
+        rx.shutdown()
+        tx.shutdown()
+    li.finish()
+    assert len(received) == sum(len(c) for c in cycles)
+    log = tmp_path / "run.log"
+    write_can_log(received, log)
+    samples = read_can_log(log, joint_map=JointMap.default())
+    batch = estimate(samples, scenario.robot(), li.estimator.observers, backend="core")
+    assert len(live) == len(samples) == li.assembler.counters.cycles
+    assert np.array_equal(np.array([t for t, _ in live]), samples.t)
+    for name in ("FTO", "GMO"):
+        assert np.array_equal(np.array([e[name] for _, e in live]), batch.tau_ext[name])
+
+
+def test_joint_that_stops_reporting_raises_a_timeout_alarm_frame(db) -> None:  # noqa: ANN001
+    scenario = get_scenario("collision")
+    channel = "stale-test"
+    alarms: list[can.Message] = []
+    li = _listener(db, scenario, joint_timeout=0.02, send=True)
+    bus = can.Bus(interface="virtual", channel=channel)
+    watcher = can.Bus(interface="virtual", channel=channel)
+    li.bus = bus
+    cycles = _cycles(db, 200)
+    for k, c in enumerate(cycles):
+        for f in c:
+            if k >= 100 and f.arbitration_id == 0x102:
+                continue  # joint 2 goes silent after 0.1 s
+            li.on_message_received(f)
+    while (m := watcher.recv(0.05)) is not None:
+        if m.arbitration_id == 0x080:
+            alarms.append(m)
+    bus.shutdown()
+    watcher.shutdown()
+    assert li.counters.joint_timeouts == 1
+    assert li.assembler.counters.dropped_cycles >= 99 and li.counters.estimates == 100
+    notes = [e for e in li.events if e["kind"] == "joint_timeout"]
+    assert len(notes) == 1 and notes[0]["joints"] == ["joint2"]
+    states = [decode_alarm(db, m) for m in alarms]
+    assert states[-1]["state"] == "joint_timeout" and states[-1]["stale_joints"] == [1]
+
+
+class _FlakyBus(can.BusABC):
+    """A virtual bus that fails once after ``fail_after`` received frames (the cable was pulled)."""
+
+    def __init__(self, channel: str, fail_after: int | None) -> None:
+        self._inner = can.Bus(interface="virtual", channel=channel)
+        self._left = fail_after
+        super().__init__(channel)
+
+    def _recv_internal(self, timeout):  # noqa: ANN001, ANN202
+        if self._left is not None:
+            if self._left <= 0:
+                raise can.CanOperationError("interface went down")
+            self._left -= 1
+        return self._inner.recv(timeout), False
+
+    def send(self, msg, timeout=None) -> None:  # noqa: ANN001
+        self._inner.send(msg, timeout)
+
+    def shutdown(self) -> None:
+        self._inner.shutdown()
+        super().shutdown()
+
+
+def test_bus_that_goes_away_is_reopened_with_backoff(db) -> None:  # noqa: ANN001
+    scenario = get_scenario("collision")
+    li = _listener(db, scenario)
+    opens: list[int] = []
+    channel = "flaky-test"
+
+    def open_bus() -> can.BusABC:
+        opens.append(1)
+        if len(opens) == 2:
+            raise can.CanInitializationError("still down")
+        return _FlakyBus(channel, 150 if len(opens) == 1 else None)
+
+    stop = threading.Event()
+    worker = threading.Thread(target=run, args=(open_bus, li), kwargs={"stop": stop, "backoff": (0.01, 0.05),
+                                                                      "duration": 10.0})
+    tx = can.Bus(interface="virtual", channel=channel)
+    worker.start()
+    try:
+        threading.Event().wait(0.1)
+        for k, c in enumerate(_cycles(db, 400)):
+            for f in c:
+                tx.send(f)
+            threading.Event().wait(0.002 if k % 10 == 0 else 0)
+            if k == 100:
+                for _ in range(100):  # wait for the failure and the reconnect before sending on
+                    if li.counters.reconnects:
+                        break
+                    threading.Event().wait(0.02)
+        threading.Event().wait(0.2)
+    finally:
+        stop.set()
+        worker.join(5)
+        tx.shutdown()
+    assert not worker.is_alive()
+    assert li.counters.bus_errors == 2 and li.counters.reconnects == 1 and len(opens) == 3
+    assert li.counters.estimates > 300
+
+
+def test_latency_histogram_quantiles() -> None:
+    lat = LatencyStats(limit=0.01)
+    for us in range(1, 101):
+        lat.add(us * 1e-6)
+    lat.add(0.5)
+    d = lat.describe()
+    assert d["count"] == 101 and d["over_limit"] == 1 and d["max_ms"] == pytest.approx(500.0)
+    assert lat.quantile(0.5) == pytest.approx(51e-6) and lat.quantile(0.01) == pytest.approx(1e-6, abs=1e-9)
+
+
+def test_vcan_without_kernel_support_says_so_in_one_line(monkeypatch, capsys) -> None:  # noqa: ANN001
+    from fto_fmi.cli import vcan
+
+    monkeypatch.setattr(vcan, "kernel_has_can", lambda: False)
+    assert main(["vcan", "up"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no SocketCAN support" in err and "can_remote" in err and "-i remote" in err
+    assert main(["vcan", "up", "--dry-run", "--channel", "vcan3"]) == 0
+    assert capsys.readouterr().out.splitlines() == ["ip link add dev vcan3 type vcan", "ip link set up vcan3"]
+
+
+def test_truth_frames_of_a_seven_joint_arm_assemble(db) -> None:  # noqa: ANN001
+    names = [f"panda_joint{k}" for k in range(1, 8)]
+    asm = CycleAssembler(JointMap.mit_arm(names), db)
+    tau_d = np.linspace(-5, 5, 7)
+    frames = truth_frames(db, 1.0, tau_d) + feedback_frames(db, 1.0, np.zeros(7), np.zeros(7), np.ones(7))
+    (cycle,) = _feed(asm, frames)
+    assert np.allclose(cycle.tau_ext_ref, tau_d, atol=0.0025) and np.allclose(cycle.tau, 1.0, atol=0.03)
