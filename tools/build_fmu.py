@@ -148,6 +148,10 @@ def build(out: Path = DIST, force: bool = False, gen_dir: Path | None = None) ->
     targets = [out / fmu_name(m, v) for m in table.models for v in (2, 3)]
     if not force and up_to_date(out):
         return targets
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BuildError(f"cannot create the output directory {out}: {exc.strerror}; choose another --out") from None
     with tempfile.TemporaryDirectory(prefix="fto-fmu-build-") as tmp:
         work = Path(tmp)
         gdir = gen_dir or work / "gen"

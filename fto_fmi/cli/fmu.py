@@ -1,0 +1,65 @@
+"""``fto-fmi fmu``: build the FMUs, or print their variables.
+
+``fmu build [--out DIR] [--force]`` compiles FtoObserver and TwoLinkArm as FMI 2.0 and FMI 3.0 co-simulation
+FMUs (four ``.fmu`` files, default ``fmu/dist``) from the C sources and the variable table of the source
+checkout (``tools/build_fmu.py``; needs gcc). ``fmu variables`` prints the variable table (Markdown).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+from ..errors import CoreError
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _tool(name: str) -> ModuleType:
+    """A build script of the checkout's tools/ (the FMU sources live in the checkout, not the package)."""
+    path = ROOT / "tools" / f"{name}.py"
+    if not path.exists():
+        raise CoreError(f"{path} is missing: building FMUs needs the fto-fmi source checkout "
+                        "(git clone, then pip install -e .)")
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register ``fmu`` with its ``build`` and ``variables`` actions."""
+    p = sub.add_parser("fmu", help="build the FMI 2.0/3.0 co-simulation FMUs, or list their variables",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    actions = p.add_subparsers(dest="fmu_action", metavar="ACTION", required=True)
+    b = actions.add_parser("build", help="compile the four FMUs")
+    b.add_argument("--out", type=Path, default=ROOT / "fmu" / "dist", help="output directory (default fmu/dist)")
+    b.add_argument("--force", action="store_true", help="rebuild even if the FMUs are up to date")
+    b.set_defaults(func=run_build)
+    v = actions.add_parser("variables", help="print the FMU variables table (Markdown)")
+    v.set_defaults(func=run_variables)
+
+
+def run_build(args: argparse.Namespace) -> int:
+    """Build into ``args.out``; print the FMU paths."""
+    build = _tool("build_fmu")
+    try:
+        paths = build.build(Path(args.out), force=bool(args.force))
+    except build.BuildError as exc:
+        raise CoreError(str(exc)) from None
+    for path in paths:
+        print(path)
+    return 0
+
+
+def run_variables(args: argparse.Namespace) -> int:
+    """Print every model's variables (name, causality, type, unit, default, description)."""
+    print(_tool("gen_fmu_sources").readme_table(_tool("gen_fmu_sources").load_table()), end="")
+    return 0
