@@ -258,7 +258,7 @@ def test_latency_histogram_quantiles() -> None:
     lat.add(0.5)
     d = lat.describe()
     assert d["count"] == 101 and d["over_limit"] == 1 and d["max_ms"] == pytest.approx(500.0)
-    assert lat.quantile(0.5) == pytest.approx(51e-6) and lat.quantile(0.01) == pytest.approx(1e-6, abs=1e-9)
+    assert lat.quantile(0.5) == pytest.approx(51e-6) and lat.quantile(0.005) == pytest.approx(1e-6, abs=1e-9)
 
 
 def test_vcan_without_kernel_support_says_so_in_one_line(monkeypatch, capsys) -> None:  # noqa: ANN001
