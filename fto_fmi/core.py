@@ -238,6 +238,14 @@ class Stream:
         self._state = _State()
         self._msg = ctypes.create_string_buffer(MSG_LEN)
         _check(lib.fto_init(self._state, byref(par), self._msg, MSG_LEN), self._msg, "fto_init")
+        # one sample's terms and output in fixed buffers, so step() makes no ctypes objects per call
+        n = self.n
+        self._row = {name: np.zeros((n, n) if name in ("M", "Minv") else (n,)) for name in _FIELDS[self.family]}
+        self._row_views = byref(self._views(self._row))
+        self._row_out = np.empty(n)
+        self._row_out_p = _dptr(self._row_out)
+        self._state_ref = byref(self._state)
+        self._step_fn = lib.fto_stream_step
 
     # ------------------------------------------------------------------ inputs
     def _arrays(self, terms: ObserverTerms, rows: int | None) -> dict[str, np.ndarray]:
@@ -266,12 +274,15 @@ class Stream:
     # ------------------------------------------------------------------ stream / batch
     def step(self, row: ObserverTerms) -> np.ndarray:
         """Feed one sample's terms (1-D fields, ``t`` a scalar); return τ̂_ext at its time, N·m, [n]."""
-        arrays = self._arrays(row, None)
-        out = np.empty(self.n)
-        rc = _lib().fto_stream_step(self._state, float(row.t), byref(self._views(arrays)), _dptr(out),
-                                    self._msg, MSG_LEN)
-        _check(rc, self._msg, "fto_stream_step")
-        return out
+        for name, dst in self._row.items():
+            value = getattr(row, name)
+            if value is None or np.shape(value) != dst.shape:
+                self._arrays(row, None)  # raises the error that names the problem
+            dst[...] = value
+        rc = self._step_fn(self._state_ref, float(row.t), self._row_views, self._row_out_p, self._msg, MSG_LEN)
+        if rc != 0:
+            _check(rc, self._msg, "fto_stream_step")
+        return self._row_out.copy()
 
     def run(self, terms: ObserverTerms) -> np.ndarray:
         """Feed a block of N samples (continuing the state); return τ̂_ext [N, n], N·m (one C call)."""
