@@ -50,8 +50,9 @@ def test_vectorised_terms_equal_pinocchio(preset: str, joints: str | None) -> No
         ref = load_preset(preset, backend="pinocchio", **kw)
     q, qd, tau = _states(vec.n, 300, seed=1)
     for method in ("momentum", "coriolis_t_qd", "coriolis_qd"):
-        np.testing.assert_allclose(getattr(vec, method)(q, qd), getattr(ref, method)(q, qd), atol=1e-10,
-                                   err_msg=method)
+        np.testing.assert_allclose(
+            getattr(vec, method)(q, qd), getattr(ref, method)(q, qd), atol=1e-10, err_msg=method
+        )
     np.testing.assert_allclose(vec.gravity(q), ref.gravity(q), atol=1e-10)
     np.testing.assert_allclose(vec.mass_matrix(q), ref.mass_matrix(q), atol=1e-10)
     np.testing.assert_allclose(vec.tau_p(q, qd, tau), ref.tau_p(q, qd, tau), atol=1e-10)
@@ -92,7 +93,9 @@ def test_ct_qd_is_the_gradient_of_kinetic_energy(panda: URDFRobot) -> None:
 
 def test_tau_a_is_consistent_with_aba() -> None:
     """M⁻¹ τ_a(q, q̇, τ) is pinocchio's ABA acceleration for τ − τ_f (with friction from a parameter file)."""
-    params = params_from_mapping({"defaults": {"fc": 0.4, "fv": 0.2}, "joints": {"panda_joint2": {"fc": 1.0}}})
+    params = params_from_mapping(
+        {"defaults": {"fc": 0.4, "fv": 0.2}, "joints": {"panda_joint2": {"fc": 1.0}}}
+    )
     robot = load_preset("panda", params=params, backend="vectorised")
     q, qd, tau = _states(7, 100, seed=4)
     qdd = np.linalg.solve(robot.mass_matrix(q), robot.tau_a(q, qd, tau)[..., None])[..., 0]
@@ -120,8 +123,9 @@ def test_planar_urdf_matches_the_analytic_model(backend: str) -> None:
     np.testing.assert_allclose(urdf.coriolis_qd(q, qd), planar.coriolis_qd(q, qd), atol=1e-10)
     np.testing.assert_allclose(urdf.gravity(q), planar.gravity(q), atol=1e-10)
     np.testing.assert_allclose(urdf.momentum(q, qd), planar.momentum(q, qd), atol=1e-10)
-    np.testing.assert_allclose(urdf.forward_dynamics(q, qd, tau), planar.forward_dynamics(q, qd, tau),
-                               rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        urdf.forward_dynamics(q, qd, tau), planar.forward_dynamics(q, qd, tau), rtol=1e-9, atol=1e-9
+    )
 
 
 def test_planar_urdf_gives_the_same_estimates_on_the_paper_run(paper_run) -> None:  # noqa: ANN001
@@ -141,8 +145,10 @@ def test_streaming_twin_matches_batch_on_a_urdf_robot(paper_run) -> None:  # noq
     urdf = URDFRobot.from_file(PLANAR_URDF)
     batch = estimate(samples, urdf, build_observers(["FTO", "NDOB"], 2), backend="reference")
     live = StreamingEstimator(urdf, build_observers(["FTO", "NDOB"], 2), backend="reference")
-    rows = [live.step(float(samples.t[k]), samples.q[k], samples.qd[k], samples.tau[k])
-            for k in range(len(samples))]
+    rows = [
+        live.step(float(samples.t[k]), samples.q[k], samples.qd[k], samples.tau[k])
+        for k in range(len(samples))
+    ]
     for name in ("FTO", "NDOB"):
         np.testing.assert_allclose(np.array([r[name] for r in rows]), batch.tau_ext[name], atol=1e-9)
 

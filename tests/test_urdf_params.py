@@ -1,4 +1,4 @@
-"""Robot parameter files (friction, motor current → torque) and robot selection (presets, --urdf, bag URDF)."""
+"""Robot parameter files (friction, current → torque) and robot selection (presets, --urdf, bag URDF)."""
 
 from __future__ import annotations
 
@@ -18,8 +18,14 @@ from fto_fmi.robots.urdf import URDFRobot  # noqa: E402
 from fto_fmi.samples import JointSamples  # noqa: E402
 
 PLANAR_URDF = Path(__file__).parent / "data" / "planar2.urdf"
-UR5 = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-       "wrist_3_joint")
+UR5 = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
 
 GOOD = """
 effort = "current"
@@ -45,18 +51,23 @@ def test_parameter_file_gives_friction_and_defaults(tmp_path: Path) -> None:
     fr = params.friction(UR5)
     assert fr.fc.tolist() == [0.5, 0.5, 2.0, 0.5, 0.5, 0.5]
     assert fr.fv.tolist() == [0.1] * 6  # the joint table inherits the defaults it does not override
-    np.testing.assert_allclose(params.torque_per_amp(UR5), [0.125 * 101] * 2 + [0.1 * 101] + [0.125 * 101] * 3)
+    np.testing.assert_allclose(
+        params.torque_per_amp(UR5), [0.125 * 101] * 2 + [0.1 * 101] + [0.125 * 101] * 3
+    )
 
 
-@pytest.mark.parametrize("text,fragment", [
-    ("[defaults]\nfcc = 1.0\n", "unknown key(s) ['fcc']"),
-    ("[defaults]\nfc = -1.0\n", "fc must be >= 0"),
-    ("[joints.elbow_joint]\ngear_ratio = 0\n", "gear_ratio must be > 0"),
-    ("[defaults]\nfv = \"high\"\n", "fv must be a number"),
-    ("effort = \"volts\"\n", "effort must be"),
-    ("frcition = 1\n", "unknown key(s) ['frcition']"),
-    ("[defaults\nfc = 1\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text,fragment",
+    [
+        ("[defaults]\nfcc = 1.0\n", "unknown key(s) ['fcc']"),
+        ("[defaults]\nfc = -1.0\n", "fc must be >= 0"),
+        ("[joints.elbow_joint]\ngear_ratio = 0\n", "gear_ratio must be > 0"),
+        ('[defaults]\nfv = "high"\n', "fv must be a number"),
+        ('effort = "volts"\n', "effort must be"),
+        ("frcition = 1\n", "unknown key(s) ['frcition']"),
+        ("[defaults\nfc = 1\n", "not valid TOML"),
+    ],
+)
 def test_parameter_file_errors_name_file_and_key(tmp_path: Path, text: str, fragment: str) -> None:
     path = _write(tmp_path, text)
     with pytest.raises(ParameterError) as err:
@@ -80,8 +91,12 @@ def test_current_effort_is_converted_with_torque_constant_and_gear_ratio(tmp_pat
     """A UR-style log (effort = motor current, A) gives the same τ_p as the torque log τ = k_t·N·i."""
     params = load_params(_write(tmp_path, GOOD))
     as_current = load_preset("ur5", params=params)
-    as_torque = load_preset("ur5", params=params_from_mapping({"defaults": {"fc": 0.5, "fv": 0.1},
-                                                               "joints": {"elbow_joint": {"fc": 2.0}}}))
+    as_torque = load_preset(
+        "ur5",
+        params=params_from_mapping(
+            {"defaults": {"fc": 0.5, "fv": 0.1}, "joints": {"elbow_joint": {"fc": 2.0}}}
+        ),
+    )
     rng = np.random.default_rng(0)
     q, qd, amps = rng.normal(0, 1, (100, 6)), rng.normal(0, 1, (100, 6)), rng.normal(0, 2, (100, 6))
     tau = current_to_torque(amps, params.torque_per_amp(UR5))
@@ -108,11 +123,20 @@ def test_robot_from_args_presets_and_urdf() -> None:
 
 def test_robot_from_args_reads_the_bag_robot_description(paper_run) -> None:  # noqa: ANN001
     s = paper_run.samples.take(slice(0, 50))
-    with_urdf = JointSamples(s.t, s.q, s.qd, s.tau, s.joint_names, source="bag.mcap",
-                             meta={"robot_description": PLANAR_URDF.read_text(encoding="utf-8")})
+    with_urdf = JointSamples(
+        s.t,
+        s.q,
+        s.qd,
+        s.tau,
+        s.joint_names,
+        source="bag.mcap",
+        meta={"robot_description": PLANAR_URDF.read_text(encoding="utf-8")},
+    )
     robot = robot_from_args(samples=with_urdf)
     assert isinstance(robot, URDFRobot) and "robot_description" in robot.source
-    np.testing.assert_allclose(robot.tau_p(s.q, s.qd, s.tau), Planar2Link().tau_p(s.q, s.qd, s.tau), atol=1e-10)
+    np.testing.assert_allclose(
+        robot.tau_p(s.q, s.qd, s.tau), Planar2Link().tau_p(s.q, s.qd, s.tau), atol=1e-10
+    )
     assert isinstance(robot_from_args("planar2", samples=with_urdf), Planar2Link)  # a named robot wins
 
 

@@ -68,8 +68,11 @@ def test_collision_truth_is_jacobian_transpose_force(panda_run: SimRun, panda: U
 def test_link_collision_with_offset_point_matches_finite_differences(panda: URDFRobot) -> None:
     q = np.array([0.3, -0.5, 0.2, -2.0, 0.4, 1.4, 0.6])
     point = np.array([0.02, -0.01, 0.1])
-    np.testing.assert_allclose(panda.point_jacobian(q, "panda_link6", point),
-                               _point_jacobian_fd(panda, q, "panda_link6", point), atol=1e-8)
+    np.testing.assert_allclose(
+        panda.point_jacobian(q, "panda_link6", point),
+        _point_jacobian_fd(panda, q, "panda_link6", point),
+        atol=1e-8,
+    )
     with pytest.raises(ParameterError, match="panda_link5"):
         LinkCollision("panda_link9", (1.0, 0.0, 0.0), onset=0.0, robot=panda)
 
@@ -93,8 +96,12 @@ def test_fto_finds_both_collisions_on_the_panda(panda_run: SimRun, panda: URDFRo
 def test_panda_log_tool_round_trip_with_current_effort(tmp_path: Path, panda_run: SimRun) -> None:
     """The tool's MCAP (effort as motor current + parameter file) gives the torque run's estimates."""
     out = tmp_path / "panda.mcap"
-    subprocess.run([sys.executable, str(ROOT / "tools" / "make_panda_log.py"), "--out", str(out),
-                    "--effort", "current"], check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "make_panda_log.py"), "--out", str(out), "--effort", "current"],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     assert out.stat().st_size < 3_000_000
     samples = read_mcap(out)
     assert len(samples) == len(panda_run.samples)
@@ -104,6 +111,7 @@ def test_panda_log_tool_round_trip_with_current_effort(tmp_path: Path, panda_run
     assert set(robot.locked_joints) == {"panda_finger_joint1", "panda_finger_joint2"}
     obs = build_observers(["FTO"], 7)
     from_log = estimate(samples, robot, obs, backend="reference").tau_ext["FTO"]
-    in_memory = estimate(panda_run.samples, panda_collision_scenario().robot(), obs,
-                         backend="reference").tau_ext["FTO"]
+    in_memory = estimate(
+        panda_run.samples, panda_collision_scenario().robot(), obs, backend="reference"
+    ).tau_ext["FTO"]
     np.testing.assert_allclose(from_log, in_memory, atol=1e-6)

@@ -56,8 +56,9 @@ def make_samples(n_samples: int, seed: int = 0) -> JointSamples:
     del arg
     pool = pin.ModelPool(robot.model, 2)
     tau_id = np.empty((7, n_samples))
-    pin.rneaInParallel(2, pool, np.asfortranarray(q.T), np.asfortranarray(qd.T), np.asfortranarray(qdd.T),
-                       tau_id)
+    pin.rneaInParallel(
+        2, pool, np.asfortranarray(q.T), np.asfortranarray(qd.T), np.asfortranarray(qdd.T), tau_id
+    )
     tau_d = np.zeros((n_samples, 7))
     width = 50
     for onset in range(1500, n_samples - width, 4000):
@@ -87,11 +88,18 @@ def stages(path: Path) -> dict[str, float]:
     t2 = time.perf_counter()
     estimate(samples, robot, build_observers(["FTO"], 7), backend="core")
     t3 = time.perf_counter()
-    return {"read_s": t1 - t0, "terms_s": t2 - t1, "terms_plus_core_s": t3 - t2, "core_s": (t3 - t2) - (t2 - t1)}
+    return {
+        "read_s": t1 - t0,
+        "terms_s": t2 - t1,
+        "terms_plus_core_s": t3 - t2,
+        "core_s": (t3 - t2) - (t2 - t1),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--samples", type=int, default=1_000_000, help="samples in the log (default 10^6)")
     parser.add_argument("--keep", type=Path, default=None, help="write the log and outputs here (kept)")
     parser.add_argument("--no-plots", action="store_true", help="pass --no-plots to analyze")
@@ -105,8 +113,17 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         write_log(make_samples(args.samples), log)
         t_make = time.perf_counter() - t0
-        cmd = [sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())", "analyze", str(log), "--observer", "fto",
-               "--out", str(folder / "out")] + (["--no-plots"] if args.no_plots else [])
+        cmd = [
+            sys.executable,
+            "-c",
+            "import sys; from fto_fmi.cli import main; sys.exit(main())",
+            "analyze",
+            str(log),
+            "--observer",
+            "fto",
+            "--out",
+            str(folder / "out"),
+        ] + (["--no-plots"] if args.no_plots else [])
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
         wall = time.perf_counter() - t0
@@ -117,14 +134,27 @@ def main(argv: list[str] | None = None) -> int:
         split = stages(log)
         size = log.stat().st_size
     print(f"log: {args.samples} samples, {size / 1e6:.1f} MB (made in {t_make:.1f} s)")
-    print(f"analyze (FTO, {'no plots' if args.no_plots else 'with plots'}): {wall:.2f} s "
-          f"(goal {GOAL_S:.0f} s, ratio {wall / GOAL_S:.2f}), peak RSS {peak / 2**20:.0f} MiB "
-          f"(goal 1024 MiB, ratio {peak / GOAL_BYTES:.2f})")
+    print(
+        f"analyze (FTO, {'no plots' if args.no_plots else 'with plots'}): {wall:.2f} s "
+        f"(goal {GOAL_S:.0f} s, ratio {wall / GOAL_S:.2f}), peak RSS {peak / 2**20:.0f} MiB "
+        f"(goal 1024 MiB, ratio {peak / GOAL_BYTES:.2f})"
+    )
     print("stages in-process: " + ", ".join(f"{k} {v:.2f} s" for k, v in split.items()))
-    print(json.dumps({"bench": "analyze_panda", "samples": args.samples, "log_bytes": size,
-                      "plots": not args.no_plots, "wall_s": round(wall, 3), "time_ratio_to_goal": round(wall / GOAL_S, 3),
-                      "peak_rss_bytes": peak, "rss_ratio_to_goal": round(peak / GOAL_BYTES, 3),
-                      **{k: round(v, 3) for k, v in split.items()}}))
+    print(
+        json.dumps(
+            {
+                "bench": "analyze_panda",
+                "samples": args.samples,
+                "log_bytes": size,
+                "plots": not args.no_plots,
+                "wall_s": round(wall, 3),
+                "time_ratio_to_goal": round(wall / GOAL_S, 3),
+                "peak_rss_bytes": peak,
+                "rss_ratio_to_goal": round(peak / GOAL_BYTES, 3),
+                **{k: round(v, 3) for k, v in split.items()},
+            }
+        )
+    )
     return 0
 
 

@@ -30,9 +30,14 @@ from fto_fmi.samples import JointSamples
 def states(n_samples: int, seed: int = 0) -> JointSamples:
     """Random Panda states at 1 kHz."""
     rng = np.random.default_rng(seed)
-    return JointSamples(np.arange(n_samples) * 1e-3, rng.uniform(-2.5, 2.5, (n_samples, 7)),
-                        rng.normal(0, 1.5, (n_samples, 7)), rng.normal(0, 10, (n_samples, 7)),
-                        tuple(f"panda_joint{i}" for i in range(1, 8)), source="bench")
+    return JointSamples(
+        np.arange(n_samples) * 1e-3,
+        rng.uniform(-2.5, 2.5, (n_samples, 7)),
+        rng.normal(0, 1.5, (n_samples, 7)),
+        rng.normal(0, 10, (n_samples, 7)),
+        tuple(f"panda_joint{i}" for i in range(1, 8)),
+        source="bench",
+    )
 
 
 def project(robot: URDFRobot, samples: JointSamples, family: str) -> tuple[float, dict[str, np.ndarray]]:
@@ -46,8 +51,9 @@ def project(robot: URDFRobot, samples: JointSamples, family: str) -> tuple[float
     return time.perf_counter() - t0, first
 
 
-def plain_loop(robot: URDFRobot, samples: JointSamples, count: int,
-               family: str) -> tuple[float, dict[str, np.ndarray]]:
+def plain_loop(
+    robot: URDFRobot, samples: JointSamples, count: int, family: str
+) -> tuple[float, dict[str, np.ndarray]]:
     """The per-sample pinocchio loop on the first ``count`` samples; (seconds, its terms)."""
     model, data = robot.model, robot.data
     q, qd, tau = samples.q[:count], samples.qd[:count], samples.tau[:count]
@@ -72,12 +78,22 @@ def plain_loop(robot: URDFRobot, samples: JointSamples, count: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--samples", type=int, default=1_000_000, help="samples (default 10^6)")
-    parser.add_argument("--loop-samples", type=int, default=None,
-                        help="samples for the plain loop, its time scaled to --samples (default: all)")
-    parser.add_argument("--family", choices=("momentum", "velocity", "both"), default="both",
-                        help="momentum: p, τ_p (GMO/ESO/FTO); velocity: τ_a, M, M⁻¹ (NDOB, reduced FTO)")
+    parser.add_argument(
+        "--loop-samples",
+        type=int,
+        default=None,
+        help="samples for the plain loop, its time scaled to --samples (default: all)",
+    )
+    parser.add_argument(
+        "--family",
+        choices=("momentum", "velocity", "both"),
+        default="both",
+        help="momentum: p, τ_p (GMO/ESO/FTO); velocity: τ_a, M, M⁻¹ (NDOB, reduced FTO)",
+    )
     args = parser.parse_args(argv)
     if args.samples < 1 or (args.loop_samples is not None and args.loop_samples < 1):
         parser.error("--samples and --loop-samples must be >= 1")
@@ -85,8 +101,14 @@ def main(argv: list[str] | None = None) -> int:
     robot = load_preset("panda")
     samples = states(args.samples)
     families = ("momentum", "velocity") if args.family == "both" else (args.family,)
-    result: dict[str, object] = {"bench": "robot_terms", "robot": "panda", "dof": robot.n,
-                                 "samples": args.samples, "loop_samples": loop_n, "chunk": CHUNK}
+    result: dict[str, object] = {
+        "bench": "robot_terms",
+        "robot": "panda",
+        "dof": robot.n,
+        "samples": args.samples,
+        "loop_samples": loop_n,
+        "chunk": CHUNK,
+    }
     for family in families:
         t_proj, first = project(robot, samples, family)
         t_loop, ref = plain_loop(robot, samples, loop_n, family)
@@ -94,13 +116,19 @@ def main(argv: list[str] | None = None) -> int:
         m = min(loop_n, CHUNK)
         diff = max(float(np.abs(first[k][:m] - ref[k][:m]).max()) for k in ref)
         ratio = t_loop_scaled / t_proj
-        print(f"{family:9s} project {t_proj:7.3f} s ({t_proj / args.samples * 1e6:.2f} us/sample)   "
-              f"plain pinocchio loop {t_loop_scaled:7.3f} s ({t_loop / loop_n * 1e6:.2f} us/sample"
-              f"{'' if loop_n == args.samples else f', timed on {loop_n} samples, scaled'})   "
-              f"speed-up x{ratio:.2f}   max |difference| {diff:.2e}")
-        result[family] = {"project_s": round(t_proj, 4), "loop_s": round(t_loop_scaled, 4),
-                          "loop_scaled": loop_n != args.samples, "ratio": round(ratio, 3),
-                          "max_abs_diff": diff}
+        print(
+            f"{family:9s} project {t_proj:7.3f} s ({t_proj / args.samples * 1e6:.2f} us/sample)   "
+            f"plain pinocchio loop {t_loop_scaled:7.3f} s ({t_loop / loop_n * 1e6:.2f} us/sample"
+            f"{'' if loop_n == args.samples else f', timed on {loop_n} samples, scaled'})   "
+            f"speed-up x{ratio:.2f}   max |difference| {diff:.2e}"
+        )
+        result[family] = {
+            "project_s": round(t_proj, 4),
+            "loop_s": round(t_loop_scaled, 4),
+            "loop_scaled": loop_n != args.samples,
+            "ratio": round(ratio, 3),
+            "max_abs_diff": diff,
+        }
     print(json.dumps(result))
     return 0
 

@@ -29,12 +29,19 @@ PANDA_MOTORS = {"torque_constant": 0.11, "gear_ratio": 100.0}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "logs"
-                        / "panda_collision.mcap")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path(__file__).resolve().parents[1] / "logs" / "panda_collision.mcap"
+    )
     parser.add_argument("--seed", type=int, default=0, help="noise seed")
-    parser.add_argument("--effort", choices=("torque", "current"), default="torque",
-                        help="record effort as joint torque (N·m) or motor current (A)")
+    parser.add_argument(
+        "--effort",
+        choices=("torque", "current"),
+        default="torque",
+        help="record effort as joint torque (N·m) or motor current (A)",
+    )
     args = parser.parse_args()
 
     scenario = panda_collision_scenario()
@@ -44,19 +51,30 @@ def main() -> None:
         per_amp = PANDA_MOTORS["torque_constant"] * PANDA_MOTORS["gear_ratio"]
         samples = replace(samples, tau=samples.tau / per_amp)
         params = args.out.with_suffix(".params.toml")
-        write_text_atomic(params, 'effort = "current"\n\n[defaults]\n'
-                          f'torque_constant = {PANDA_MOTORS["torque_constant"]}  # N·m/A\n'
-                          f'gear_ratio = {PANDA_MOTORS["gear_ratio"]}\n')
+        write_text_atomic(
+            params,
+            'effort = "current"\n\n[defaults]\n'
+            f"torque_constant = {PANDA_MOTORS['torque_constant']}  # N·m/A\n"
+            f"gear_ratio = {PANDA_MOTORS['gear_ratio']}\n",
+        )
     urdf = preset_path("panda").read_text(encoding="utf-8")
     with McapWriter(args.out) as writer:
         writer.write_string(ROBOT_DESCRIPTION_TOPIC, 0, urdf)
         writer.write_samples(samples)
-        writer.add_metadata("scenario", {"json": json.dumps(scenario.to_dict(), default=float),
-                                         "seed": str(args.seed), "effort": args.effort})
+        writer.add_metadata(
+            "scenario",
+            {
+                "json": json.dumps(scenario.to_dict(), default=float),
+                "seed": str(args.seed),
+                "effort": args.effort,
+            },
+        )
     size = args.out.stat().st_size
     peak = np.abs(run.tau_d).max(axis=0)
-    print(f"wrote {args.out} ({size / 1e3:.0f} kB, {len(samples)} samples, peak |tau_d| per joint "
-          f"{np.round(peak, 2).tolist()} N m)")
+    print(
+        f"wrote {args.out} ({size / 1e3:.0f} kB, {len(samples)} samples, peak |tau_d| per joint "
+        f"{np.round(peak, 2).tolist()} N m)"
+    )
 
 
 if __name__ == "__main__":

@@ -74,7 +74,8 @@ class RobotParams:
         return self.joints.get(name, self.defaults)
 
     def check_names(self, joint_names: Sequence[str]) -> None:
-        """Every joint named in the file must be one of ``joint_names`` (the robot's); else an error naming both."""
+        """Every joint named in the file must be one of ``joint_names`` (the robot's); else an error naming
+        both lists."""
         unknown = [nm for nm in self.joints if nm not in joint_names]
         if unknown:
             raise ParameterError(
@@ -91,8 +92,9 @@ class RobotParams:
     def torque_per_amp(self, joint_names: Sequence[str]) -> np.ndarray:
         """k_t · N per joint (N·m/A at the joint), in the order ``joint_names``."""
         self.check_names(joint_names)
-        return np.array([self.for_joint(nm).torque_constant * self.for_joint(nm).gear_ratio
-                         for nm in joint_names])
+        return np.array(
+            [self.for_joint(nm).torque_constant * self.for_joint(nm).gear_ratio for nm in joint_names]
+        )
 
     def effort_to_torque(self, samples: JointSamples) -> JointSamples:
         """The samples with their effort in N·m: unchanged for ``effort = "torque"``, else ``τ = k_t N i``."""
@@ -100,7 +102,11 @@ class RobotParams:
             return samples
         scale = self.torque_per_amp(samples.joint_names)
         meta = dict(samples.meta)
-        meta["effort_converted"] = {"from": "current", "torque_per_amp": scale.tolist(), "params": self.source}
+        meta["effort_converted"] = {
+            "from": "current",
+            "torque_per_amp": scale.tolist(),
+            "params": self.source,
+        }
         return replace(samples, tau=current_to_torque(samples.tau, scale), meta=meta)
 
 
@@ -137,16 +143,20 @@ def params_from_mapping(data: Mapping[str, object], source: str = "<mapping>") -
     """Validate a parsed parameter file; every error names ``source`` and the offending key."""
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
-        raise ParameterError(f"{source}: unknown key(s) {unknown}; allowed top-level keys are {list(TOP_KEYS)}")
+        raise ParameterError(
+            f"{source}: unknown key(s) {unknown}; allowed top-level keys are {list(TOP_KEYS)}"
+        )
     effort = data.get("effort", "torque")
     if effort not in ("torque", "current"):
-        raise ParameterError(f"{source}: effort must be \"torque\" or \"current\", got {effort!r}")
+        raise ParameterError(f'{source}: effort must be "torque" or "current", got {effort!r}')
     defaults = _joint_params(data.get("defaults", {}), JointParams(), f"{source}: [defaults]")
     joints_table = data.get("joints", {})
     if not isinstance(joints_table, Mapping):
         raise ParameterError(f"{source}: [joints] must hold one [joints.<name>] table per joint")
-    joints = {str(name): _joint_params(tbl, defaults, f"{source}: [joints.{name}]")
-              for name, tbl in joints_table.items()}
+    joints = {
+        str(name): _joint_params(tbl, defaults, f"{source}: [joints.{name}]")
+        for name, tbl in joints_table.items()
+    }
     return RobotParams(effort, defaults, joints, source)  # type: ignore[arg-type]
 
 
@@ -156,9 +166,13 @@ def load_params(path: str | os.PathLike[str]) -> RobotParams:
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ParameterError(f"{p}: cannot read robot parameter file ({exc.strerror}); check the path") from exc
+        raise ParameterError(
+            f"{p}: cannot read robot parameter file ({exc.strerror}); check the path"
+        ) from exc
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{p}: not valid TOML ({exc}); see fto_fmi.robots.params for the format") from exc
+        raise ParameterError(
+            f"{p}: not valid TOML ({exc}); see fto_fmi.robots.params for the format"
+        ) from exc
     return params_from_mapping(data, str(p))

@@ -34,13 +34,25 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    "panda": Preset("panda", "panda_description/urdf/panda.urdf",
-                    tuple(f"panda_joint{i}" for i in range(1, 8)),
-                    "Franka Emika Panda, 7 arm joints (fingers locked)"),
-    "ur5": Preset("ur5", "ur_description/urdf/ur5_robot.urdf",
-                  ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                   "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"),
-                  "Universal Robots UR5, 6 joints"),
+    "panda": Preset(
+        "panda",
+        "panda_description/urdf/panda.urdf",
+        tuple(f"panda_joint{i}" for i in range(1, 8)),
+        "Franka Emika Panda, 7 arm joints (fingers locked)",
+    ),
+    "ur5": Preset(
+        "ur5",
+        "ur_description/urdf/ur5_robot.urdf",
+        (
+            "shoulder_pan_joint",
+            "shoulder_lift_joint",
+            "elbow_joint",
+            "wrist_1_joint",
+            "wrist_2_joint",
+            "wrist_3_joint",
+        ),
+        "Universal Robots UR5, 6 joints",
+    ),
 }
 
 

@@ -49,7 +49,8 @@ def robot_from_args(robot: str | None = None, urdf: str | None = None,
         raise ParameterError(f"--robot-params {params}: only URDF robots (--urdf, {', '.join(URDF_PRESETS)}) "
                              "take a parameter file")
     if name not in PRESETS:
-        raise ParameterError(f"unknown robot {robot!r}; choose from {', '.join(sorted(PRESETS) + list(URDF_PRESETS))} "
+        choices = ", ".join(sorted(PRESETS) + list(URDF_PRESETS))
+        raise ParameterError(f"unknown robot {robot!r}; choose from {choices} "
                              "or give --urdf FILE")
     names = _names(name, joint_names, samples)
     return PRESETS[name](names)
@@ -81,12 +82,14 @@ def _urdf_robot(preset: str | None, description: str | None, joint_names: Sequen
                 samples: JointSamples | None, params: str | None, path: str | None = None) -> RobotModel:
     """A URDFRobot from a preset, a URDF string or a file; its joints checked against the record's."""
     try:
+        import pinocchio  # noqa: F401  # optional dependency: fail here with the install hint
+
         from . import presets
         from .params import load_params
         from .urdf import URDFRobot
-        import pinocchio  # noqa: F401  # optional dependency: fail here with the install hint
     except ImportError as exc:
-        what = f"--urdf {path}" if path else (f"--robot {preset}" if preset else "the log's /robot_description")
+        what = f"--urdf {path}" if path else (
+            f"--robot {preset}" if preset else "the log's /robot_description")
         raise ParameterError(f"{what}: URDF robots need the 'urdf' extra "
                              f"(pip install 'fto-fmi[urdf]'): {exc}") from None
     kwargs: dict[str, object] = {}

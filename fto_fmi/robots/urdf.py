@@ -61,13 +61,13 @@ class _Joint:
     """One 1-DoF joint of the tree, constant data (in its parent joint's frame)."""
 
     name: str
-    parent: int          # index into the joint list, -1 for the root
-    kind: str            # "R" revolute, "C" continuous (revolute with nq = 2), "P" prismatic
-    axis: np.ndarray     # joint axis in the joint frame
-    rot: np.ndarray      # placement rotation in the parent frame
-    trans: np.ndarray    # placement translation in the parent frame, m
-    mass: float          # kg
-    lever: np.ndarray    # centre of mass in the joint frame, m
+    parent: int  # index into the joint list, -1 for the root
+    kind: str  # "R" revolute, "C" continuous (revolute with nq = 2), "P" prismatic
+    axis: np.ndarray  # joint axis in the joint frame
+    rot: np.ndarray  # placement rotation in the parent frame
+    trans: np.ndarray  # placement translation in the parent frame, m
+    mass: float  # kg
+    lever: np.ndarray  # centre of mass in the joint frame, m
     inertia: np.ndarray  # rotational inertia about the centre of mass, joint frame, kg·m²
     idx_q: int
 
@@ -76,7 +76,7 @@ def _joint_kind(jm: Any) -> tuple[str, np.ndarray] | None:
     short = jm.shortname()
     for prefix, kind in (("JointModelRUB", "C"), ("JointModelR", "R"), ("JointModelP", "P")):
         if short.startswith(prefix):
-            rest = short[len(prefix):]
+            rest = short[len(prefix) :]
             if rest in _AXES:
                 return kind, _AXES[rest]
             if rest in ("evoluteUnaligned", "rismaticUnaligned", "evoluteUnboundedUnaligned"):
@@ -94,9 +94,20 @@ def _chain(model: Any) -> list[_Joint] | None:
             return None
         kind, axis = kind_axis
         pl, inert = model.jointPlacements[i], model.inertias[i]
-        out.append(_Joint(model.names[i], int(model.parents[i]) - 1, kind, axis / np.linalg.norm(axis),
-                          np.array(pl.rotation), np.array(pl.translation), float(inert.mass),
-                          np.array(inert.lever), np.array(inert.inertia), int(jm.idx_q)))
+        out.append(
+            _Joint(
+                model.names[i],
+                int(model.parents[i]) - 1,
+                kind,
+                axis / np.linalg.norm(axis),
+                np.array(pl.rotation),
+                np.array(pl.translation),
+                float(inert.mass),
+                np.array(inert.lever),
+                np.array(inert.inertia),
+                int(jm.idx_q),
+            )
+        )
     return out
 
 
@@ -134,8 +145,12 @@ class _Vectorised:
         self.joints = joints
         self.gravity = gravity[:, None]
         # R_i = R_parent · (P + sin q · P[a]× + (1 − cos q) · P[a]×²), P the placement rotation
-        self._k = [tuple(m[:, :, None] for m in (j.rot, j.rot @ _skew(j.axis),
-                                                 j.rot @ _skew(j.axis) @ _skew(j.axis))) for j in joints]
+        self._k = [
+            tuple(
+                m[:, :, None] for m in (j.rot, j.rot @ _skew(j.axis), j.rot @ _skew(j.axis) @ _skew(j.axis))
+            )
+            for j in joints
+        ]
         # I_c = Σ_k u_k u_kᵀ with u_k = √λ_k e_k (eigen-decomposition), so R I_c Rᵀ = Σ_k (R u_k)(R u_k)ᵀ
         self._u = []
         for j in joints:
@@ -148,7 +163,9 @@ class _Vectorised:
                 chain.append(joints[chain[-1]].parent)
             self.ancestors.append(chain)
 
-    def run(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
+    def run(
+        self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool
+    ) -> dict[str, np.ndarray]:
         """Terms for q, q̇ given as [n, N] (joint-major); results [N, n] (M: [N, n, n]).
         With ``qd`` None only M is computed."""
         joints, n, N = self.joints, len(self.joints), q.shape[1]
@@ -156,7 +173,11 @@ class _Vectorised:
         if qd is None:
             qd = np.zeros_like(q)
         R: list[np.ndarray] = []
-        S_lin, S_ang, V_lin, V_ang, C_w = [], [], [], [], []
+        S_lin: list[np.ndarray] = []
+        S_ang: list[np.ndarray] = []
+        V_lin: list[np.ndarray] = []
+        V_ang: list[np.ndarray] = []
+        C_w: list[np.ndarray] = []
         P: list[np.ndarray] = []
         for i, j in enumerate(joints):
             P0, P1, P2 = self._k[i]
@@ -250,8 +271,9 @@ class _Vectorised:
             out["M"] = self._mass(R, S_lin, S_ang, C_w)
         return out
 
-    def _mass(self, R: list[np.ndarray], S_lin: list[np.ndarray], S_ang: list[np.ndarray],
-              C_w: list[np.ndarray]) -> np.ndarray:
+    def _mass(
+        self, R: list[np.ndarray], S_lin: list[np.ndarray], S_ang: list[np.ndarray], C_w: list[np.ndarray]
+    ) -> np.ndarray:
         """M from composite inertias: (I^c S_k) for each k, dotted with the axes of k's ancestors."""
         joints, n, N = self.joints, len(self.joints), S_lin[0].shape[1]
         # composite body data: mass, first moment m·c, rotational inertia about the world origin
@@ -277,10 +299,10 @@ class _Vectorised:
             # f = I^c S_k: linear m s_lin − (m c) × s_ang, angular I_O s_ang + (m c) × s_lin
             f_lin = mass[k] * S_lin[k] - _cross(mc[k], S_ang[k])
             f_ang = _mv(rot[k], S_ang[k]) + _cross(mc[k], S_lin[k])
-            for j in self.ancestors[k]:
-                val = _dot(S_lin[j], f_lin) + _dot(S_ang[j], f_ang)
-                M[j, k] = val
-                M[k, j] = val
+            for a in self.ancestors[k]:
+                val = _dot(S_lin[a], f_lin) + _dot(S_ang[a], f_ang)
+                M[a, k] = val
+                M[k, a] = val
         return np.ascontiguousarray(M.transpose(2, 0, 1))
 
 
@@ -293,10 +315,18 @@ class URDFRobot(RigidBodyModel):
     a few samples), ``"vectorised"`` or ``"pinocchio"``.
     """
 
-    def __init__(self, full_model: Any, *, joints: Sequence[str] | None = None,
-                 params: RobotParams | None = None, locked_at: dict[str, float] | None = None,
-                 backend: Backend = "auto", name: str = "urdf", source: str = "<model>",
-                 urdf_text: str | None = None) -> None:
+    def __init__(
+        self,
+        full_model: Any,
+        *,
+        joints: Sequence[str] | None = None,
+        params: RobotParams | None = None,
+        locked_at: dict[str, float] | None = None,
+        backend: Backend = "auto",
+        name: str = "urdf",
+        source: str = "<model>",
+        urdf_text: str | None = None,
+    ) -> None:
         pin = _pin()
         if backend not in ("auto", "vectorised", "pinocchio"):
             raise ParameterError(f"{name}: unknown backend {backend!r}; choose auto, vectorised or pinocchio")
@@ -314,8 +344,9 @@ class URDFRobot(RigidBodyModel):
         q_ref = pin.neutral(full_model)
         for jname, value in (locked_at or {}).items():
             if jname not in self.locked_joints:
-                raise ParameterError(f"{source}: locked_at names {jname!r}, not a locked joint "
-                                     f"{list(self.locked_joints)}")
+                raise ParameterError(
+                    f"{source}: locked_at names {jname!r}, not a locked joint {list(self.locked_joints)}"
+                )
             jid = full_model.getJointId(jname)
             q_ref[full_model.joints[jid].idx_q] = value
         if self.locked_joints:
@@ -329,11 +360,11 @@ class URDFRobot(RigidBodyModel):
             if self.model.joints[i].nv != 1:
                 raise ParameterError(
                     f"{source}: joint {self.model.names[i]!r} ({self.model.joints[i].shortname()}) has "
-                    f"{self.model.joints[i].nv} DoF; only 1-DoF joints are supported (lock it with joints=...)"
+                    f"{self.model.joints[i].nv} DoF; only 1-DoF joints are supported "
+                    "(lock it with joints=...)"
                 )
         chain = _chain(self.model)
-        self._continuous = [i - 1 for i in range(1, self.model.njoints)
-                            if self.model.joints[i].nq == 2]
+        self._continuous = [i - 1 for i in range(1, self.model.njoints) if self.model.joints[i].nq == 2]
         self._vec = None if chain is None else _Vectorised(chain, np.array(self.model.gravity.linear))
         if backend == "vectorised" and self._vec is None:
             raise ParameterError(f"{source}: a joint type has no vectorised form; use backend='pinocchio'")
@@ -341,8 +372,11 @@ class URDFRobot(RigidBodyModel):
         self.params = params or RobotParams()
         self.friction: Friction = self.params.friction(self.joint_names)
         #: joint torque per unit of the log's effort: 1, or k_t·N (N·m/A) when the effort is motor current
-        self.effort_gain = (np.ones(self.n) if self.params.effort == "torque"
-                            else self.params.torque_per_amp(self.joint_names))
+        self.effort_gain = (
+            np.ones(self.n)
+            if self.params.effort == "torque"
+            else self.params.torque_per_amp(self.joint_names)
+        )
         self._cache: tuple[np.ndarray, np.ndarray | None, bool, bool, dict[str, np.ndarray]] | None = None
 
     # ------------------------------------------------------------------ construction helpers
@@ -367,7 +401,9 @@ class URDFRobot(RigidBodyModel):
             model = pin.buildModelFromXML(text)
         except (RuntimeError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ParameterError(f"{source}: not a usable URDF ({first}); check the robot description") from exc
+            raise ParameterError(
+                f"{source}: not a usable URDF ({first}); check the robot description"
+            ) from exc
         if model.nv == 0:
             raise ParameterError(f"{source}: the URDF has no movable joint")
         kwargs.setdefault("urdf_text", text)
@@ -375,20 +411,32 @@ class URDFRobot(RigidBodyModel):
 
     def with_joints(self, joints: Sequence[str]) -> URDFRobot:
         """The same robot reduced to ``joints`` (names of the full URDF's movable joints)."""
-        return URDFRobot(self.full_model, joints=joints, params=self.params, backend=self.backend,
-                         name=self.name, source=self.source, urdf_text=self.urdf_text)
+        return URDFRobot(
+            self.full_model,
+            joints=joints,
+            params=self.params,
+            backend=self.backend,
+            name=self.name,
+            source=self.source,
+            urdf_text=self.urdf_text,
+        )
 
     def check_log_joints(self, log_joints: Sequence[str]) -> None:
         """Every joint of this robot must be in the log, and every log joint in the URDF (locked joints such
         as a gripper's may be logged and are ignored); otherwise an error naming both lists."""
-        full = [self.full_model.names[i] for i in range(1, self.full_model.njoints)
-                if self.full_model.joints[i].nv > 0]
+        full = [
+            self.full_model.names[i]
+            for i in range(1, self.full_model.njoints)
+            if self.full_model.joints[i].nv > 0
+        ]
         missing = [j for j in self.joint_names if j not in log_joints]
         unknown = [j for j in log_joints if j not in full]
         if missing or unknown:
-            what = (f"robot joints {missing} are not in the log" if missing else "") + \
-                ("; " if missing and unknown else "") + \
-                (f"log joints {unknown} are not in the URDF" if unknown else "")
+            what = (
+                (f"robot joints {missing} are not in the log" if missing else "")
+                + ("; " if missing and unknown else "")
+                + (f"log joints {unknown} are not in the URDF" if unknown else "")
+            )
             raise SampleError(
                 f"{what}: log has {list(log_joints)}, robot {self.name!r} ({self.source}) models "
                 f"{list(self.joint_names)} of {full}; choose the joints with --joints or another robot"
@@ -417,33 +465,48 @@ class URDFRobot(RigidBodyModel):
         arrs = [np.asarray(a, dtype=float) for a in arrays]
         shape = np.broadcast_shapes(*(a.shape for a in arrs))
         if shape[-1:] != (self.n,):
-            raise SampleError(f"{self.name}: expected arrays [..., {self.n}] (joints {list(self.joint_names)}), "
-                              f"got shape {shape}")
+            raise SampleError(
+                f"{self.name}: expected arrays [..., {self.n}] (joints {list(self.joint_names)}), "
+                f"got shape {shape}"
+            )
         return shape[:-1], [np.ascontiguousarray(np.broadcast_to(a, shape).reshape(-1, self.n)) for a in arrs]
 
-    def _terms(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool,
-               want_m: bool) -> dict[str, np.ndarray]:
+    def _terms(
+        self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool
+    ) -> dict[str, np.ndarray]:
         """p, Cᵀq̇, G (and Cq̇, M) for flat [N, n] inputs; the last result is kept for the next call.
         ``qd`` None: M only."""
         c = self._cache
-        if (c is not None and c[0].shape == q.shape and (c[2] or not want_cqd) and (c[3] or not want_m)
-                and (c[1] is None) == (qd is None) and np.array_equal(c[0], q)
-                and (qd is None or np.array_equal(c[1], qd))):
+        if (
+            c is not None
+            and c[0].shape == q.shape
+            and (c[2] or not want_cqd)
+            and (c[3] or not want_m)
+            and (c[1] is None) == (qd is None)
+            and np.array_equal(c[0], q)
+            and (qd is None or (c[1] is not None and np.array_equal(c[1], qd)))
+        ):
             return c[4]
         if self._use_vectorised(q.shape[0]):
             assert self._vec is not None
-            parts = [self._vec.run(np.ascontiguousarray(q[s:s + BLOCK].T),
-                                   None if qd is None else np.ascontiguousarray(qd[s:s + BLOCK].T),
-                                   want_cqd, want_m)
-                     for s in range(0, q.shape[0], BLOCK)]
+            parts = [
+                self._vec.run(
+                    np.ascontiguousarray(q[s : s + BLOCK].T),
+                    None if qd is None else np.ascontiguousarray(qd[s : s + BLOCK].T),
+                    want_cqd,
+                    want_m,
+                )
+                for s in range(0, q.shape[0], BLOCK)
+            ]
             out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if len(parts) > 1 else parts[0]
         else:
             out = self._terms_pinocchio(q, np.zeros_like(q) if qd is None else qd, want_cqd, want_m)
         self._cache = (q.copy(), None if qd is None else qd.copy(), want_cqd, want_m, out)
         return out
 
-    def _terms_pinocchio(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool,
-                         want_m: bool) -> dict[str, np.ndarray]:
+    def _terms_pinocchio(
+        self, q: np.ndarray, qd: np.ndarray, want_cqd: bool, want_m: bool
+    ) -> dict[str, np.ndarray]:
         pin, model, data = _pin(), self.model, self.data
         N, n = q.shape
         p, ctqd, g = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
@@ -460,7 +523,7 @@ class URDFRobot(RigidBodyModel):
                 cqd[k] = C @ v
             if m_all is not None:
                 m_all[k] = M
-        out = {"p": p, "ctqd": ctqd, "g": g}
+        out: dict[str, np.ndarray] = {"p": p, "ctqd": ctqd, "g": g}
         if cqd is not None:
             out["cqd"] = cqd
         if m_all is not None:
@@ -511,15 +574,17 @@ class URDFRobot(RigidBodyModel):
         ``tau`` is the log's effort (see :meth:`joint_torque`)."""
         lead, (qf, qdf) = self._flat(q, qd)
         t = self._terms(qf, qdf, False, False)
-        return self.joint_torque(tau) + (t["ctqd"] - t["g"]).reshape(lead + (self.n,)) \
-            - self.friction_torque(qd)
+        return (
+            self.joint_torque(tau) + (t["ctqd"] - t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
+        )
 
     def tau_a(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """τ_a = τ − Cq̇ − G − τ_f, N·m; ``tau`` is the log's effort (see :meth:`joint_torque`)."""
         lead, (qf, qdf) = self._flat(q, qd)
         t = self._terms(qf, qdf, True, False)
-        return self.joint_torque(tau) - (t["cqd"] + t["g"]).reshape(lead + (self.n,)) \
-            - self.friction_torque(qd)
+        return (
+            self.joint_torque(tau) - (t["cqd"] + t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
+        )
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ by pinocchio's ABA for total joint torque τ (N·m, include τ_d), friction subtracted; rad/s²."""
@@ -537,8 +602,9 @@ class URDFRobot(RigidBodyModel):
         pin = _pin()
         return tuple(f.name for f in self.model.frames if f.type == pin.FrameType.BODY)
 
-    def point_jacobian(self, q: np.ndarray, link: str,
-                       point: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    def point_jacobian(
+        self, q: np.ndarray, link: str, point: Sequence[float] = (0.0, 0.0, 0.0)
+    ) -> np.ndarray:
         """Linear Jacobian [3, n] (m/rad) of a point of ``link`` (offset in the link frame, m), world axes:
         a force F (N, world axes) on that point acts on the joints as ``J(q)ᵀ F`` (N·m). q [n] rad."""
         pin = _pin()
@@ -556,6 +622,12 @@ class URDFRobot(RigidBodyModel):
 
     def describe(self) -> dict[str, object]:
         """Name, source, joints (kept and locked) and friction, JSON-ready."""
-        return {"robot": self.name, "source": self.source, "joints": list(self.joint_names),
-                "locked_joints": list(self.locked_joints), "fc": self.friction.fc.tolist(),
-                "fv": self.friction.fv.tolist(), "params": self.params.source}
+        return {
+            "robot": self.name,
+            "source": self.source,
+            "joints": list(self.joint_names),
+            "locked_joints": list(self.locked_joints),
+            "fc": self.friction.fc.tolist(),
+            "fv": self.friction.fv.tolist(),
+            "params": self.params.source,
+        }

@@ -39,7 +39,9 @@ class LinkCollision:
 
     def __post_init__(self, robot: Any) -> None:
         if robot is None or not hasattr(robot, "point_jacobian"):
-            raise ParameterError(f"collision on {self.link!r}: needs a robot with point_jacobian (a URDF robot)")
+            raise ParameterError(
+                f"collision on {self.link!r}: needs a robot with point_jacobian (a URDF robot)"
+            )
         if not self.width > 0:
             raise ParameterError(f"collision on {self.link!r}: width must be > 0 s, got {self.width}")
         robot.point_jacobian(np.zeros(robot.n), self.link, self.point)  # fails early on an unknown link
@@ -78,16 +80,24 @@ class ComputedTorque:
         """Forget the previous reference velocity."""
         self._qd_ref_prev = None
 
-    def __call__(self, q_ref: np.ndarray, qd_ref: np.ndarray, q: np.ndarray, qd: np.ndarray, dt: float,
-                 robot: RobotModel | None = None) -> np.ndarray:
+    def __call__(
+        self,
+        q_ref: np.ndarray,
+        qd_ref: np.ndarray,
+        q: np.ndarray,
+        qd: np.ndarray,
+        dt: float,
+        robot: RobotModel | None = None,
+    ) -> np.ndarray:
         """Joint torque (N·m) for this sample."""
         if robot is None:
             raise ParameterError("computed torque needs the robot model")
         qdd_ff = np.zeros_like(qd_ref) if self._qd_ref_prev is None else (qd_ref - self._qd_ref_prev) / dt
         self._qd_ref_prev = np.array(qd_ref, dtype=float)
         a = qdd_ff + self.w**2 * (q_ref - q) + 2 * self.zeta * self.w * (qd_ref - qd)
-        return (robot.mass_matrix(q) @ a + robot.coriolis_qd(q, qd) + robot.gravity(q)
-                + robot.friction_torque(qd))
+        return (
+            robot.mass_matrix(q) @ a + robot.coriolis_qd(q, qd) + robot.gravity(q) + robot.friction_torque(qd)
+        )
 
     def describe(self) -> dict[str, object]:
         """Gains as JSON-ready data."""
@@ -102,11 +112,11 @@ class NLinkScenario:
     robot: Callable[[], RobotModel]
     q_start: tuple[float, ...]
     q_end: tuple[float, ...]
-    move_time: float = 2.0          #: s
-    duration: float = 3.0           #: s
-    dt: float = 1e-3                #: s
+    move_time: float = 2.0  #: s
+    duration: float = 3.0  #: s
+    dt: float = 1e-3  #: s
     plant_substeps: int = 2
-    bandwidth: float = 25.0         #: computed-torque w, rad/s
+    bandwidth: float = 25.0  #: computed-torque w, rad/s
     noise: Noise = Noise(q_var=1e-12, tau_var=0.01)  #: encoder σ 1 µrad, torque σ 0.1 N·m
     #: profiles taking the built robot: (robot) -> Profile (collisions need the robot's Jacobian)
     disturbances: tuple[Callable[[RobotModel], Profile | LinkCollision], ...] = ()
@@ -115,15 +125,24 @@ class NLinkScenario:
         """Simulate with noise seed ``seed`` (on ``robot``, default a fresh one from the factory)."""
         robot = robot or self.robot()
         if len(self.q_start) != robot.n or len(self.q_end) != robot.n:
-            raise ParameterError(f"scenario {self.name}: poses have {len(self.q_start)}/{len(self.q_end)} "
-                                 f"values, the robot {list(robot.joint_names)} has {robot.n} joints")
+            raise ParameterError(
+                f"scenario {self.name}: poses have {len(self.q_start)}/{len(self.q_end)} "
+                f"values, the robot {list(robot.joint_names)} has {robot.n} joints"
+            )
         profiles: Sequence[Any] = [make(robot) for make in self.disturbances]
-        return simulate(robot, duration=self.duration, dt=self.dt, q0=np.asarray(self.q_start),
-                        reference=Quintic(self.q_start, self.q_end, self.move_time),
-                        controller=ComputedTorque(self.bandwidth),  # type: ignore[arg-type]
-                        disturbances=Disturbances(robot.n, profiles), noise=self.noise,
-                        plant_substeps=self.plant_substeps, seed=seed,
-                        source=f"scenario:{self.name}:seed{seed}")
+        return simulate(
+            robot,
+            duration=self.duration,
+            dt=self.dt,
+            q0=np.asarray(self.q_start),
+            reference=Quintic(self.q_start, self.q_end, self.move_time),
+            controller=ComputedTorque(self.bandwidth),  # type: ignore[arg-type]
+            disturbances=Disturbances(robot.n, profiles),
+            noise=self.noise,
+            plant_substeps=self.plant_substeps,
+            seed=seed,
+            source=f"scenario:{self.name}:seed{seed}",
+        )
 
     def to_dict(self, robot: RobotModel | None = None) -> dict[str, object]:
         """Every parameter as JSON-ready data."""
@@ -132,34 +151,55 @@ class NLinkScenario:
         for make in self.disturbances:
             prof = make(robot)
             d: dict[str, object] = {"kind": type(prof).__name__}
-            d.update({k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(prof).items()  # type: ignore[call-overload]
-                      if not callable(v)})
+            d.update(
+                {
+                    k: (list(v) if isinstance(v, tuple) else v)
+                    for k, v in asdict(prof).items()  # type: ignore[call-overload]
+                    if not callable(v)
+                }
+            )
             dist.append(d)
-        return {"name": self.name, "joints": list(robot.joint_names), "q_start": list(self.q_start),
-                "q_end": list(self.q_end), "move_time": self.move_time, "duration": self.duration,
-                "dt": self.dt, "plant_substeps": self.plant_substeps,
-                "controller": ComputedTorque(self.bandwidth).describe(), "noise": asdict(self.noise),
-                "disturbances": dist}
+        return {
+            "name": self.name,
+            "joints": list(robot.joint_names),
+            "q_start": list(self.q_start),
+            "q_end": list(self.q_end),
+            "move_time": self.move_time,
+            "duration": self.duration,
+            "dt": self.dt,
+            "plant_substeps": self.plant_substeps,
+            "controller": ComputedTorque(self.bandwidth).describe(),
+            "noise": asdict(self.noise),
+            "disturbances": dist,
+        }
 
 
 #: The Panda's "ready" pose, rad.
 PANDA_READY = (0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4)
+#: The scenario's move from the ready pose, rad per joint.
+PANDA_MOVE = (0.6, 0.3, -0.4, 0.5, 0.4, -0.3, 0.5)
 
 
 def _panda() -> RobotModel:
     from ..robots.presets import load_preset
+
     return load_preset("panda")  # type: ignore[no-any-return]
 
 
 def panda_collision_scenario() -> NLinkScenario:
     """The Panda's 7 joints moving 2 s from the ready pose; collisions on link 5 (1.2 s, 40 N peak) and
     link 3 (2.3 s, 30 N peak), 50 ms half-sine pulses; encoder noise 1e-6 rad, torque noise 0.1 N·m."""
-    q_end = tuple(float(a + b) for a, b in zip(PANDA_READY, (0.6, 0.3, -0.4, 0.5, 0.4, -0.3, 0.5)))
+    q_end = tuple(float(a + b) for a, b in zip(PANDA_READY, PANDA_MOVE, strict=True))
     return NLinkScenario(
-        name="panda_collision", robot=_panda, q_start=tuple(float(x) for x in PANDA_READY), q_end=q_end,
+        name="panda_collision",
+        robot=_panda,
+        q_start=tuple(float(x) for x in PANDA_READY),
+        q_end=q_end,
         disturbances=(
             lambda r: LinkCollision("panda_link5", (-30.0, 20.0, 20.0), onset=1.2, robot=r),
-            lambda r: LinkCollision("panda_link3", (0.0, -30.0, 0.0), onset=2.3, point=(0.0, 0.0, 0.1), robot=r),
+            lambda r: LinkCollision(
+                "panda_link3", (0.0, -30.0, 0.0), onset=2.3, point=(0.0, 0.0, 0.1), robot=r
+            ),
         ),
     )
 
