@@ -134,7 +134,7 @@ def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = 
     except LogError:
         raise
     except Exception as exc:  # noqa: BLE001 - python-can readers raise ValueError/struct.error/...
-        raise LogError(f"{path}: cannot parse frame {frames} ({type(exc).__name__}: {exc}); "
+        raise LogError(f"{path}: cannot parse the record after frame {frames} ({type(exc).__name__}: {exc}); "
                        "the log is damaged or not in the format its suffix says") from None
     finally:
         stop = getattr(reader, "stop", None)
