@@ -96,14 +96,28 @@ def _library_path() -> Path:
     spec = importlib.util.find_spec("fto_fmi._fto_core")
     if spec is None or spec.origin is None or not Path(spec.origin).is_file():
         raise CoreError("the compiled core fto_fmi/_fto_core is missing; reinstall the package with "
-                        "`pip install -e .` (a C compiler is needed at install time), or use backend='reference'")
+                        "`pip install -e .` (a C compiler is needed at install time), "
+                        "or use backend='reference'")
     return Path(spec.origin)
+
+
+def _check_fresh(path: Path, src: Path | None = None) -> None:
+    """In a source checkout (editable install), refuse a library older than its C sources (in ``src``)."""
+    src = src or Path(__file__).resolve().parents[1] / "fmu" / "src"
+    if not (src / "fto_core.c").is_file():
+        return  # an installed wheel: the sources are not beside the package
+    built = path.stat().st_mtime
+    stale = [f.name for f in sorted(src.glob("fto_*.[ch]")) if f.stat().st_mtime > built]
+    if stale:
+        raise CoreError(f"the compiled core {path.name} is older than fmu/src/{', '.join(stale)}; rebuild it "
+                        "with `.venv/bin/pip install -e .` (or `make` after touching setup.py)")
 
 
 @lru_cache(maxsize=1)
 def _lib() -> ctypes.CDLL:
     """The loaded core library, with argument types declared (loaded once, on first use)."""
     path = _library_path()
+    _check_fresh(path)
     try:
         lib = ctypes.CDLL(str(path))
     except OSError as exc:
@@ -146,7 +160,8 @@ def _lib() -> ctypes.CDLL:
         raise CoreError(f"{path}: core API version {lib.fto_api_version()} is too old; reinstall the package")
     if lib.fto_state_size() != ctypes.sizeof(_State):
         raise CoreError(f"{path}: fto_state has {lib.fto_state_size()} bytes, core.py expects "
-                        f"{ctypes.sizeof(_State)}; the library and fto_fmi/core.py are out of step, reinstall")
+                        f"{ctypes.sizeof(_State)}; the library and fto_fmi/core.py are out of step, "
+                        "reinstall")
     return lib
 
 
@@ -240,7 +255,8 @@ class Stream:
         _check(lib.fto_init(self._state, byref(par), self._msg, MSG_LEN), self._msg, "fto_init")
         # one sample's terms and output in fixed buffers, so step() makes no ctypes objects per call
         n = self.n
-        self._row = {name: np.zeros((n, n) if name in ("M", "Minv") else (n,)) for name in _FIELDS[self.family]}
+        self._row = {name: np.zeros((n, n) if name in ("M", "Minv") else (n,))
+                     for name in _FIELDS[self.family]}
         self._row_views = byref(self._views(self._row))
         self._row_out = np.empty(n)
         self._row_out_p = _dptr(self._row_out)
@@ -279,7 +295,8 @@ class Stream:
             if value is None or np.shape(value) != dst.shape:
                 self._arrays(row, None)  # raises the error that names the problem
             dst[...] = value
-        rc = self._step_fn(self._state_ref, float(row.t), self._row_views, self._row_out_p, self._msg, MSG_LEN)
+        rc = self._step_fn(self._state_ref, float(row.t), self._row_views, self._row_out_p,
+                           self._msg, MSG_LEN)
         if rc != 0:
             _check(rc, self._msg, "fto_stream_step")
         return self._row_out.copy()
@@ -358,6 +375,22 @@ def run(observer: Observer, terms: ObserverTerms, max_step: float | None = None)
     return Stream(observer, max_step).run(terms)
 
 
+def per_step_us(observer: Observer, terms: ObserverTerms, max_step: float | None = None,
+                repeat: int = 3) -> float:
+    """Wall time of the core per sample, µs: best of ``repeat`` batch runs over ``terms`` (for reports)."""
+    import time
+
+    if len(terms) == 0 or repeat < 1:
+        raise ParameterError(f"per_step_us needs samples and repeat >= 1, got {len(terms)}, {repeat}")
+    best = math.inf
+    for _ in range(repeat):
+        stream = Stream(observer, max_step)
+        t0 = time.perf_counter()
+        stream.run(terms)
+        best = min(best, time.perf_counter() - t0)
+    return best / len(terms) * 1e6
+
+
 # ---------------------------------------------------------------------- the planar arm in C
 def _arm_params(params: Planar2Params | None = None, friction: Friction | None = None) -> _ArmParams:
     from .robots.planar2 import Planar2Params
@@ -397,7 +430,22 @@ def arm_terms_c(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                          out["Minv"])
 
 
-_PROFILE_KINDS = {"Step": 1, "Ramp": 2, "Sine": 3, "CollisionImpulse": 4}
+def _profile_c(prof: object, c: _Profile) -> None:
+    """Fill the C profile ``c`` from a disturbance profile of fto_fmi.sim.disturbances."""
+    from .sim.disturbances import CollisionImpulse, Ramp, Sine, Step
+
+    if isinstance(prof, Step):
+        c.kind, c.amplitude, c.start, c.end = 1, prof.amplitude, prof.start, prof.end
+    elif isinstance(prof, Ramp):
+        c.kind, c.amplitude, c.start, c.end, c.drop = 2, prof.amplitude, prof.start, prof.end, int(prof.drop)
+    elif isinstance(prof, Sine):
+        c.kind, c.amplitude, c.start, c.end, c.freq = 3, prof.amplitude, prof.start, prof.end, prof.frequency
+    elif isinstance(prof, CollisionImpulse):  # peak, onset, width
+        c.kind, c.amplitude, c.start, c.end, c.freq = 4, prof.peak, prof.onset, math.inf, prof.width
+    else:
+        raise ParameterError(f"the C plant has no {type(prof).__name__} disturbance; "
+                             "use Step, Ramp, Sine or CollisionImpulse")
+    c.joint = int(prof.joint)
 
 
 def plant_params(scenario: Scenario, seed: int = 0, noise: bool = True) -> _PlantParams:
@@ -419,18 +467,7 @@ def plant_params(scenario: Scenario, seed: int = 0, noise: bool = True) -> _Plan
         raise ParameterError(f"the C plant takes at most {ARM_MAX_PROFILES} disturbance profiles, "
                              f"scenario {scenario.name} has {len(scenario.disturbances)}")
     for i, prof in enumerate(scenario.disturbances):
-        kind = _PROFILE_KINDS.get(type(prof).__name__)
-        if kind is None:
-            raise ParameterError(f"the C plant has no {type(prof).__name__} disturbance; "
-                                 f"use {', '.join(_PROFILE_KINDS)}")
-        c = p.profiles[i]
-        c.kind, c.joint = kind, prof.joint
-        if kind == 4:  # CollisionImpulse: peak, onset, width
-            c.amplitude, c.start, c.end, c.freq = prof.peak, prof.onset, math.inf, prof.width
-        else:
-            c.amplitude, c.start, c.end = prof.amplitude, prof.start, prof.end
-            c.freq = getattr(prof, "frequency", 0.0)
-            c.drop = int(getattr(prof, "drop", False))
+        _profile_c(prof, p.profiles[i])
     p.n_profiles = len(scenario.disturbances)
     msg = ctypes.create_string_buffer(MSG_LEN)
     _check(lib.fto_plant_check(byref(p), msg, MSG_LEN), msg, "fto_plant_check")

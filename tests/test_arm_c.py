@@ -1,4 +1,4 @@
-"""The planar arm in C (fto_arm.c): its terms and the TwoLinkArm plant against the Python arm (fto_fmi.sim)."""
+"""The planar arm in C (fto_arm.c): its terms and the TwoLinkArm plant vs the Python arm (fto_fmi.sim)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def test_noiseless_paper_plant_matches_python(paper_run_noiseless: SimRun) -> No
     assert np.abs(paper_run_noiseless.tau_d).max() == 14.0  # the disturbances are really on
 
 
-@pytest.mark.parametrize("variant", ["collision", "sine_drop_gravity", "sensor_velocity", "friction_free_arm"])
+@pytest.mark.parametrize("variant", ["collision", "sine_drop_gravity", "sensor_velocity", "other_arm"])
 def test_noiseless_plant_variants_match_python(variant: str) -> None:
     base = paper_scenario()
     sc: Scenario
@@ -115,7 +115,7 @@ def test_noisy_c_plant_gives_the_python_reproduction_rmse() -> None:
 
 def test_unsupported_and_bad_plant_parameters() -> None:
     sc = paper_scenario()
-    with pytest.raises(ParameterError, match="no PayloadChange disturbance"):
+    with pytest.raises(ParameterError, match="the C plant has no PayloadChange disturbance"):
         core.simulate_arm_c(replace(sc, disturbances=(PayloadChange(lambda q: q * 0, start=1.0),)))
     with pytest.raises(CoreError, match="dt must be finite and > 0 s"):
         core.simulate_arm_c(replace(sc, dt=-1e-3))

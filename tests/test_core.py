@@ -117,7 +117,7 @@ def test_chunked_batch_equals_one_shot(name: str, terms: ObserverTerms) -> None:
     whole = core.run(obs, terms)
     stream = core.Stream(obs)
     bounds = [0, 1, 2, 700, 701, 2500, len(terms)]
-    parts = [stream.run(terms.slice(slice(a, b))) for a, b in zip(bounds[:-1], bounds[1:])]
+    parts = [stream.run(terms.slice(slice(a, b))) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
     parts.append(stream.run(terms.slice(slice(len(terms), len(terms)))))  # empty block: no-op
     assert np.array_equal(np.concatenate(parts), whole)
 
@@ -316,3 +316,25 @@ def test_states_view(terms: ObserverTerms) -> None:
     # after sample 499 the state is that before the update at t[499]: z₂ is the estimate, z₁ tracks p
     assert np.array_equal(z[1], out[-1])
     assert np.abs(z[0] - terms.p[499]).max() < 0.1 * np.abs(terms.p[499]).max()
+
+
+def test_per_step_time_is_reported(terms: ObserverTerms) -> None:
+    us = core.per_step_us(make_observer("FTO", 2), terms.slice(slice(0, 2000)), repeat=2)
+    assert math.isfinite(us) and us > 0
+    with pytest.raises(ParameterError, match="needs samples"):
+        core.per_step_us(make_observer("FTO", 2), terms.slice(slice(0, 0)))
+
+
+def test_stale_library_is_refused(tmp_path) -> None:  # noqa: ANN001
+    import os
+
+    lib, src = tmp_path / "_fto_core.so", tmp_path / "src"
+    src.mkdir()
+    lib.write_bytes(b"")
+    (src / "fto_core.c").write_text("/* */")
+    os.utime(lib, (1_000_000, 1_000_000))
+    with pytest.raises(CoreError, match=r"older than fmu/src/fto_core.c; rebuild it"):
+        core._check_fresh(lib, src)
+    os.utime(lib, None)
+    os.utime(src / "fto_core.c", (1_000_000, 1_000_000))
+    core._check_fresh(lib, src)  # fresh: no error

@@ -48,7 +48,8 @@ def best_time(fn, repeat: int) -> float:  # noqa: ANN001
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", type=int, default=1_000_000, help="samples for the core (default 10^6)")
     parser.add_argument("--ref-samples", type=int, default=20_000,
                         help="samples for the NumPy reference loop, scaled to --samples (default 20000)")
@@ -65,10 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'observer':<12} {'core µs/step':>13} {'ref µs/step':>12} {'speed-up':>10}")
     for name in OBSERVERS:
         obs = make_observer(name, 2)
-        core_s = best_time(lambda obs=obs: core.run(obs, terms, args.max_step), args.repeat)
+        core_us = core.per_step_us(obs, terms, args.max_step, args.repeat)
         ref_s = best_time(lambda obs=obs: run_reference(obs, ref_terms, args.max_step), 1)
-        core_us = core_s / args.samples * 1e6
         ref_us = ref_s / len(ref_terms) * 1e6
+        core_s = core_us * args.samples * 1e-6
         results[name] = {"core_us_per_step": core_us, "ref_us_per_step": ref_us,
                          "ref_scaled_s": ref_us * args.samples * 1e-6, "core_s": core_s,
                          "speedup": ref_us / core_us}
