@@ -4,21 +4,22 @@
    pinocchio's inverse dynamics (``rneaInParallel``) minus collision pulses on random links (``τ_d = Jᵀ F``,
    50 ms half-sines every ~4 s) plus N(0, 0.1²) N·m noise, written with the project's :class:`McapWriter`
    (``/joint_states``, ``/ground_truth/tau_ext``, ``/robot_description``).
-2. Runs ``fto-fmi analyze LOG --observer fto`` in a child process (the robot from the bag's URDF) and
-   reports its wall time and peak RSS (``getrusage(RUSAGE_CHILDREN)``), each as a ratio to the goal.
-3. In this process, times the stages separately (read the MCAP, robot terms, observer core) so the
-   total can be attributed.
+2. Runs ``fto-fmi analyze LOG --observer fto`` in a child process (the robot from the bag's URDF), once
+   with every output and once with ``--no-plots --no-overlay``, and reports each run's wall time and
+   peak RSS (``wait4``), each as a ratio to the goal.
+3. In this process, times the stages separately (read the MCAP, robot terms, ``estimate()``) so the
+   total can be attributed (the rest is detection and writing tables, overlay and plots).
 
 The last line is one JSON object.
 
-    .venv/bin/python tools/bench_analyze_panda.py --samples 1000000 [--keep DIR] [--no-plots]
+    .venv/bin/python tools/bench_analyze_panda.py --samples 1000000 [--keep DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import resource
+import os
 import subprocess
 import sys
 import tempfile
@@ -78,7 +79,8 @@ def write_log(samples: JointSamples, path: Path) -> None:
 
 
 def stages(path: Path) -> dict[str, float]:
-    """Seconds for reading, robot terms and the observer core, in this process."""
+    """Seconds in this process for reading the MCAP, the robot terms alone (chunked as in the pipeline) and
+    ``estimate()`` (terms + observer core + metrics), each on a fresh robot model."""
     t0 = time.perf_counter()
     samples = read_mcap(path)
     t1 = time.perf_counter()
@@ -86,26 +88,36 @@ def stages(path: Path) -> dict[str, float]:
     for start in range(0, len(samples), CHUNK):
         compute_terms(robot, samples.take(slice(start, start + CHUNK)), ("momentum",))
     t2 = time.perf_counter()
-    estimate(samples, robot, build_observers(["FTO"], 7), backend="core")
+    estimate(samples, load_preset("panda"), build_observers(["FTO"], 7), backend="core")
     t3 = time.perf_counter()
-    return {
-        "read_s": t1 - t0,
-        "terms_s": t2 - t1,
-        "terms_plus_core_s": t3 - t2,
-        "core_s": (t3 - t2) - (t2 - t1),
-    }
+    return {"read_s": t1 - t0, "terms_s": t2 - t1, "estimate_s": t3 - t2}
+
+
+def run_analyze(log: Path, out: Path, extra: list[str]) -> tuple[float, int]:
+    """``fto-fmi analyze LOG --observer fto`` in a child process: (wall time s, its peak RSS bytes)."""
+    cmd = [sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
+           "analyze", str(log), "--observer", "fto", "--out", str(out), *extra]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    if proc.returncode != 0:
+        raise SystemExit(f"analyze {' '.join(extra)} failed with exit code {proc.returncode}: {err.strip()}")
+    return wall, usage.ru_maxrss * 1024  # Linux reports kB
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", type=int, default=1_000_000, help="samples in the log (default 10^6)")
     parser.add_argument("--keep", type=Path, default=None, help="write the log and outputs here (kept)")
-    parser.add_argument("--no-plots", action="store_true", help="pass --no-plots to analyze")
     args = parser.parse_args(argv)
     if args.samples < 1000:
         parser.error("--samples must be >= 1000")
+    variants = {"full": [], "no_plots_no_overlay": ["--no-plots", "--no-overlay"]}
+    runs: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_panda_") as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
@@ -113,48 +125,20 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         write_log(make_samples(args.samples), log)
         t_make = time.perf_counter() - t0
-        cmd = [
-            sys.executable,
-            "-c",
-            "import sys; from fto_fmi.cli import main; sys.exit(main())",
-            "analyze",
-            str(log),
-            "--observer",
-            "fto",
-            "--out",
-            str(folder / "out"),
-        ] + (["--no-plots"] if args.no_plots else [])
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-        wall = time.perf_counter() - t0
-        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024  # Linux: kB
-        if proc.returncode != 0:
-            print(proc.stderr, file=sys.stderr)
-            raise SystemExit(f"analyze failed with exit code {proc.returncode}")
+        for name, extra in variants.items():
+            wall, peak = run_analyze(log, folder / f"out_{name}", extra)
+            runs[name] = {"wall_s": round(wall, 3), "time_ratio_to_goal": round(wall / GOAL_S, 3),
+                          "peak_rss_bytes": peak, "rss_ratio_to_goal": round(peak / GOAL_BYTES, 3)}
         split = stages(log)
         size = log.stat().st_size
     print(f"log: {args.samples} samples, {size / 1e6:.1f} MB (made in {t_make:.1f} s)")
-    print(
-        f"analyze (FTO, {'no plots' if args.no_plots else 'with plots'}): {wall:.2f} s "
-        f"(goal {GOAL_S:.0f} s, ratio {wall / GOAL_S:.2f}), peak RSS {peak / 2**20:.0f} MiB "
-        f"(goal 1024 MiB, ratio {peak / GOAL_BYTES:.2f})"
-    )
+    for name, r in runs.items():
+        print(f"analyze --observer fto [{name}]: {r['wall_s']:.2f} s (goal {GOAL_S:.0f} s, ratio "
+              f"{r['time_ratio_to_goal']:.2f}), peak RSS {r['peak_rss_bytes'] / 2**20:.0f} MiB "
+              f"(goal 1024 MiB, ratio {r['rss_ratio_to_goal']:.2f})")
     print("stages in-process: " + ", ".join(f"{k} {v:.2f} s" for k, v in split.items()))
-    print(
-        json.dumps(
-            {
-                "bench": "analyze_panda",
-                "samples": args.samples,
-                "log_bytes": size,
-                "plots": not args.no_plots,
-                "wall_s": round(wall, 3),
-                "time_ratio_to_goal": round(wall / GOAL_S, 3),
-                "peak_rss_bytes": peak,
-                "rss_ratio_to_goal": round(peak / GOAL_BYTES, 3),
-                **{k: round(v, 3) for k, v in split.items()},
-            }
-        )
-    )
+    print(json.dumps({"bench": "analyze_panda", "samples": args.samples, "log_bytes": size,
+                      "runs": runs, **{k: round(v, 3) for k, v in split.items()}}))
     return 0
 
 
