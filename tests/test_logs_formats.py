@@ -1,0 +1,183 @@
+"""Tables and CAN logs: round trips of every format, agreement between formats of the same run, unit
+conversion, effort as current through a joint map, and the shipped sample logs."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fto_fmi.errors import LogError
+from fto_fmi.logs import JointMap, McapWriter, log_format, open_log, seconds_to_ns, write_can_log, write_table
+from fto_fmi.logs.report import ReadReport
+from fto_fmi.logs.velocity import backward_difference, derive_velocity, low_pass
+from fto_fmi.samples import JointSamples
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+
+def record(n: int = 300) -> JointSamples:
+    rng = np.random.default_rng(11)
+    t = np.arange(n) * 1e-3 + 0.5
+    q = np.cumsum(rng.normal(scale=1e-3, size=(n, 2)), axis=0)
+    return JointSamples(t, q, rng.uniform(-7, 7, (n, 2)), rng.uniform(-80, 80, (n, 2)), ("joint1", "joint2"),
+                        rng.uniform(-60, 60, (n, 2)), source="rng")
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_table_round_trip(tmp_path: Path, suffix: str) -> None:
+    s = record()
+    back = open_log(write_table(s, tmp_path / f"t{suffix}"))
+    assert back.joint_names == s.joint_names and back.meta["format"] == "table"
+    for name in ("t", "q", "qd", "tau", "tau_ext_ref"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(s, name), err_msg=name)
+
+
+def test_csv_plain_headers_degrees_and_no_velocity(tmp_path: Path) -> None:
+    path = tmp_path / "deg.csv"
+    t = np.arange(5) * 0.01
+    deg = np.array([0.0, 1.0, 3.0, 6.0, 10.0])
+    lines = ["# recorded by hand", "t,q_a [deg],tau_a,comment"]
+    lines += [f"{ti},{d},{2 * d},x" for ti, d in zip(t, deg)]
+    path.write_text("\n".join(lines) + "\n")
+    s = open_log(path)
+    np.testing.assert_allclose(s.q[:, 0], deg * math.pi / 180)
+    np.testing.assert_array_equal(s.tau[:, 0], 2 * deg)
+    np.testing.assert_allclose(s.qd, backward_difference(s.t, s.q))
+    report = s.meta["read_report"]
+    assert report["velocity_derived"] == 5 and report["ignored_columns"] == 1
+
+
+def test_low_pass_of_a_constant_is_the_constant_and_smooths_a_step() -> None:
+    t = np.arange(200) * 1e-3
+    x = np.ones((200, 1))
+    np.testing.assert_allclose(low_pass(t, x, 10.0), x)
+    step = np.where(t >= 0.05, 1.0, 0.0)[:, None]
+    y = low_pass(t, step, 10.0)
+    tc = 1 / (2 * math.pi * 10)
+    k = int(np.argmin(np.abs(t - (0.05 + tc))))
+    assert 0.55 < y[k, 0] < 0.7          # ≈ 1 − 1/e one time constant after the step
+    with pytest.raises(Exception, match="cutoff"):
+        low_pass(t, x, -1.0)
+    rep = ReadReport("x")
+    derive_velocity(t, x, rep, cutoff_hz=5.0)
+    assert rep["velocity_derived"] == 200 and "5 Hz" in rep.warnings[0]
+
+
+def _frames(s: JointSamples, t0: float) -> list[object]:
+    from fto_fmi.live.protocol import feedback_frames, load_dbc, truth_frames
+
+    db = load_dbc()
+    out: list[object] = []
+    assert s.tau_ext_ref is not None
+    for k in range(len(s)):
+        out += truth_frames(db, t0 + s.t[k], s.tau_ext_ref[k])
+        out += feedback_frames(db, t0 + s.t[k], s.q[k], s.qd[k], s.tau[k])
+    return out
+
+
+@pytest.fixture(scope="module")
+def can_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, JointSamples]:
+    s = record()
+    frames = _frames(s, 1_767_225_600.0)
+    d = tmp_path_factory.mktemp("can")
+    out = {"orig": s}
+    for suffix in (".log", ".asc", ".blf", ".trc", ".csv"):
+        path = d / f"run{suffix}"
+        assert write_can_log(frames, path) == len(frames)
+        assert log_format(path) == "can"
+        out[suffix] = open_log(path)
+    return out
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf", ".trc", ".csv"])
+def test_can_log_round_trip_within_quantisation(can_logs: dict[str, JointSamples], suffix: str) -> None:
+    s, back = can_logs["orig"], can_logs[suffix]
+    assert len(back) == len(s) and back.meta["format"] == "can"
+    np.testing.assert_allclose(back.t, s.t - s.t[0], atol=1e-9)
+    assert back.meta["t0_ns"] == round((1_767_225_600.0 + s.t[0]) * 1e9)
+    # half a quantum of the MIT layout: 25/65535 rad, 16/4095 rad/s, 180/4095 N·m; truth int16 × 0.005
+    np.testing.assert_allclose(back.q, s.q, atol=25 / 65535 / 2 + 1e-12)
+    np.testing.assert_allclose(back.qd, s.qd, atol=16 / 4095 / 2 + 1e-12)
+    np.testing.assert_allclose(back.tau, s.tau, atol=180 / 4095 / 2 + 1e-12)
+    np.testing.assert_allclose(back.tau_ext_ref, s.tau_ext_ref, atol=0.0025 + 1e-12)
+    assert back.meta["read_report"].counters == {}
+
+
+def test_every_can_format_gives_the_same_samples(can_logs: dict[str, JointSamples]) -> None:
+    ref = can_logs[".log"]
+    for suffix in (".asc", ".blf", ".trc", ".csv"):
+        for name in ("t", "q", "qd", "tau", "tau_ext_ref"):
+            np.testing.assert_array_equal(getattr(can_logs[suffix], name), getattr(ref, name))
+
+
+def test_effort_as_current_through_the_joint_map(tmp_path: Path) -> None:
+    s = record(50)
+    current = s.tau / (0.1 * 50)   # what a UR-style log records: motor current, A
+    path = tmp_path / "ur.mcap"
+    with McapWriter(path) as w:
+        w.write_joint_states("/joint_states", seconds_to_ns(s.t), ("joint2", "joint1"), s.q[:, ::-1],
+                             s.qd[:, ::-1], current[:, ::-1])
+    jm = JointMap.from_dict({"joint": [
+        {"name": n, "position": {"message": "X", "signal": "p"},
+         "effort": {"message": "X", "signal": "i", "kind": "current", "torque_constant": 0.1,
+                    "gear_ratio": 50, "sign": -1}} for n in ("joint1", "joint2")]})
+    back = open_log(path, joint_map=jm)
+    assert back.joint_names == ("joint1", "joint2")
+    np.testing.assert_allclose(back.tau, -s.tau, rtol=1e-14)
+    np.testing.assert_array_equal(back.q, s.q)
+    bad = JointMap.from_dict({"joint": [{"name": "elbow", "position": {"message": "X", "signal": "p"},
+                                         "effort": {"message": "X", "signal": "t"}}]})
+    with pytest.raises(LogError, match=r"ur.mcap.*\['elbow'\].*joint1"):
+        open_log(path, joint_map=bad)
+
+
+def test_can_csv_and_table_csv_are_told_apart(tmp_path: Path, can_logs: dict[str, JointSamples]) -> None:
+    table = write_table(record(5), tmp_path / "table.csv")
+    assert log_format(table) == "table"
+    with pytest.raises(LogError, match="topic= applies to MCAP"):
+        open_log(table, topic="/joint_states")
+
+
+def test_shipped_logs_are_what_the_tool_makes(tmp_path: Path) -> None:
+    subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--dir", str(tmp_path)],
+                   check=True, capture_output=True, timeout=300)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted(["arm.dbc", "arm_joint_map.toml", "paper.mcap", "paper.log", "paper.csv",
+                            "collision.mcap", "collision.log", "collision.csv"])
+    for name in names:
+        assert (tmp_path / name).read_bytes() == (ROOT / "logs" / name).read_bytes(), name
+    assert sum((ROOT / "logs" / n).stat().st_size for n in names) < 10e6
+
+
+@pytest.mark.parametrize("scenario", ["paper", "collision"])
+def test_shipped_formats_agree_with_the_simulation(scenario: str) -> None:
+    from fto_fmi.sim import get_scenario
+
+    sim = get_scenario(scenario).run(seed=0).samples
+    mcap, csv = open_log(ROOT / "logs" / f"{scenario}.mcap"), open_log(ROOT / "logs" / f"{scenario}.csv")
+    can = open_log(ROOT / "logs" / f"{scenario}.log", joint_map=ROOT / "logs" / "arm_joint_map.toml")
+    for s in (mcap, csv):
+        np.testing.assert_allclose(s.t, sim.t, atol=1e-12)
+        for name in ("q", "qd", "tau", "tau_ext_ref"):
+            np.testing.assert_array_equal(getattr(s, name), getattr(sim, name))
+    np.testing.assert_allclose(can.t, sim.t, atol=1e-9)
+    np.testing.assert_allclose(can.q, sim.q, atol=25 / 65535 / 2 + 1e-12)
+    np.testing.assert_allclose(can.tau_ext_ref, sim.tau_ext_ref, atol=0.0025 + 1e-12)
+    assert mcap.meta["mcap_metadata"]["scenario"]["name"] == scenario
+
+
+def test_long_mcap_is_continuous(tmp_path: Path) -> None:
+    from make_sample_logs import write_long_mcap
+
+    path = tmp_path / "long.mcap"
+    assert write_long_mcap(path, 9000) == 9000
+    s = open_log(path)
+    assert len(s) == 9000
+    np.testing.assert_allclose(np.diff(s.t), 1e-3, atol=1e-9)
+    assert np.abs(np.diff(s.q, axis=0)).max() < 0.01   # forth and back join without a jump
