@@ -338,3 +338,106 @@ def test_stale_library_is_refused(tmp_path) -> None:  # noqa: ANN001
     os.utime(lib, None)
     os.utime(src / "fto_core.c", (1_000_000, 1_000_000))
     core._check_fresh(lib, src)  # fresh: no error
+
+
+# ---------------------------------------------------------------------- the C sources on their own
+SANITIZER_DRIVER = r"""
+#include "fto_core.h"
+#include "fto_arm.h"
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#define N 200
+#define NJ FTO_MAX_JOINTS
+static double t[N], p[N * NJ], tp[N * NJ], q[N * NJ], qd[N * NJ], ta[N * NJ], M[N * NJ * NJ], Mi[N * NJ * NJ];
+static double out_run[N * NJ], out_step[N * NJ];
+int main(void) {
+    char tiny[6], msg[FTO_MSG_LEN];
+    fto_params par;
+    fto_state s, s2;
+    fto_series sr = {p, tp, q, qd, ta, M, Mi};
+    size_t done, k;
+    int kind, i, j, bad = 0;
+    for (k = 0; k < N; ++k) t[k] = 1e-3 * (double)k + 1e-5 * sin((double)k);
+    for (k = 0; k < N * NJ; ++k) {
+        p[k] = q[k] = sin(0.01 * k);
+        tp[k] = qd[k] = cos(0.02 * k);
+        ta[k] = p[k] * 3;
+    }
+    for (k = 0; k < N; ++k) for (i = 0; i < NJ; ++i) for (j = 0; j < NJ; ++j)
+        M[(k * NJ + i) * NJ + j] = Mi[(k * NJ + i) * NJ + j] = (i == j) ? 1.0 + 0.1 * i : 0.01;
+    for (kind = 0; kind < FTO_N_KINDS; ++kind) {
+        if (fto_params_default(&par, kind, NJ, msg, sizeof msg)) return 10;
+        par.max_step = 3e-4;
+        if (fto_init(&s, &par, msg, sizeof msg) || fto_init(&s2, &par, msg, sizeof msg)) return 11;
+        if (fto_run(&s, N, t, &sr, out_run, &done, msg, sizeof msg) || done != N) { puts(msg); return 12; }
+        for (k = 0; k < N; ++k) {
+            const size_t v = k * NJ, m = k * NJ * NJ;
+            fto_terms x = {p + v, tp + v, q + v, qd + v, ta + v, M + m, Mi + m};
+            if (fto_stream_step(&s2, t[k], &x, out_step + k * NJ, tiny, sizeof tiny)) return 13;
+        }
+        if (memcmp(out_run, out_step, sizeof out_run) != 0) {
+            printf("%s: stream != batch\n", fto_kind_name(kind));
+            bad = 1;
+        }
+    }
+    par.alpha = 3.0; par.kind = FTO_FTO;
+    if (fto_init(&s, &par, tiny, sizeof tiny) != FTO_ERR_PARAM || strlen(tiny) != sizeof tiny - 1) return 20;
+    if (fto_init(&s, &par, NULL, 0) != FTO_ERR_PARAM) return 21;
+    if (fto_init(NULL, &par, msg, sizeof msg) != FTO_ERR_NULL) return 22;
+    if (fto_init(&s, NULL, msg, sizeof msg) != FTO_ERR_NULL) return 22;
+    par.alpha = 0.9; par.n = NJ + 1;
+    if (fto_init(&s, &par, msg, sizeof msg) != FTO_ERR_PARAM) return 23;
+    par.n = 2;
+    if (fto_init(&s, &par, msg, sizeof msg)) return 24;
+    if (fto_run(NULL, 3, t, &sr, out_run, NULL, msg, sizeof msg) != FTO_ERR_NULL) return 25;
+    if (fto_run(&s, 3, NULL, &sr, out_run, NULL, msg, sizeof msg) != FTO_ERR_NULL) return 26;
+    if (fto_estimate(&s, NULL, out_run, msg, sizeof msg) != FTO_ERR_STATE) return 27;
+    if (fto_advance(&s, NULL, 1e-3, msg, sizeof msg) != FTO_ERR_STATE) return 28;
+    p[3] = NAN;
+    if (fto_run(&s, N, t, &sr, out_run, &done, msg, sizeof msg) != FTO_ERR_INPUT || done != 1) return 29;
+    p[3] = INFINITY;
+    {
+        fto_terms x = {p + 2, tp, NULL, NULL, NULL, NULL, NULL};
+        if (fto_stream_step(&s, 1.0, &x, out_run, msg, sizeof msg) != FTO_ERR_INPUT) return 30;
+    }
+    {
+        fto_plant pl;
+        fto_plant_params pp;
+        fto_plant_params_paper(&pp);
+        if (fto_plant_init(&pl, &pp, msg, sizeof msg)) return 40;
+        for (k = 0; k < 500; ++k) if (fto_plant_advance(&pl, msg, sizeof msg)) return 41;
+        pp.dt = -1.0;
+        if (fto_plant_init(&pl, &pp, tiny, sizeof tiny) != FTO_ERR_PARAM) return 42;
+        if (fto_plant_init(NULL, &pp, NULL, 0) != FTO_ERR_NULL) return 43;
+    }
+    if (!bad) puts("ok");
+    return bad;
+}
+"""
+
+
+def test_c_sources_under_sanitizers(tmp_path) -> None:  # noqa: ANN001
+    """Build fto_core.c + fto_arm.c with the strict warning set and ASan/UBSan, drive every kind at the
+    largest n (batch == stream bit for bit, in C), the error paths and message truncation."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    src = Path(__file__).resolve().parents[1] / "fmu" / "src"
+    driver = tmp_path / "driver.c"
+    driver.write_text(SANITIZER_DRIVER)
+    exe = tmp_path / "driver"
+    flags = ["-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-ffp-contract=off",
+             "-fsanitize=address,undefined", "-fno-sanitize-recover=all", f"-I{src}"]
+    build = subprocess.run([cc, *flags, "-o", str(exe), str(driver), str(src / "fto_core.c"),
+                            str(src / "fto_arm.c"), "-lm"], capture_output=True, text=True, timeout=120)
+    if build.returncode != 0 and "sanitize" in build.stderr and "cannot find" in build.stderr:
+        pytest.skip("sanitizer runtime not installed")
+    assert build.returncode == 0, build.stderr
+    res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120,
+                         env={"ASAN_OPTIONS": "detect_leaks=1", "UBSAN_OPTIONS": "print_stacktrace=1"})
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stdout + res.stderr
