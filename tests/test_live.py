@@ -122,20 +122,50 @@ def test_time_jumps_gaps_and_restarts_flag_a_reset(db, fault: str, reason: str) 
     assert got[20].reason == reason and getattr(asm.counters, reason + "s") == 1
 
 
-def _listener(db, scenario, **kw):  # noqa: ANN001, ANN202
+def _listener(db, scenario, period=None, **kw):  # noqa: ANN001, ANN202
     obs = build_observers({"FTO": scenario.observers["FTO"], "GMO": scenario.observers["GMO"]}, 2)
     est = StreamingEstimator(scenario.robot(), obs, backend="core")
-    return LiveEstimator(CycleAssembler(JointMap.default(), db), est, **kw)
+    return LiveEstimator(CycleAssembler(JointMap.default(), db, period=period), est, **kw)
 
 
-def test_listener_equals_batch_estimate_of_its_candump_log(db, tmp_path) -> None:  # noqa: ANN001
+def test_grid_clock_removes_jitter_counts_drops_and_resyncs(db) -> None:  # noqa: ANN001
+    rng = np.random.default_rng(7)
+    cycles = _cycles(db, 300)
+    frames = []
+    last = 0.0
+    for k, c in enumerate(cycles):
+        for f in c:
+            if k == 150 and f.arbitration_id == 0x101:
+                continue  # one dropped cycle
+            stall = 0.006 if k == 100 else 0.0  # the sender stalls 6 ms, then bursts to catch up
+            last = max(last + 1e-5, round(f.timestamp + stall + rng.uniform(0, 2e-4), 6))
+            frames.append(can.Message(timestamp=last, arbitration_id=f.arbitration_id, data=f.data,
+                                      is_extended_id=False))
+    shift = [can.Message(timestamp=f.timestamp + 0.05, arbitration_id=f.arbitration_id, data=f.data,
+                         is_extended_id=False) for c in _cycles(db, 20, t0=100.3) for f in c]
+    asm = CycleAssembler(JointMap.default(), db, period=PERIOD)
+    got = _feed(asm, frames + shift)
+    t = np.array([c.t for c in got])
+    steps = np.round(np.diff(t) / PERIOD, 6)
+    assert asm.counters.dropped_cycles == 1 and asm.counters.clock_resyncs == 1
+    big = steps[steps > 2]
+    assert sorted(set(steps[steps <= 2].tolist())) == [1.0, 2.0] and (steps == 2).sum() == 1
+    assert big.size == 1 and 49 < big[0] < 52  # re-anchored on the frame time after the 50 ms jump
+    free = _feed(CycleAssembler(JointMap.default(), db), frames)
+    assert np.ptp(np.diff([c.t for c in free])) > 5e-4  # the frame clock does jitter
+
+
+@pytest.mark.parametrize("period", [None, PERIOD])
+def test_listener_equals_batch_estimate_of_its_candump_log(db, tmp_path, period) -> None:  # noqa: ANN001
     """Frames over the virtual bus → live estimates; the same frames as a candump log → read_can_log →
-    pipeline.estimate: bit-identical times and estimates (same cycles, same core)."""
+    pipeline.estimate: bit-identical times and estimates (same cycles, same core), with frame times and
+    with the grid clock."""
     sys.setswitchinterval(2e-4)
     scenario = replace(get_scenario("collision"), duration=1.5)
     cycles = scenario_frames(db, scenario)
     live: list[tuple[float, dict[str, np.ndarray]]] = []
-    li = _listener(db, scenario, on_estimate=lambda t, e: live.append((t, {k: v.copy() for k, v in e.items()})))
+    li = _listener(db, scenario, period=period,
+                   on_estimate=lambda t, e: live.append((t, {k: v.copy() for k, v in e.items()})))
     received: list[can.Message] = []
     channel = f"bitid-{id(li)}"
     rx = can.Bus(interface="virtual", channel=channel)
@@ -155,7 +185,8 @@ def test_listener_equals_batch_estimate_of_its_candump_log(db, tmp_path) -> None
     assert len(received) == sum(len(c) for c in cycles)
     log = tmp_path / "run.log"
     write_can_log(received, log)
-    samples = read_can_log(log, joint_map=JointMap.default())
+    options = {} if period is None else {"period": period}
+    samples = read_can_log(log, joint_map=JointMap.default(), **options)
     batch = estimate(samples, scenario.robot(), li.estimator.observers, backend="core")
     assert len(live) == len(samples) == li.assembler.counters.cycles
     assert np.array_equal(np.array([t for t, _ in live]), samples.t)

@@ -27,6 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
                    help="observer implementation: compiled core (default) or the NumPy reference")
     p.add_argument("--contact", metavar="NM", help="contact threshold(s), N·m (default: from noise)")
     p.add_argument("--collision", metavar="NM", help="collision threshold(s), N·m (default: from noise)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="the arm's nominal cycle rate: cycle times follow this grid instead of the frame "
+                        "timestamps (use it when the interface's timestamps jitter, e.g. the remote bridge)")
     p.add_argument("--joint-timeout", type=float, default=0.05, metavar="S",
                    help="alarm when a joint sends nothing for this long, default %(default)s s")
     p.add_argument("--send", action="store_true", help="send estimate and alarm frames back on the bus")
@@ -69,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("give both --contact and --collision thresholds, or neither")
     if contact is not None and collision is not None:
         config = DetectorConfig(thresholds=Thresholds.explicit(robot.n, contact, collision))
+    if args.rate is not None and not (args.rate > 0 and args.rate < 1e5):
+        raise ParameterError(f"--rate must be in (0, 100000) Hz, got {args.rate}")
     if args.duration is not None and not args.duration > 0:
         raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
     recorder = None
@@ -76,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
         from ..live.recorder import McapRecorder
         recorder = McapRecorder(args.record, tuple(robot.joint_names), [o.name for o in observers],
                                 {o.name: o.describe() for o in observers})
-    listener = LiveEstimator(CycleAssembler(jm, db), estimator, detector=config,
+    period = None if args.rate is None else 1.0 / args.rate
+    listener = LiveEstimator(CycleAssembler(jm, db, period=period), estimator, detector=config,
                              joint_timeout=args.joint_timeout, send=args.send, recorder=recorder)
     open_bus = bus_opener(args)
     first = open_bus()  # a bus that cannot be opened at all is an error, not a reconnect loop

@@ -19,6 +19,11 @@ The same code serves the CAN-log reader and the live listener. Rules:
   frame and waits only for truth is closed by such a silence too.
 - Cycle time ``t`` is the earliest frame timestamp of the cycle rounded to 1 µs (the resolution of candump
   logs and SocketCAN), so a live run and its candump log give bit-identical cycles.
+- Clock (optional): with ``period`` given (s, the arm's nominal cycle), cycle times follow a grid instead:
+  ``t_k = t_{k-1} + period · (1 + cycles dropped in between)``, anchored at the first cycle's frame time
+  and re-anchored forward (``clock_resyncs``) when the frame time runs more than ``resync`` s ahead of
+  it (whole cycles lost), and after a reset; late frames (stalls, bursts) never move it backwards. Use it when the interface's timestamps jitter (USB adapters, network bridges): the
+  observers then integrate over the arm's true sample interval instead of the transport's bursts.
 - Continuity: a cycle is flagged ``reset`` (the observer must re-initialise) when it is the first, when
   time went backwards (``time_jumps``), after a silence longer than ``gap`` s (``gaps``), or when the
   position jumps by more than ``jump`` rad beyond what the velocity explains (``restarts``: arm restarted).
@@ -73,6 +78,7 @@ class AssemblerCounters:
     gaps: int = 0
     time_jumps: int = 0
     restarts: int = 0
+    clock_resyncs: int = 0
     missing: dict[str, int] = field(default_factory=dict)  #: joint → cycles dropped for lack of it
 
     def as_dict(self) -> dict[str, object]:
@@ -97,7 +103,14 @@ class CycleAssembler:
     """
 
     def __init__(self, joint_map: JointMap, db: Any, *, gap: float = 0.1, jump: float = 0.1,
-                 span_fraction: float = 0.5) -> None:
+                 span_fraction: float = 0.5, period: float | None = None, resync: float = 0.02) -> None:
+        if period is not None and not (np.isfinite(period) and period > 0):
+            raise LogError(f"cycle assembler: period must be > 0 s, got {period}")
+        if not (np.isfinite(resync) and resync > 0):
+            raise LogError(f"cycle assembler: resync must be > 0 s, got {resync}")
+        self.grid_period = None if period is None else float(period)
+        self.resync = float(resync)
+        self._drops_since = 0
         joint_map.validate(db)
         self.joint_map = joint_map
         self.db = db
@@ -241,6 +254,7 @@ class CycleAssembler:
             return []
         if missing:
             c.dropped_cycles += 1
+            self._drops_since += 1
             self._aligned = False
             for fid in missing:
                 for j in self._joints_of[fid]:
@@ -263,6 +277,14 @@ class CycleAssembler:
             for kind, j, sig, gain, offset in route.fields:
                 arr[kind, j] = gain * float(values[sig]) + offset
         t = float(f"{t_first:.6f}")
+        grid = self.grid_period
+        if grid is not None and self._prev is not None and self._pending_reason is None:
+            t_grid = float(f"{self._prev.t + grid * (1 + self._drops_since):.6f}")
+            if t - t_grid > self.resync:  # frames ran ahead (whole cycles lost?): jump forward
+                self.counters.clock_resyncs += 1
+            else:  # late frames (stalls, bursts) stay on the grid: the grid never runs backwards
+                t = t_grid
+        self._drops_since = 0
         q, tau = arr[0].copy(), arr[2].copy()
         qd = arr[1].copy() if self.joint_map.has_velocity else None
         ref = arr[3].copy() if self.joint_map.has_truth and np.isfinite(arr[3]).all() else None
