@@ -26,13 +26,14 @@ import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from . import __version__
 from .atomic import write_text_atomic
 from .detect import Detection, DetectorConfig, Episode, detect, reference_episodes, score_detection
-from .errors import FtoError, ParameterError
+from .errors import FtoError, LogError, ParameterError
 from .metrics import settling_time
 from .pipeline import Backend, Estimates, build_observers, estimate
 from .robots.select import robot_from_args
@@ -62,8 +63,10 @@ class AnalyzeOptions:
     robot: str | None = None
     urdf: str | None = None
     robot_params: str | None = None
+    joints: tuple[str, ...] | None = None
     joint_map: str | None = None
     topic: str | None = None
+    allow_truncated: bool = False
     start: float | None = None
     end: float | None = None
     backend: Backend | None = None
@@ -106,7 +109,8 @@ def read_samples(path: str | Path, options: AnalyzeOptions) -> JointSamples:
     """The log's joint samples (any supported format), cropped to [start, end] s."""
     from .logs import open_log  # imported on use: the readers pull in mcap / can / cantools
 
-    samples = open_log(str(path), topic=options.topic, joint_map=options.joint_map)
+    samples = open_log(str(path), topic=options.topic, joint_map=options.joint_map,
+                       allow_truncated=options.allow_truncated)
     if options.start is not None or options.end is not None:
         samples = samples.crop(options.start, options.end)
     return samples
@@ -143,7 +147,8 @@ def _episode_settling(est: np.ndarray, ref: np.ndarray, t: np.ndarray, ep: Episo
 def run_analysis(samples: JointSamples, options: AnalyzeOptions,
                  progress: Progress | None = None) -> Analysis:
     """Estimate with every observer, detect, score: the summary of one record (nothing written)."""
-    robot = robot_from_args(options.robot, options.urdf, samples=samples, params=options.robot_params)
+    robot = robot_from_args(options.robot, options.urdf, joint_names=options.joints, samples=samples,
+                            params=options.robot_params)
     observers = build_observers(list(options.observers), robot.n)
     backend = options.backend or default_backend()
     est = estimate(samples, robot, observers, backend=backend, max_step=options.max_step, progress=progress)
@@ -289,11 +294,13 @@ def estimate_topic(observer: str) -> str:
     return f"/fto/{observer}/tau_ext"
 
 
-def write_overlay(analysis: Analysis, source: Path, target: Path) -> dict[str, int]:
+def write_overlay(analysis: Analysis, source: Path, target: Path,
+                  allow_truncated: bool = False) -> dict[str, int]:
     """``overlay.mcap``: the input's messages and metadata copied raw, ``/fto/<observer>/tau_ext`` as
     JointState (effort = τ̂_ext in N·m, stamped at the input samples' times), one ``/fto/events`` JSON
     message per event (at its onset) and the observer parameters as the metadata record ``fto_observers``.
-    Returns topic → messages copied from the input."""
+    Returns topic → messages copied from the input. With ``allow_truncated`` a cut-off input is copied
+    up to its last complete record (as the reader read it)."""
     from .logs.assemble import T0_KEY
     from .logs.mcap_io import McapWriter, seconds_to_ns
 
@@ -302,7 +309,13 @@ def write_overlay(analysis: Analysis, source: Path, target: Path) -> dict[str, i
     t_ns = seconds_to_ns(s.t, t0_ns)
     empty = np.zeros((len(s), 0))
     with McapWriter(target, compression=OVERLAY_COMPRESSION) as writer:
-        copied = writer.copy_from(source)
+        try:
+            copied = writer.copy_from(source)
+        except LogError:
+            # the scanner yields every complete record before it reports the cut: keep those
+            if not (allow_truncated and _was_truncated(s)):
+                raise
+            copied = {}
         for name, tau in analysis.estimates.tau_ext.items():
             writer.write_joint_states(estimate_topic(name), t_ns, s.joint_names, empty, None, tau)
         events = [(name, ev) for name, det in analysis.detections.items() for ev in det.events]
@@ -319,6 +332,11 @@ def write_overlay(analysis: Analysis, source: Path, target: Path) -> dict[str, i
         meta["fto_fmi_version"] = __version__
         writer.add_metadata("fto_observers", meta)
     return copied
+
+
+def _was_truncated(samples: JointSamples) -> bool:
+    counters = read_report_dict(samples).get("counters", {})
+    return bool(counters.get("truncated")) if isinstance(counters, dict) else False
 
 
 def _replace_dir(tmp: Path, final: Path) -> None:
@@ -342,7 +360,7 @@ def write_outputs(analysis: Analysis, source: Path | None, final: Path, label: s
         if options.plots:
             files += _write_plots(analysis, tmp, label)
         if options.overlay and source is not None and source.suffix.lower() == ".mcap":
-            write_overlay(analysis, source, tmp / "overlay.mcap")
+            write_overlay(analysis, source, tmp / "overlay.mcap", options.allow_truncated)
             files.append("overlay.mcap")
         summary = dict(analysis.summary)
         summary["outputs"] = files
@@ -436,13 +454,35 @@ def _job(args: tuple[str, str, str, AnalyzeOptions]) -> LogOutcome:
         return LogOutcome(path, name, error=str(exc))
 
 
+#: Modules a forkserver imports once for all workers (what a job needs besides this module).
+WORKER_PRELOAD: tuple[str, ...] = ("fto_fmi.analysis", "fto_fmi.logs", "fto_fmi.plots",
+                                   "matplotlib.backends.backend_agg")
+
+
+def _pool_context(mp: Any) -> Any:
+    """``fork`` while this process has a single thread (instant workers that share the imports), else a
+    ``forkserver`` with the job's modules preloaded (forking a threaded process is unsafe)."""
+    import importlib
+    import threading
+
+    if threading.active_count() == 1 and "fork" in mp.get_all_start_methods():
+        for name in WORKER_PRELOAD:  # imported once here, inherited by every worker
+            importlib.import_module(name)
+        return mp.get_context("fork")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    return ctx
+
+
 def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: AnalyzeOptions, jobs: int = 1,
                  on_done: Callable[[LogOutcome], None] | None = None,
-                 progress: Progress | None = None) -> dict[str, object]:
+                 progress: Progress | None = None, raise_errors: bool = False) -> dict[str, object]:
     """Analyse every log (``jobs`` worker processes when > 1), write ``out_root/summary.json``, return it.
 
     ``on_done`` hears each finished log (in completion order); ``progress`` hears samples done (only
     with ``jobs == 1``). The combined summary lists the logs in the order given, whatever ``jobs`` is.
+    A log that fails is listed under ``failed`` with its one-line error (``raise_errors``: raise it
+    instead, in this process, for a traceback).
     """
     if not isinstance(jobs, int) or jobs < 1:
         raise ParameterError(f"--jobs must be a positive integer, got {jobs!r}")
@@ -450,11 +490,13 @@ def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: Ana
     names = log_names(paths)
     tasks = [(str(p), str(out), nm, options) for p, nm in zip(paths, names, strict=True)]
     outcomes: dict[str, LogOutcome] = {}
-    if jobs == 1 or len(tasks) == 1:
+    if jobs == 1 or len(tasks) == 1 or raise_errors:
         for path, root, nm, opts in tasks:
             try:
                 res = LogOutcome(path, nm, analyze_log(path, root, nm, opts, progress))
             except FtoError as exc:
+                if raise_errors:
+                    raise
                 res = LogOutcome(path, nm, error=str(exc))
             outcomes[nm] = res
             if on_done:
@@ -463,9 +505,7 @@ def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: Ana
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["fto_fmi.analysis"])
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=_pool_context(mp)) as pool:
             futures = [pool.submit(_job, task) for task in tasks]
             for fut in as_completed(futures):
                 res = fut.result()

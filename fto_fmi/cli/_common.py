@@ -54,6 +54,16 @@ def parse_floats(text: str | None, option: str) -> list[float] | None:
     return values
 
 
+def parse_names(text: str | None, option: str) -> tuple[str, ...] | None:
+    """``"a,b"`` → ("a", "b"); None stays None; an empty list is an error."""
+    if text is None:
+        return None
+    names = tuple(part.strip() for part in text.split(",") if part.strip())
+    if not names:
+        raise ParameterError(f"{option} {text!r}: expected names separated by commas")
+    return names
+
+
 def output_dir(path: str | Path) -> Path:
     """The output folder, created if missing; an existing file of that name is an error."""
     out = Path(path)
@@ -83,6 +93,8 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
                                         "topic, or /joint_states)")
     parser.add_argument("--joint-map", metavar="FILE",
                         help="joint map (TOML) for CAN logs: which frame/signal gives q, q̇, τ per joint")
+    parser.add_argument("--allow-truncated", action="store_true",
+                        help="read a cut-off MCAP up to its last complete record (counted as a warning)")
 
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
@@ -90,5 +102,8 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--robot", help="robot preset (default: planar2, the paper's 2-link arm)")
     group.add_argument("--urdf", metavar="FILE", help="robot model from a URDF file (needs the urdf extra)")
+    parser.add_argument("--joints", metavar="LIST",
+                        help="comma-separated log joints the robot models, in the robot's order "
+                             "(default: all joints of the log)")
     parser.add_argument("--robot-params", metavar="FILE",
                         help="robot parameter file (TOML: friction, motor data; URDF robots only)")

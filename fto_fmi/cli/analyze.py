@@ -20,6 +20,7 @@ from ._common import (
     existing_files,
     output_dir,
     parse_floats,
+    parse_names,
     parse_observers,
     progress_bar,
 )
@@ -80,7 +81,8 @@ def options_from_args(args: argparse.Namespace) -> object:
         raise ParameterError(f"--end {args.end} s must be after --start {args.start} s")
     return AnalyzeOptions(
         observers=parse_observers(args.observer), robot=args.robot, urdf=args.urdf,
-        robot_params=args.robot_params,
+        robot_params=args.robot_params, joints=parse_names(args.joints, "--joints"),
+        allow_truncated=args.allow_truncated,
         joint_map=args.joint_map, topic=args.topic, start=args.start, end=args.end,
         backend=args.backend, detection=_detection(args),  # type: ignore[arg-type]
         plots=not args.no_plots, overlay=not args.no_overlay,
@@ -163,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         combined = analyze_logs(paths, out, options, jobs=args.jobs, on_done=done,  # type: ignore[arg-type]
-                                progress=sample_bar.update)
+                                progress=sample_bar.update, raise_errors=args.debug)
     finally:
         bar.close()
         sample_bar.close()

@@ -171,13 +171,14 @@ def describe_table(path: Path) -> dict[str, Any]:
     return {"format": "csv", "columns": [c.strip() for c in header.split(",")], "rows": rows}
 
 
-def describe_joints(path: Path, topic: str | None, joint_map: str | None) -> dict[str, Any]:
+def describe_joints(path: Path, topic: str | None, joint_map: str | None,
+                    allow_truncated: bool = False) -> dict[str, Any]:
     """The joint states as ``analyze`` reads them (or the reason they cannot be read)."""
     from ..analysis import read_report_dict
     from ..logs import open_log
 
     try:
-        s = open_log(str(path), topic=topic, joint_map=joint_map)
+        s = open_log(str(path), topic=topic, joint_map=joint_map, allow_truncated=allow_truncated)
     except FtoError as exc:
         return {"error": str(exc)}
     dt = np.diff(s.t)
@@ -189,7 +190,8 @@ def describe_joints(path: Path, topic: str | None, joint_map: str | None) -> dic
             "counters": rep.get("counters", {}), "warnings": rep.get("warnings", [])}
 
 
-def describe_log(path: str | Path, topic: str | None = None, joint_map: str | None = None) -> dict[str, Any]:
+def describe_log(path: str | Path, topic: str | None = None, joint_map: str | None = None,
+                 allow_truncated: bool = False) -> dict[str, Any]:
     """Everything ``info`` shows about one log, as JSON-ready data."""
     from ..logs import log_format
 
@@ -202,7 +204,7 @@ def describe_log(path: str | Path, topic: str | None = None, joint_map: str | No
     else:
         out = describe_table(p)
     return {"file": str(p), "bytes": p.stat().st_size, **out,
-            "joint_states": describe_joints(p, topic, joint_map)}
+            "joint_states": describe_joints(p, topic, joint_map, allow_truncated)}
 
 
 def _clock(t: float) -> str:
@@ -273,7 +275,7 @@ def _table(rows: Sequence[Sequence[str]]) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Describe every log given."""
     for k, path in enumerate(existing_files(args.logs)):
-        info = describe_log(path, args.topic, args.joint_map)
+        info = describe_log(path, args.topic, args.joint_map, args.allow_truncated)
         if args.json:
             print(json.dumps(info, allow_nan=False, ensure_ascii=False))
         else:
