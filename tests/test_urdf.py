@@ -187,3 +187,19 @@ def test_bad_urdf_is_a_clear_error(tmp_path: Path) -> None:
         URDFRobot.from_file(bad)
     with pytest.raises(ParameterError, match="cannot read URDF"):
         URDFRobot.from_file(tmp_path / "missing.urdf")
+
+
+def test_continuous_joints_work_on_both_paths(tmp_path: Path) -> None:
+    """A continuous joint (pinocchio stores cos, sin) takes the angle like a revolute one."""
+    path = tmp_path / "planar2_continuous.urdf"
+    path.write_text(PLANAR_URDF.read_text(encoding="utf-8").replace('type="revolute"', 'type="continuous"'),
+                    encoding="utf-8")
+    planar = Planar2Link()
+    q, qd, tau = _states(2, 100, seed=7)
+    for backend in ("vectorised", "pinocchio"):
+        robot = URDFRobot.from_file(path, backend=backend)
+        assert robot.model.nq == 4
+        np.testing.assert_allclose(robot.tau_p(q, qd, tau), planar.tau_p(q, qd, tau), atol=1e-10)
+        np.testing.assert_allclose(robot.mass_matrix(q), planar.mass_matrix(q), atol=1e-10)
+    np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau), planar.forward_dynamics(q, qd, tau),
+                               rtol=1e-9, atol=1e-9)

@@ -39,9 +39,6 @@ SMALL_BLOCK = 48
 #: Samples per internal block of the vectorised path (keeps the working set in cache, bounds memory).
 BLOCK = 8192
 
-_AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
-
-
 def _pin() -> Any:
     try:
         import pinocchio
@@ -73,14 +70,20 @@ class _Joint:
 
 
 def _joint_kind(jm: Any) -> tuple[str, np.ndarray] | None:
-    short = jm.shortname()
-    for prefix, kind in (("JointModelRUB", "C"), ("JointModelR", "R"), ("JointModelP", "P")):
-        if short.startswith(prefix):
-            rest = short[len(prefix) :]
-            if rest in _AXES:
-                return kind, _AXES[rest]
-            if rest in ("evoluteUnaligned", "rismaticUnaligned", "evoluteUnboundedUnaligned"):
-                return kind, np.asarray(jm.extract().axis, dtype=float)
+    """("R" revolute | "C" continuous | "P" prismatic, unit axis in the joint frame) of a 1-DoF joint, read
+    from its motion subspace S (constant for these joints); None for any other joint (helical, mimic, …)."""
+    if jm.nv != 1 or jm.nq not in (1, 2) or not jm.shortname().startswith(("JointModelR", "JointModelP")):
+        return None
+    jd = jm.createData()
+    cfg = np.zeros(jm.nq)
+    cfg[0] = 1.0 if jm.nq == 2 else 0.0  # (cos, sin) of angle 0 for a continuous joint
+    jm.calc(jd, cfg)
+    motion = np.asarray(jd.S, dtype=float).reshape(6)
+    lin, ang = motion[:3], motion[3:]
+    if np.allclose(lin, 0.0) and np.linalg.norm(ang) > 0:
+        return ("C" if jm.nq == 2 else "R"), ang
+    if np.allclose(ang, 0.0) and np.linalg.norm(lin) > 0 and jm.nq == 1:
+        return "P", lin
     return None
 
 
