@@ -86,7 +86,7 @@ int model_step(mc_instance *inst, double t, double h) {
     if (m < 1 || fabs(ratio - m) > 1e-6 * m) {
         mc_log(inst, MC_ERROR, "doStep(t = %.9g s): step size h = %.17g s is not a whole number of samples of "
                "dt = %g s; use a communication step that is a multiple of dt", t, h, dt);
-        return MC_ERROR;
+        return MC_REJECTED;
     }
     n = (long)m;
     for (i = 0; i < n; i++) {

@@ -141,6 +141,7 @@ int mc_exit_init(mc_instance *inst) {
 int mc_do_step(mc_instance *inst, double t, double h) {
     mc_data *d;
     double tol;
+    int st;
     if (mc_allowed(inst, "doStep", PH_STEP) != MC_OK) return MC_ERROR;
     d = &inst->d;
     if (!isfinite(t) || !isfinite(h) || !(h > 0)) {
@@ -153,8 +154,9 @@ int mc_do_step(mc_instance *inst, double t, double h) {
                "step from where the last step ended (or restore a saved FMU state)", t, d->t_now);
         return MC_ERROR;
     }
-    if (model_step(inst, t, h) != MC_OK) {
-        d->phase = PH_ERROR;
+    st = model_step(inst, t, h);
+    if (st != MC_OK) {
+        if (st != MC_REJECTED) d->phase = PH_ERROR;
         return MC_ERROR;
     }
     if (d->n_steps == 0) d->h0 = h;

@@ -57,6 +57,9 @@ extern const mv_gain MODEL_GAINS[];
 
 /* Status codes: the same numbers as fmi2Status and fmi3Status. */
 typedef enum { MC_OK = 0, MC_WARNING = 1, MC_DISCARD = 2, MC_ERROR = 3, MC_FATAL = 4 } mc_status;
+/* model_step may return this (after mc_log) to refuse its arguments with the state unchanged: the call
+ * fails with MC_ERROR but the instance stays in step mode. */
+#define MC_REJECTED (-1)
 
 typedef enum { PH_INSTANTIATED = 1, PH_INIT = 2, PH_STEP = 4, PH_TERMINATED = 8, PH_ERROR = 16 } mc_phase;
 #define PH_ANY (PH_INSTANTIATED | PH_INIT | PH_STEP | PH_TERMINATED | PH_ERROR)
