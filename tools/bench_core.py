@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from fto_fmi import core
-from fto_fmi.observers import ObserverTerms, compute_terms, make_observer, run_reference
+from fto_fmi.observers import ObserverTerms, ReferenceStream, compute_terms, make_observer, run_reference
 from fto_fmi.sim import paper_scenario
 
 OBSERVERS = ("FTO", "ESO", "GMO", "NDOB", "STA", "FTO_reduced", "FTO_basic")
@@ -74,6 +74,16 @@ def main(argv: list[str] | None = None) -> int:
                          "ref_scaled_s": ref_us * args.samples * 1e-6, "core_s": core_s,
                          "speedup": ref_us / core_us}
         print(f"{name:<12} {core_us:13.4f} {ref_us:12.2f} {ref_us / core_us:9.0f}x")
+    rows = [ref_terms.row(k) for k in range(min(len(ref_terms), 5000))]
+    stream_us = {}
+    for label, stream in (("core", core.Stream(make_observer("FTO", 2))),
+                          ("reference", ReferenceStream(make_observer("FTO", 2)))):
+        t0 = time.perf_counter()
+        for row in rows:
+            stream.step(row)
+        stream_us[label] = (time.perf_counter() - t0) / len(rows) * 1e6
+    print(f"FTO streaming, one step() call per sample: core {stream_us['core']:.2f} µs, "
+          f"reference {stream_us['reference']:.2f} µs (Python call overhead dominates)")
     ratio = results["FTO"]["core_us_per_step"] / results["GMO"]["core_us_per_step"]
     print(f"FTO/GMO cost ratio (core): {ratio:.2f}  (paper 9.64/5.79 = 1.66)")
     print(f"FTO speed-up over the reference loop: {results['FTO']['speedup']:.0f}x (goal >= 50x)")
@@ -81,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "core_batch_vs_reference_loop", "n_joints": 2, "samples": args.samples,
         "ref_samples": len(ref_terms), "ref_scaled": len(ref_terms) < args.samples,
         "max_step": args.max_step, "fto_gmo_cost_ratio": ratio,
-        "fto_speedup": results["FTO"]["speedup"], "observers": results,
+        "fto_speedup": results["FTO"]["speedup"], "fto_stream_step_us": stream_us, "observers": results,
     }
     print(json.dumps(summary))
     return 0
