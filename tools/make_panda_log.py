@@ -17,8 +17,6 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from fto_fmi.atomic import write_text_atomic
 from fto_fmi.logs.mcap_io import ROBOT_DESCRIPTION_TOPIC, McapWriter
 from fto_fmi.robots.presets import preset_path
@@ -28,53 +26,45 @@ from fto_fmi.sim.nlink import panda_collision_scenario
 PANDA_MOTORS = {"torque_constant": 0.11, "gear_ratio": 100.0}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument(
-        "--out", type=Path, default=Path(__file__).resolve().parents[1] / "logs" / "panda_collision.mcap"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="noise seed")
-    parser.add_argument(
-        "--effort",
-        choices=("torque", "current"),
-        default="torque",
-        help="record effort as joint torque (N·m) or motor current (A)",
-    )
-    args = parser.parse_args()
-
+def write_panda_log(path: Path, *, seed: int = 0, effort: str = "torque", t0_ns: int = 0) -> list[Path]:
+    """The Panda scenario run as an MCAP at ``path`` (plus its parameter file for ``effort="current"``);
+    ``t0_ns`` is the absolute time of t = 0 (ns). Returns the paths written."""
     scenario = panda_collision_scenario()
-    run = scenario.run(seed=args.seed)
+    run = scenario.run(seed=seed)
     samples = run.samples
-    if args.effort == "current":
+    written = [path]
+    if effort == "current":
         per_amp = PANDA_MOTORS["torque_constant"] * PANDA_MOTORS["gear_ratio"]
         samples = replace(samples, tau=samples.tau / per_amp)
-        params = args.out.with_suffix(".params.toml")
+        params = path.with_suffix(".params.toml")
         write_text_atomic(
             params,
             'effort = "current"\n\n[defaults]\n'
             f"torque_constant = {PANDA_MOTORS['torque_constant']}  # N·m/A\n"
             f"gear_ratio = {PANDA_MOTORS['gear_ratio']}\n",
         )
+        written.append(params)
     urdf = preset_path("panda").read_text(encoding="utf-8")
-    with McapWriter(args.out) as writer:
-        writer.write_string(ROBOT_DESCRIPTION_TOPIC, 0, urdf)
-        writer.write_samples(samples)
-        writer.add_metadata(
-            "scenario",
-            {
-                "json": json.dumps(scenario.to_dict(), default=float),
-                "seed": str(args.seed),
-                "effort": args.effort,
-            },
-        )
-    size = args.out.stat().st_size
-    peak = np.abs(run.tau_d).max(axis=0)
-    print(
-        f"wrote {args.out} ({size / 1e3:.0f} kB, {len(samples)} samples, peak |tau_d| per joint "
-        f"{np.round(peak, 2).tolist()} N m)"
-    )
+    with McapWriter(path) as writer:
+        writer.write_string(ROBOT_DESCRIPTION_TOPIC, t0_ns, urdf)
+        writer.write_samples(samples, t0_ns=t0_ns)
+        writer.add_metadata("scenario", {"name": scenario.name, "seed": str(seed), "effort": effort,
+                                         "parameters": json.dumps(scenario.to_dict(), default=float)})
+    return written
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path,
+                        default=Path(__file__).resolve().parents[1] / "logs" / "panda_collision.mcap")
+    parser.add_argument("--seed", type=int, default=0, help="noise seed")
+    parser.add_argument("--effort", choices=("torque", "current"), default="torque",
+                        help="record effort as joint torque (N·m) or motor current (A)")
+    parser.add_argument("--t0", type=int, default=0, help="absolute start time, Unix s (default 0)")
+    args = parser.parse_args()
+    for path in write_panda_log(args.out, seed=args.seed, effort=args.effort, t0_ns=args.t0 * 1_000_000_000):
+        print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB)")
 
 
 if __name__ == "__main__":
