@@ -104,6 +104,20 @@ def write_long_mcap(path: Path, n_samples: int, t0: int = T0, seed: int = SEED) 
     return written
 
 
+# ---------------------------------------------------------------- 7-DOF Panda (URDF robot, issue 6)
+def write_urdf_robot_logs(out: Path, t0: int = T0) -> list[Path]:
+    """``panda_collision.mcap`` (tools/make_panda_log.py); skipped without the urdf extra (pinocchio)."""
+    try:
+        import pinocchio  # noqa: F401
+    except ImportError:
+        print("skipping panda_collision.mcap: needs the urdf extra (pip install 'fto-fmi[urdf]')")
+        return []
+    from make_panda_log import write_panda_log  # tools/ is on sys.path when run as a script
+
+    return write_panda_log(out / "panda_collision.mcap", seed=SEED, t0_ns=t0 * 1_000_000_000)
+# ---------------------------------------------------------------- end of the Panda part
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dir", type=Path, default=ROOT / "logs", help="output directory (default logs/)")
@@ -121,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     paths = copy_protocol(args.dir)
     for factory in SCENARIOS.values():
         paths += write_scenario_logs(factory(), args.dir, args.t0)
+    paths += write_urdf_robot_logs(args.dir, args.t0)
     total = sum(p.stat().st_size for p in paths)
     for p in paths:
         print(f"{p}  {p.stat().st_size / 1e3:.0f} kB")
