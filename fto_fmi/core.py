@@ -355,6 +355,15 @@ class Stream:
         z = np.ctypeslib.as_array(self._state.z)
         return z[: self._state.n_states, : self.n].copy()
 
+    def __getstate__(self) -> tuple[Observer, float | None, bytes]:
+        """Pickle support (e.g. for process pools): the observer, max_step and the C state bytes."""
+        return (self.observer, self.max_step, self.get_state())
+
+    def __setstate__(self, state: tuple[Observer, float | None, bytes]) -> None:
+        observer, max_step, data = state
+        self.__init__(observer, max_step)  # type: ignore[misc]
+        self.set_state(data)
+
     def get_state(self) -> bytes:
         """The whole C state (parameters, z, held sample) as bytes."""
         return bytes(self._state)

@@ -441,3 +441,13 @@ def test_c_sources_under_sanitizers(tmp_path) -> None:  # noqa: ANN001
     res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120,
                          env={"ASAN_OPTIONS": "detect_leaks=1", "UBSAN_OPTIONS": "print_stacktrace=1"})
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stdout + res.stderr
+
+
+def test_stream_pickles_with_its_state(terms: ObserverTerms) -> None:
+    import pickle
+
+    s = core.Stream(make_observer("STA", 2), 4e-4)
+    s.run(terms.slice(slice(0, 700)))
+    clone = pickle.loads(pickle.dumps(s))
+    nxt = terms.slice(slice(700, 1400))
+    assert np.array_equal(clone.run(nxt), s.run(nxt))
