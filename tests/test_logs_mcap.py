@@ -248,3 +248,31 @@ def test_json_events_are_plain_json(tmp_path: Path) -> None:
         (schema, channel, message), = list(make_reader(fh).iter_messages())
     assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
     assert json.loads(message.data) == event
+
+
+@pytest.mark.parametrize("first", [False, True])
+def test_copy_from_verbatim_and_rechunked_agree(tmp_path: Path, first: bool) -> None:
+    """Copied first, chunks pass through compressed; after another channel, ids shift and chunks are
+    rebuilt. Both give the source's messages."""
+    s = record(400)
+    src = tmp_path / "src.mcap"
+    with McapWriter(src, chunk_size=1024) as w:
+        w.write_samples(s, t0_ns=T0)
+    out = tmp_path / "out.mcap"
+    with McapWriter(out) as w:
+        if first:
+            w.write_string("/note", T0, "registered before the copy")
+        assert w.copy_from(src) == {"/joint_states": 400, "/ground_truth/tau_ext": 400}
+
+    def by_topic(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+        out: dict[str, list[tuple[int, bytes]]] = {}
+        with open(path, "rb") as fh:
+            reader = make_reader(fh)
+            for _s, c, m in reader.iter_messages(log_time_order=False):
+                out.setdefault(c.topic, []).append((m.log_time, m.data))
+            stats = reader.get_summary().statistics  # type: ignore[union-attr]
+            assert stats.message_count == sum(len(v) for v in out.values())
+        return out
+    got, want = by_topic(out), by_topic(src)
+    assert {k: v for k, v in got.items() if k != "/note"} == want
+    assert_same(read_mcap(out), s)

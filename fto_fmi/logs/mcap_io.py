@@ -51,7 +51,7 @@ from ..errors import LogError, ParameterError
 from ..samples import JointSamples
 from . import cdr
 from .assemble import T0_KEY, finish_samples, relative_seconds
-from .mcap_scan import MAGIC, MessageBatch, McapScanner
+from .mcap_scan import MAGIC, MessageBatch, McapScanner, RawChunk
 from .report import ReadReport
 
 JOINT_STATES_TOPIC = "/joint_states"
@@ -220,26 +220,51 @@ class McapWriter:
     def copy_from(self, path: str | Path, *, topics: Iterable[str] | None = None,
                   report: ReadReport | None = None) -> dict[str, int]:
         """Copy the raw messages (with their schemas and channels) of another MCAP file, optionally only
-        ``topics``; metadata records are copied too. Returns topic → messages copied."""
+        ``topics``; metadata records are copied too. Returns topic → messages copied.
+
+        Fast when called first on a fresh writer: chunks whose channel and schema ids come out unchanged
+        are copied still compressed, with their message indexes; others are decompressed and re-chunked."""
         wanted = None if topics is None else set(topics)
         schemas: dict[int, Schema] = {}
+        schema_map: dict[int, int] = {}
         id_map: dict[int, int] = {}
+        source_schema: dict[int, int] = {}
         copied: dict[str, int] = {}
-        for item in McapScanner(path, report):
+        scanner = McapScanner(path, report, raw_chunks=True)
+
+        def note(cids: np.ndarray | Iterable[int], counts: Iterable[int]) -> None:
+            for cid, count in zip(cids, counts):
+                topic = self._channels[int(cid)].topic
+                copied[topic] = copied.get(topic, 0) + int(count)
+
+        def handle(item: object) -> None:
             if isinstance(item, Schema):
                 schemas[item.id] = item
             elif isinstance(item, Channel):
                 if wanted is not None and item.topic not in wanted:
-                    continue
+                    return
                 schema = schemas.get(item.schema_id)
                 sid = 0 if schema is None else self.register_schema(schema.name, schema.encoding, schema.data)
+                if schema is not None:
+                    schema_map[schema.id] = sid
+                source_schema[item.id] = item.schema_id
                 id_map[item.id] = self.register_channel(item.topic, item.message_encoding, sid, item.metadata)
             elif isinstance(item, Metadata):
                 self.add_metadata(item.name, item.metadata)
+            elif isinstance(item, RawChunk):
+                counts = item.channel_counts()
+                verbatim = all(id_map.get(c) == c and schema_map.get(source_schema[c], 0) == source_schema[c]
+                               for c in counts)
+                if verbatim:
+                    self._write_raw_chunk(item, counts)
+                    note(counts, counts.values())
+                else:
+                    for sub in scanner.expand(item):
+                        handle(sub)
             elif isinstance(item, MessageBatch):
                 keep = np.isin(item.channel_ids, np.fromiter(id_map, dtype=np.uint16, count=len(id_map)))
                 if not keep.any():
-                    continue
+                    return
                 sub = MessageBatch(item.buf, item.offsets[keep], item.channel_ids[keep],
                                    item.log_times[keep], item.sizes[keep], item.file_offset)
                 data, starts = sub.records()
@@ -247,10 +272,36 @@ class McapWriter:
                 data = data.copy()
                 data[starts[:, None] + np.array([9, 10])] = new_ids.astype("<u2").view(np.uint8).reshape(-1, 2)
                 self._add(data, starts, new_ids, sub.log_times)
-                for cid in np.unique(new_ids):
-                    topic = self._channels[int(cid)].topic
-                    copied[topic] = copied.get(topic, 0) + int((new_ids == cid).sum())
+                uniq, cnt = np.unique(new_ids, return_counts=True)
+                note(uniq, cnt)
+
+        for item in scanner:
+            handle(item)
         return copied
+
+    def _write_raw_chunk(self, raw: RawChunk, counts: Mapping[int, int]) -> None:
+        """Write an input chunk and its message indexes unchanged (ids already equal), and index it."""
+        self._check_open()
+        self._flush_chunk()
+        t_lo, t_hi, size, compression, dlen = raw.header()
+        start = self._fh.tell()
+        self._fh.write(struct.pack("<BQ", 0x06, len(raw.content)) + raw.content)
+        chunk_length = self._fh.tell() - start
+        index_start = self._fh.tell()
+        offsets: dict[int, int] = {}
+        for content in raw.indexes:
+            (cid,) = struct.unpack_from("<H", content, 0)
+            offsets[cid] = self._fh.tell()
+            self._fh.write(struct.pack("<BQ", 0x07, len(content)) + content)
+        self._chunk_index.append(ChunkIndex(
+            message_start_time=t_lo, message_end_time=t_hi, chunk_start_offset=start, chunk_length=chunk_length,
+            message_index_offsets=offsets, message_index_length=self._fh.tell() - index_start,
+            compression=compression, compressed_size=dlen, uncompressed_size=size))
+        for cid, count in counts.items():
+            self._counts[cid] = self._counts.get(cid, 0) + count
+            self._n_messages += count
+        self._t_min = t_lo if self._t_min is None else min(self._t_min, t_lo)
+        self._t_max = t_hi if self._t_max is None else max(self._t_max, t_hi)
 
     # ----------------------------------------------------------------- chunks
     def _reset_chunk(self) -> None:
@@ -292,7 +343,7 @@ class McapWriter:
         raw = b"".join(self._pieces)
         if self.compression == "zstd":
             import zstandard
-            payload = zstandard.ZstdCompressor(level=3).compress(raw)
+            payload = zstandard.ZstdCompressor(level=1).compress(raw)
         elif self.compression == "lz4":
             import lz4.frame
             payload = lz4.frame.compress(raw)

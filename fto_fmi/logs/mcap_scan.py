@@ -142,15 +142,42 @@ def _decompress(compression: str, data: bytes, size: int, where: str) -> bytes:
     raise LogError(f"{where}: unsupported chunk compression {compression!r} (zstd, lz4 or none)")
 
 
-Item = Schema | Channel | Metadata | MessageBatch
+@dataclass
+class RawChunk:
+    """A chunk passed through undecoded (``raw_chunks=True``): its record content, still compressed, and
+    the contents of the message-index records that followed it (all of whose channels are known)."""
+
+    content: bytes
+    file_offset: int
+    indexes: list[bytes]
+
+    def channel_counts(self) -> dict[int, int]:
+        """Channel id → messages in this chunk (from the message indexes)."""
+        out: dict[int, int] = {}
+        for content in self.indexes:
+            cid, nbytes = struct.unpack_from("<HI", content, 0)
+            out[cid] = out.get(cid, 0) + nbytes // 16
+        return out
+
+    def header(self) -> tuple[int, int, int, str, int]:
+        """(message start time ns, end time ns, uncompressed size, compression, compressed size)."""
+        start, end, size, _crc = struct.unpack_from("<QQQI", self.content, 0)
+        (clen,) = struct.unpack_from("<I", self.content, 28)
+        compression = self.content[32:32 + clen].decode()
+        (dlen,) = struct.unpack_from("<Q", self.content, 32 + clen)
+        return start, end, size, compression, dlen
+
+
+Item = Schema | Channel | Metadata | MessageBatch | RawChunk
 
 
 class McapScanner:
     """Iterate an MCAP file's schemas, channels, metadata and message batches in file order."""
 
     def __init__(self, path: str | Path, report: ReadReport | None = None, *,
-                 allow_truncated: bool = False) -> None:
+                 allow_truncated: bool = False, raw_chunks: bool = False) -> None:
         self.path = Path(path)
+        self.raw_chunks = raw_chunks  #: yield indexed chunks of known channels as RawChunk, undecoded
         self.report = report or ReadReport(str(path))
         self.allow_truncated = allow_truncated
         self.messages_seen = 0
@@ -205,7 +232,7 @@ class McapScanner:
                 pos += 9 + length
                 continue
             if pending is not None:
-                yield from self._chunk(pending[0], pending[1], indexes)
+                yield from self._pending(pending, indexes)
                 pending, indexes = None, []
             if opcode == OP_FOOTER:
                 self.complete = True
@@ -219,6 +246,20 @@ class McapScanner:
             elif opcode == OP_CHUNK:
                 pending = (content, pos)
             pos += 9 + length
+
+    def _pending(self, pending: tuple[bytes, int], indexes: list[bytes]) -> Iterator[Item]:
+        if self.raw_chunks and indexes and all(
+                len(c) >= 6 and struct.unpack_from("<H", c, 0)[0] in self._known for c in indexes):
+            raw = RawChunk(pending[0], pending[1], indexes)
+            self.messages_seen += sum(raw.channel_counts().values())
+            yield raw
+        else:
+            yield from self._chunk(pending[0], pending[1], indexes)
+
+    def expand(self, raw: RawChunk) -> Iterator[Item]:
+        """The records of a :class:`RawChunk`, decoded as if ``raw_chunks`` were off."""
+        self.messages_seen -= sum(raw.channel_counts().values())
+        yield from self._chunk(raw.content, raw.file_offset, raw.indexes)
 
     def _small(self, opcode: int, content: bytes, pos: int) -> Item:
         cls = {OP_SCHEMA: Schema, OP_CHANNEL: Channel, OP_METADATA: Metadata}[opcode]
