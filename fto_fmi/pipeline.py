@@ -82,7 +82,7 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
     for start in range(0, len(samples), chunk):
         block = samples.take(slice(start, start + chunk))
         terms = compute_terms(robot, block, families)
-        for obs, stream in zip(observers, streams):
+        for obs, stream in zip(observers, streams, strict=True):
             out[obs.name][start:start + len(block)] = stream.run(terms)
         if progress is not None:
             progress(len(block))
@@ -118,4 +118,4 @@ class StreamingEstimator:
         """τ̂_ext (N·m) of each observer at time t (s) for joint state q (rad), q̇ (rad/s), τ (N·m)."""
         one = JointSamples(np.array([t]), q[None, :], qd[None, :], tau[None, :], self.robot.joint_names)
         row: ObserverTerms = compute_terms(self.robot, one, self.families).row(0)
-        return {obs.name: stream.step(row) for obs, stream in zip(self.observers, self.streams)}
+        return {obs.name: stream.step(row) for obs, stream in zip(self.observers, self.streams, strict=True)}

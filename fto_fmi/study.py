@@ -10,10 +10,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
+from typing import cast
 
 import numpy as np
 
-from .observers import Observer, compute_terms, make_observer, run_reference
+from .observers import Observer, ObserverTerms, compute_terms, make_observer, run_reference
 from .pipeline import Backend, estimate, make_stream
 from .sim.arm import SimRun
 from .sim.scenarios import PAPER_TABLE1, PAPER_TE_US, Scenario
@@ -102,6 +104,10 @@ def time_per_step(fn: Callable[[], object], n_samples: int, repeat: int = 3) -> 
     return best / n_samples * 1e6
 
 
+def _run_fresh_core(observer: Observer, terms: ObserverTerms, max_step: float | None) -> np.ndarray:
+    return make_stream(observer, max_step, "core").run(terms)
+
+
 def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *, backend: Backend = "core",
               time_core: bool = True, progress: Callable[[int], None] | None = None) -> Study:
     """Simulate ``seeds`` and score the observers ``names``; times measured on the first seed."""
@@ -127,13 +133,10 @@ def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *,
     for obs in observers:
         terms = compute_terms(robot, first_run.samples, {obs.family})
         n_samples = len(terms)
-        us_ref = time_per_step(lambda obs=obs, terms=terms: run_reference(obs, terms, scenario.max_step),
-                               n_samples, repeat=2)
+        us_ref = time_per_step(partial(run_reference, obs, terms, scenario.max_step), n_samples, repeat=2)
         us_core = None
         if time_core:
-            us_core = time_per_step(
-                lambda obs=obs, terms=terms: make_stream(obs, scenario.max_step, "core").run(terms),
-                n_samples, repeat=20)
+            us_core = time_per_step(partial(_run_fresh_core, obs, terms, scenario.max_step), n_samples, repeat=20)
         rows.append(StudyRow(obs.name, np.array(rmse[obs.name]), np.array(noise[obs.name]), us_ref, us_core,
                              obs.describe()))
     return Study(scenario, list(seeds), rows, first_run, first_est)
@@ -165,6 +168,7 @@ def format_table(study: Study) -> str:
     lines.append(f"FTO has the lowest RMSE on both joints in {wins} of {total} seed(s).")
     lines.append("")
     lines.append("Scenario values the paper does not state:")
-    for key, text in study.scenario.to_dict()["choices"].items():  # type: ignore[union-attr]
+    choices = cast(dict[str, str], study.scenario.to_dict()["choices"])
+    for key, text in choices.items():
         lines.append(f"- {key}: {text}")
     return "\n".join(lines) + "\n"

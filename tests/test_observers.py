@@ -9,7 +9,13 @@ import pytest
 
 from fto_fmi.errors import ParameterError
 from fto_fmi.observers import (
-    OBSERVERS, ObserverTerms, ReferenceStream, canonical_name, compute_terms, make_observer, run_reference,
+    OBSERVERS,
+    ObserverTerms,
+    ReferenceStream,
+    canonical_name,
+    compute_terms,
+    make_observer,
+    run_reference,
 )
 from fto_fmi.sim import SimRun, Step, paper_scenario
 

@@ -27,7 +27,7 @@ def test_reproduce_writes_table_and_figures(tmp_path: Path, capsys: pytest.Captu
     assert table["scenario"]["arm"] == {"l1": 0.5, "l2": 0.25, "m1": 0.5, "m2": 0.25, "g0": 9.81}
     rows = {r["observer"]: r for r in table["rows"]}
     assert list(rows) == list(PAPER_OBSERVERS)
-    for name, row in rows.items():
+    for row in rows.values():
         assert len(row["rmse"]) == len(row["rmse_sd"]) == len(row["noise_std"]) == 2
         assert row["us_per_step"] > 0 and row["us_per_step_core"] > 0
         assert row["paper_rmse"] is not None

@@ -10,7 +10,16 @@ import pytest
 from fto_fmi.errors import ParameterError
 from fto_fmi.robots import Planar2Link
 from fto_fmi.sim import (
-    CollisionImpulse, Disturbances, Noise, PayloadChange, Ramp, Sine, Step, get_scenario, paper_scenario, simulate,
+    CollisionImpulse,
+    Disturbances,
+    Noise,
+    PayloadChange,
+    Ramp,
+    Sine,
+    Step,
+    get_scenario,
+    paper_scenario,
+    simulate,
 )
 
 
@@ -51,7 +60,7 @@ def test_noise_is_seeded_and_has_the_stated_variance() -> None:
     assert abs(tau_noise.var() / scen.noise.tau_var - 1) < 0.1
     q_noise = a.samples.q - a.q
     assert abs(q_noise.var() / scen.noise.q_var - 1) < 0.1
-    assert np.array_equal(a.samples.tau_ext_ref, a.tau_d)
+    assert a.samples.tau_ext_ref is not None and np.array_equal(a.samples.tau_ext_ref, a.tau_d)
 
 
 def test_paper_disturbances_have_the_stated_windows() -> None:

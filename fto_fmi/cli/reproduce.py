@@ -35,8 +35,9 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--seeds must be >= 1, got {args.seeds}")
     names = [canonical_name(s) for s in args.observers.split(",") if s.strip()]
     scenario = get_scenario(args.scenario)
-    from tqdm import tqdm
     import sys
+
+    from tqdm import tqdm
 
     with tqdm(total=args.seeds, desc="seeds", unit="seed", disable=not sys.stderr.isatty()) as bar:
         study = run_study(scenario, range(args.seeds), names, backend=args.backend,

@@ -12,6 +12,8 @@ Row by row they mirror the DESIGN table:
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from .base import GainSpec, Observer, spow
@@ -46,7 +48,7 @@ class FTO(Observer):
         "K1": GainSpec(200.0, "1/s", "momentum error gain K₁"),
         "K2": GainSpec(1.0e4, "1/s²", "disturbance error gain K₂"),
     }
-    alpha_range = (0.5, 1.0)
+    alpha_range: ClassVar[tuple[float, float] | None] = (0.5, 1.0)
     alpha_default = 0.9
 
     def initial_state(self, x: ObserverTerms) -> np.ndarray:

@@ -36,7 +36,7 @@ class FTOReduced(Observer):
         e = x.qd - z[0]
         a = self.alpha
         return np.array([
-            z[1] + x.Minv @ x.tau_a + self.params["K1"] * spow(e, a),
+            z[1] + x.Minv @ x.tau_a + self.params["K1"] * spow(e, a),  # type: ignore[operator]
             self.params["K2"] * spow(e, 2 * a - 1),
         ])
 
@@ -67,7 +67,7 @@ class FTOBasic(Observer):
         g = self.params
         return np.array([
             z[1] + g["K1"] * spow(e, a),
-            z[2] + x.Minv @ x.tau_a + g["K2"] * spow(e, 2 * a - 1),
+            z[2] + x.Minv @ x.tau_a + g["K2"] * spow(e, 2 * a - 1),  # type: ignore[operator]
             g["K3"] * spow(e, 3 * a - 2),
         ])
 
