@@ -95,8 +95,9 @@ def test_dropped_cycles_are_the_ones_missing_a_joint(corpus: dict[str, Case]) ->
 
 
 def test_joint_names_not_matching_the_robot(tmp_path: Path) -> None:
-    from fto_fmi.logs import McapWriter, seconds_to_ns
     from make_bad_inputs import clean_samples
+
+    from fto_fmi.logs import McapWriter, seconds_to_ns
 
     s = clean_samples(50)
     path = tmp_path / "other_arm.mcap"

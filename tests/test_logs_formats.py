@@ -43,7 +43,7 @@ def test_csv_plain_headers_degrees_and_no_velocity(tmp_path: Path) -> None:
     t = np.arange(5) * 0.01
     deg = np.array([0.0, 1.0, 3.0, 6.0, 10.0])
     lines = ["# recorded by hand", "t,q_a [deg],tau_a,comment"]
-    lines += [f"{ti},{d},{2 * d},x" for ti, d in zip(t, deg)]
+    lines += [f"{ti},{d},{2 * d},x" for ti, d in zip(t, deg, strict=True)]
     path.write_text("\n".join(lines) + "\n")
     s = open_log(path)
     np.testing.assert_allclose(s.q[:, 0], deg * math.pi / 180)

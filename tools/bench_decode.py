@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     t_ref, ref = best_of(lambda: decode_reference(path, args.topic), max(1, repeat // 3))
     t_fast, fast = best_of(lambda: decode_fast(path, args.topic), repeat)
     n = len(ref[0])
-    same = all(np.array_equal(a, b) for a, b in zip(ref, fast))
+    same = all(np.array_equal(a, b) for a, b in zip(ref, fast, strict=True))
     ratio = t_ref / t_fast
     print(f"file {path}: {n} JointState messages on {args.topic}")
     print(f"mcap_ros2 DecoderFactory : {t_ref:8.3f} s  {n / t_ref / 1e3:9.1f} k msg/s")

@@ -67,7 +67,7 @@ def open_log(path: str | Path, *, topic: str | None = None, joint_map: JointMap 
         raise LogError(f"{path}: is a directory; give a log file")
     fmt = log_format(path)
     if fmt == "can":
-        return read_can_log(path, joint_map=joint_map, dbc=dbc, cutoff_hz=cutoff_hz, **can_options)
+        return read_can_log(path, joint_map=joint_map, dbc=dbc, cutoff_hz=cutoff_hz, assembler=can_options)
     if topic is not None and fmt != "mcap":
         raise LogError(f"{path}: topic= applies to MCAP logs only")
     if fmt == "mcap":

@@ -11,7 +11,7 @@ are in seconds since the first cycle, its absolute time in ns is ``meta["t0_ns"]
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -95,15 +95,15 @@ def _reader(path: Path) -> Any:
 
 def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = None, dbc: Any = None,
                  cutoff_hz: float | None = None, report: ReadReport | None = None,
-                 **assembler_options: float) -> JointSamples:
-    """Joint samples from a CAN log (see the module docstring); ``assembler_options``: ``gap``, ``jump``,
-    ``span_fraction`` of :class:`~fto_fmi.live.assembler.CycleAssembler`."""
+                 assembler: Mapping[str, float] | None = None) -> JointSamples:
+    """Joint samples from a CAN log (see the module docstring); ``assembler``: options ``gap`` (s),
+    ``jump`` (rad), ``span_fraction`` of :class:`~fto_fmi.live.assembler.CycleAssembler`."""
     from ..live.assembler import CycleAssembler
 
     path = Path(path)
     report = report or ReadReport(str(path))
     jm, db = resolve_map(joint_map, dbc)
-    asm = CycleAssembler(jm, db, **assembler_options)
+    asm = CycleAssembler(jm, db, **dict(assembler or {}))
     n = jm.n_joints
     t_us: list[int] = []
     rows: list[np.ndarray] = []   # per cycle: q, qd, tau, ref stacked [4, n]
@@ -145,7 +145,7 @@ def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = 
     for key, text in _COUNTERS.items():
         value = int(counters.get(key, 0))  # type: ignore[call-overload]
         report.count(key, value, f"{value} {text}" if value else None)
-    missing = {k: v for k, v in counters.get("missing", {}).items() if v}  # type: ignore[union-attr]
+    missing = {k: v for k, v in asm.counters.missing.items() if v}
     if missing:
         report.info["dropped_cycles_by_joint"] = missing
     report.info.update({"frames": frames, "cycles": len(rows)})

@@ -201,7 +201,7 @@ def decode_batch(rows: np.ndarray, layout: Layout
     sec = rows[:, 4:8].copy().view(end + "i4")[:, 0].astype(np.int64)
     nsec = rows[:, 8:12].copy().view(end + "u4")[:, 0].astype(np.int64)
     values = []
-    for off, count in zip(layout.offsets, layout.counts):
+    for off, count in zip(layout.offsets, layout.counts, strict=True):
         block = rows[:, off:off + 8 * count].copy()
         values.append(block.view(end + "f8").astype(np.float64, copy=False).reshape(len(rows), count))
     return match, sec * 1_000_000_000 + nsec, values
@@ -226,7 +226,7 @@ def encode_joint_states(stamps_ns: np.ndarray, names: tuple[str, ...], position:
     sec, nsec = np.divmod(stamps, 1_000_000_000)
     rows[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(b, 4)
     rows[:, 8:12] = nsec.astype("<u4").view(np.uint8).reshape(b, 4)
-    for off, arr in zip(layout.offsets, arrays):
+    for off, arr in zip(layout.offsets, arrays, strict=True):
         if arr.shape[1]:
             rows[:, off:off + 8 * arr.shape[1]] = np.ascontiguousarray(arr, dtype="<f8").view(np.uint8)
     return rows

@@ -27,7 +27,6 @@ import os
 import struct
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
-from io import BytesIO
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -51,7 +50,7 @@ from ..errors import LogError, ParameterError
 from ..samples import JointSamples
 from . import cdr
 from .assemble import T0_KEY, finish_samples, relative_seconds
-from .mcap_scan import MAGIC, MessageBatch, McapScanner, RawChunk
+from .mcap_scan import MAGIC, McapScanner, MessageBatch, RawChunk
 from .report import ReadReport
 
 JOINT_STATES_TOPIC = "/joint_states"
@@ -233,7 +232,7 @@ class McapWriter:
         scanner = McapScanner(path, report, raw_chunks=True)
 
         def note(cids: np.ndarray | Iterable[int], counts: Iterable[int]) -> None:
-            for cid, count in zip(cids, counts):
+            for cid, count in zip(cids, counts, strict=True):
                 topic = self._channels[int(cid)].topic
                 copied[topic] = copied.get(topic, 0) + int(count)
 
@@ -591,7 +590,8 @@ class _Collector:
 
     def arrays(self, report: ReadReport) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
         """(time ns, position, velocity or None, effort) of every message, in file order."""
-        stamps, log_times, pos, vel, eff = (np.concatenate(parts) for parts in zip(*self.blocks))
+        parts = zip(*self.blocks, strict=True)
+        stamps, log_times, pos, vel, eff = (np.concatenate(p) for p in parts)
         if stamps.size > 1 and not stamps.any():
             report.count(f"log_time_used:{self.topic}", 1,
                          f"{self.topic}: every header.stamp is zero; used the MCAP log time instead")
