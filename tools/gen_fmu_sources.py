@@ -3,7 +3,8 @@
 
 For every model it writes, under ``--out`` (default ``fmu/build``)::
 
-    <Model>/fmi2/modelDescription.xml     FMI 2.0 co-simulation (scalars q[1], q[2] …)
+    <Model>/fmi2/modelDescription.xml     FMI 2.0 co-simulation (scalars q[1], q[2] …; enumerations as
+                                          Integer 1..n, since libcosim ignores FMI 2 enumerations)
     <Model>/fmi3/modelDescription.xml     FMI 3.0 co-simulation (arrays)
     <Model>/fmi3/buildDescription.xml     FMI 3.0 build description of sources/
     <Model>/model_config.h                identifier, token, variable ids, slots, counts
@@ -101,14 +102,6 @@ def fmi2_model_description(model: Model, table: Table) -> str:
     for src in model_sources(model, 2):
         ET.SubElement(files, "File", name=src)
     _units(root, table, _used_units(model))
-    enums = _enum_types(model)
-    if enums:
-        types = ET.SubElement(root, "TypeDefinitions")
-        for name in enums:
-            st = ET.SubElement(types, "SimpleType", name=name, description=table.enumeration_docs[name])
-            en = ET.SubElement(st, "Enumeration")
-            for i, item in enumerate(table.enumerations[name]):
-                ET.SubElement(en, "Item", name=item, value=str(i + 1))
     _common_tail(root, model)
     mv = ET.SubElement(root, "ModelVariables")
     index: dict[int, int] = {}
@@ -138,8 +131,11 @@ def fmi2_model_description(model: Model, table: Table) -> str:
                 attrs["max"] = str(int(var.max))
             ET.SubElement(sv, "Integer", attrs)
         else:
-            attrs["declaredType"] = var.declared_type or ""
-            ET.SubElement(sv, "Enumeration", attrs)
+            # FMI 2 enumerations are ignored by some importers (libcosim): an Integer 1..n, items in the text
+            attrs.update(min="1", max=str(len(var.items)))
+            sv.set("description", var.description + " (" + ", ".join(
+                f"{i + 1} = {item}" for i, item in enumerate(var.items)) + ")")
+            ET.SubElement(sv, "Integer", attrs)
         (inputs if var.causality == "input" else outputs if var.causality == "output" else []).append(idx)
     ms = ET.SubElement(root, "ModelStructure")
     outs = ET.SubElement(ms, "Outputs")
