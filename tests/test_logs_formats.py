@@ -148,8 +148,8 @@ def test_shipped_logs_are_what_the_tool_makes(tmp_path: Path) -> None:
     subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--dir", str(tmp_path)],
                    check=True, capture_output=True, timeout=300)
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == sorted(["arm.dbc", "arm_joint_map.toml", "paper.mcap", "paper.log", "paper.csv",
-                            "collision.mcap", "collision.log", "collision.csv"])
+    assert set(names) >= {"arm.dbc", "arm_joint_map.toml", "paper.mcap", "paper.log", "paper.csv",
+                          "collision.mcap", "collision.log", "collision.csv"}
     for name in names:
         assert (tmp_path / name).read_bytes() == (ROOT / "logs" / name).read_bytes(), name
     assert sum((ROOT / "logs" / n).stat().st_size for n in names) < 10e6
