@@ -276,3 +276,21 @@ def test_copy_from_verbatim_and_rechunked_agree(tmp_path: Path, first: bool) -> 
     got, want = by_topic(out), by_topic(src)
     assert {k: v for k, v in got.items() if k != "/note"} == want
     assert_same(read_mcap(out), s)
+
+
+def test_copy_from_a_truncated_input(tmp_path: Path) -> None:
+    s = record(600)
+    src = tmp_path / "src.mcap"
+    with McapWriter(src, chunk_size=1024) as w:
+        w.write_samples(s, t0_ns=T0)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(src.read_bytes()[: src.stat().st_size // 3])
+    with pytest.raises(LogError, match="cut.mcap: file ends inside"):
+        with McapWriter(tmp_path / "o1.mcap") as w:
+            w.copy_from(cut)
+    assert not (tmp_path / "o1.mcap").exists()
+    with McapWriter(tmp_path / "o2.mcap") as w:
+        copied = w.copy_from(cut, allow_truncated=True)
+    kept = read_mcap(cut, allow_truncated=True)
+    assert copied == {"/joint_states": len(kept)}
+    assert_same(read_mcap(tmp_path / "o2.mcap"), kept, ref=False)

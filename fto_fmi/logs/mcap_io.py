@@ -217,9 +217,11 @@ class McapWriter:
         self._metadata_index.append(MetadataIndex(offset=offset, length=length, name=name))
 
     def copy_from(self, path: str | Path, *, topics: Iterable[str] | None = None,
-                  report: ReadReport | None = None) -> dict[str, int]:
+                  report: ReadReport | None = None, allow_truncated: bool = False) -> dict[str, int]:
         """Copy the raw messages (with their schemas and channels) of another MCAP file, optionally only
-        ``topics``; metadata records are copied too. Returns topic → messages copied.
+        ``topics``; metadata records are copied too. Returns topic → messages copied. A cut-off input is
+        a :class:`LogError`, or with ``allow_truncated`` copied up to its last complete record (counted
+        in ``report``).
 
         Fast when called first on a fresh writer: chunks whose channel and schema ids come out unchanged
         are copied still compressed, with their message indexes; others are decompressed and re-chunked."""
@@ -229,7 +231,7 @@ class McapWriter:
         id_map: dict[int, int] = {}
         source_schema: dict[int, int] = {}
         copied: dict[str, int] = {}
-        scanner = McapScanner(path, report, raw_chunks=True)
+        scanner = McapScanner(path, report, raw_chunks=True, allow_truncated=allow_truncated)
 
         def note(cids: np.ndarray | Iterable[int], counts: Iterable[int]) -> None:
             for cid, count in zip(cids, counts, strict=True):
