@@ -6,8 +6,10 @@ failed run leaves either the complete previous folder or the complete new one, n
 - ``estimates.csv`` (and ``estimates.parquet`` when pyarrow is installed): ``t [s]`` and, per observer
   and joint, ``<observer>_tau_ext_<joint> [N*m]``, plus the reference ``tau_ext_<joint> [N*m]`` (the
   input tables' name for it) when the log carries one;
+- ``events.csv``: every collision/contact event of every observer (onset, end, duration, peak);
 - ``summary.json``: record, robot, observer parameters, thresholds, events, per-joint RMSE / peak error /
-  noise / settling times (reference known), detection delays, misses, false alarms, reader warnings;
+  noise / settling times (reference known), detection delays, misses, false alarms, reader warnings
+  (lists cut at :data:`MAX_LISTED` entries; the counts cover all);
 - ``<joint>.png`` per joint (see :mod:`fto_fmi.plots`);
 - ``overlay.mcap`` for MCAP inputs (see :func:`write_overlay`).
 
@@ -41,6 +43,10 @@ from .samples import JointSamples
 
 #: Observers analysed when none are named: the paper's FTO and the two it is compared with most closely.
 DEFAULT_OBSERVERS: tuple[str, ...] = ("FTO", "ESO", "GMO")
+
+#: Per-event and per-episode lists in summary.json stop after this many entries (all are in events.csv;
+#: counts, means and medians cover all).
+MAX_LISTED = 100
 
 Progress = Callable[[int], None]
 
@@ -131,6 +137,12 @@ def _finite(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def _median(values: Sequence[float | None]) -> float | None:
+    """Median of the known values (None when there are none)."""
+    known = [v for v in values if v is not None]
+    return float(np.median(known)) if known else None
+
+
 def _episode_settling(est: np.ndarray, ref: np.ndarray, t: np.ndarray, ep: Episode, next_onset: int,
                       band: float) -> dict[str, float | None]:
     """Settling after the episode's onset (inside the episode) and after its end (before the next one)."""
@@ -180,8 +192,13 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions,
                                options.settle_sigmas * (sigma if math.isfinite(sigma) else 0.0))
                     settles.append({"onset": ep.onset, "end": ep.end, "peak": ep.peak,
                                     **_episode_settling(tau, ref, s.t, ep, nxt, band)})
-                entry["episodes"] = settles
-                entry["detection"] = scores[jn]
+                entry["settling_time_median"] = _median([x["settling_time"] for x in settles])
+                entry["release_time_median"] = _median([x["release_time"] for x in settles])
+                entry["episodes"] = settles[:MAX_LISTED]
+                det_j = scores[jn]
+                for lvl in det_j.values():
+                    lvl["delays"] = lvl["delays"][:MAX_LISTED]  # type: ignore[index]
+                entry["detection"] = det_j
             joints[jn] = entry
         per_observer[name] = {
             "params": est.params[name],
@@ -189,7 +206,8 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions,
             "armed_at": det.armed_at,
             "warnings": det.warnings,
             "joints": joints,
-            "events": [e.to_dict() for e in det.events],
+            "events_total": len(det.events),
+            "events": [e.to_dict() for e in det.events[:MAX_LISTED]],
         }
     dt = np.diff(s.t)
     summary: dict[str, object] = {
@@ -202,7 +220,8 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions,
                   "preset": options.robot, "urdf": options.urdf},
         "backend": backend,
         "reference": ref is not None,
-        "reference_episodes": [asdict(e) for e in episodes],
+        "reference_episodes_total": len(episodes),
+        "reference_episodes": [asdict(e) for e in episodes[:MAX_LISTED]],
         "read_report": read_report_dict(s),
         "observers": per_observer,
     }
@@ -224,7 +243,35 @@ def estimates_table(analysis: Analysis) -> dict[str, np.ndarray]:
     return cols
 
 
-def _write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> list[str]:
+def events_table(analysis: Analysis) -> dict[str, list[object]]:
+    """Every event of every observer, by onset: column name (with unit) → values (s, N·m)."""
+    rows = sorted(((name, ev) for name, det in analysis.detections.items() for ev in det.events),
+                  key=lambda item: (item[1].onset_index, item[0], item[1].joint))
+    return {
+        "observer": [name for name, _ in rows],
+        "joint": [ev.joint_name for _, ev in rows],
+        "level": [ev.level for _, ev in rows],
+        "onset [s]": [ev.onset for _, ev in rows],
+        "end [s]": [ev.end for _, ev in rows],
+        "duration [s]": [ev.duration for _, ev in rows],
+        "peak [N*m]": [ev.peak for _, ev in rows],
+        "peak_time [s]": [ev.peak_time for _, ev in rows],
+    }
+
+
+def write_events(analysis: Analysis, folder: Path) -> str:
+    """events.csv: one row per event (an event still on at the end has an empty end)."""
+    import csv
+
+    cols = events_table(analysis)
+    with open(folder / "events.csv", "w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(list(cols))
+        writer.writerows(zip(*cols.values(), strict=True))
+    return "events.csv"
+
+
+def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> list[str]:
     """estimates.csv (+ .parquet): pyarrow's C++ writers when installed, else pandas."""
     written = ["estimates.csv"]
     try:
@@ -245,7 +292,7 @@ def _write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> l
     return written
 
 
-def _write_plots(analysis: Analysis, folder: Path, label: str) -> list[str]:
+def write_plots(analysis: Analysis, folder: Path, label: str) -> list[str]:
     from .plots import joint_figure
 
     s = analysis.samples
@@ -356,9 +403,10 @@ def write_outputs(analysis: Analysis, source: Path | None, final: Path, label: s
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
     try:
-        files = _write_tables(estimates_table(analysis), tmp, options.parquet)
+        files = write_tables(estimates_table(analysis), tmp, options.parquet)
+        files.append(write_events(analysis, tmp))
         if options.plots:
-            files += _write_plots(analysis, tmp, label)
+            files += write_plots(analysis, tmp, label)
         if options.overlay and source is not None and source.suffix.lower() == ".mcap":
             write_overlay(analysis, source, tmp / "overlay.mcap", options.allow_truncated)
             files.append("overlay.mcap")

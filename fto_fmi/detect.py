@@ -406,29 +406,37 @@ def score_detection(events: Sequence[Event], episodes: Sequence[Episode], joint_
     """
     out: dict[str, dict[str, dict[str, object]]] = {}
     for j, name in enumerate(joint_names):
-        eps = [e for e in episodes if e.joint == j]
+        eps = sorted((e for e in episodes if e.joint == j), key=lambda e: e.onset)
         out[name] = {}
         for level in LEVELS:
-            evs = [e for e in events if e.joint == j and e.level == level]
-            used: set[int] = set()
-            delays: list[float | None] = []
-            for ep in eps:
-                stop = np.inf if ep.end is None else ep.end + grace
-                hit: float | None = None
-                for i, ev in enumerate(evs):
-                    if i in used:
-                        continue
-                    on_before = ev.onset < ep.onset and (ev.end is None or ev.end > ep.onset)
-                    if on_before or ep.onset <= ev.onset <= stop:
-                        used.add(i)
-                        hit = round(max(0.0, ev.onset - ep.onset), 9)
-                        break
-                delays.append(hit)
+            evs = sorted((e for e in events if e.joint == j and e.level == level), key=lambda e: e.onset)
+            delays = _match(evs, eps, grace)
             found = [d for d in delays if d is not None]
             out[name][level] = {
                 "episodes": len(eps), "detected": len(found), "missed": len(eps) - len(found),
-                "false_alarms": len(evs) - len(used), "delays": delays,
+                "false_alarms": len(evs) - len(found), "delays": delays,
                 "mean_delay": float(np.mean(found)) if found else None,
+                "median_delay": float(np.median(found)) if found else None,
                 "max_delay": float(np.max(found)) if found else None,
             }
     return out
+
+
+def _match(evs: Sequence[Event], eps: Sequence[Episode], grace: float) -> list[float | None]:
+    """Delay (s) per episode of the event that detects it (None: missed); both sorted by onset.
+
+    One pass: an event that starts before an episode and is over by its onset can detect no later
+    episode either, so a single cursor walks the events.
+    """
+    delays: list[float | None] = []
+    i = 0
+    for ep in eps:
+        stop = np.inf if ep.end is None else ep.end + grace
+        while i < len(evs) and evs[i].onset < ep.onset and not (evs[i].end is None or evs[i].end > ep.onset):
+            i += 1  # over before this episode began: a false alarm
+        hit: float | None = None
+        if i < len(evs) and evs[i].onset <= stop:
+            hit = round(max(0.0, evs[i].onset - ep.onset), 9)
+            i += 1
+        delays.append(hit)
+    return delays

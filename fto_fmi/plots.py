@@ -115,10 +115,15 @@ def joint_figure(path: str | Path, t: np.ndarray, joint: int, joint_name: str,
     has_ref = reference is not None
     zoom = _zoom_window(t, joint, reference, events)
     n_rows, n_cols = (2 if has_ref else 1), (2 if zoom else 1)
-    fig = Figure(figsize=(12 if zoom else 10, 6.4 if has_ref else 3.8), layout="constrained")
+    height = 6.4 if has_ref else 3.8
+    fig = Figure(figsize=(12 if zoom else 10, height))
     FigureCanvasAgg(fig)
+    # fixed margins (inches): constrained layout would cost ~0.5 s per figure on long records
     axes = fig.subplots(n_rows, n_cols, squeeze=False,
                         gridspec_kw={"width_ratios": [2.2, 1]} if zoom else None)
+    fig.subplots_adjust(left=0.8 / fig.get_figwidth(), right=1 - 0.2 / fig.get_figwidth(),
+                        bottom=0.55 / height, top=1 - 0.35 / height, hspace=0.75 / height * n_rows,
+                        wspace=0.18)
     names = list(estimates)
     top: list[tuple[str, np.ndarray, dict[str, object]]] = []
     err: list[tuple[str, np.ndarray, dict[str, object]]] = []

@@ -59,8 +59,8 @@ def _expected(samples, backend: str):
 def test_outputs_are_complete_and_valid(analysed) -> None:
     folder, summary = analysed
     names = {p.name for p in folder.iterdir()}
-    assert names == {"estimates.csv", "estimates.parquet", "summary.json", "joint1.png", "joint2.png",
-                     "overlay.mcap"}
+    assert names == {"estimates.csv", "estimates.parquet", "events.csv", "summary.json", "joint1.png",
+                     "joint2.png", "overlay.mcap"}
     on_disk = json.loads((folder / "summary.json").read_text())
     assert on_disk == json.loads(json.dumps(summary))
     for png in ("joint1.png", "joint2.png"):
@@ -136,8 +136,16 @@ def test_overlay_reads_back_with_the_mcap_library(analysed, collision_mcap) -> N
         expected_ns = T0_NS + np.rint(csv["t [s]"].to_numpy() * 1e9).astype(np.int64)
         assert np.array_equal(np.array(stamps[name], dtype=np.int64), expected_ns)
         assert json.loads(meta["fto_observers"][name]) == summary["observers"][name]["params"]
-    n_events = sum(len(summary["observers"][n]["events"]) for n in OBS)
+    n_events = sum(summary["observers"][n]["events_total"] for n in OBS)
     assert len(events) == n_events and {e["observer"] for e in events} == set(OBS)
+    table = pd.read_csv(folder / "events.csv")
+    assert len(table) == n_events
+    for name in OBS:
+        listed = summary["observers"][name]["events"]
+        mine = table[table["observer"] == name]
+        assert list(mine["onset [s]"]) == [e["onset"] for e in listed]
+        assert list(mine["peak [N*m]"]) == [e["peak"] for e in listed]
+        assert list(mine["joint"]) == [e["joint_name"] for e in listed]
 
 
 def test_jobs_two_gives_the_same_summary_as_jobs_one(tmp_path, collision_samples) -> None:
@@ -165,7 +173,7 @@ def test_in_memory_samples_without_reference(tmp_path, collision_samples) -> Non
     assert summary["reference"] is False and "rmse" not in summary["observers"]["FTO"]["joints"]["joint1"]
     assert summary["observers"]["FTO"]["joints"]["joint2"]["events"]["collision"] >= 1
     assert sorted(p.name for p in (tmp_path / "bare").iterdir()) == [
-        "estimates.csv", "estimates.parquet", "joint1.png", "joint2.png", "summary.json"]
+        "estimates.csv", "estimates.parquet", "events.csv", "joint1.png", "joint2.png", "summary.json"]
 
 
 def test_rerun_replaces_the_folder_atomically(tmp_path, collision_mcap) -> None:

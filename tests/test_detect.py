@@ -188,3 +188,40 @@ def test_scoring_counts_delays_misses_and_false_alarms() -> None:
     assert a["detected"] == 1 and a["delays"] == [pytest.approx(0.007)] and a["false_alarms"] == 2
     assert b["episodes"] == 1 and b["missed"] == 1 and b["mean_delay"] is None and b["false_alarms"] == 0
     assert scores["a"]["collision"]["missed"] == 1  # 1.5 N·m never reaches the 2 N·m collision level
+
+
+def _naive_delays(events: list[Event], episodes: list, grace: float) -> list:
+    used: set[int] = set()
+    out = []
+    for ep in episodes:
+        stop = np.inf if ep.end is None else ep.end + grace
+        hit = None
+        for i, ev in enumerate(events):
+            if i in used:
+                continue
+            on_before = ev.onset < ep.onset and (ev.end is None or ev.end > ep.onset)
+            if on_before or ep.onset <= ev.onset <= stop:
+                used.add(i)
+                hit = round(max(0.0, ev.onset - ep.onset), 9)
+                break
+        out.append(hit)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_scoring_cursor_agrees_with_an_exhaustive_search(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    t = np.arange(20000) * 1e-3
+    ref = np.zeros((20000, 1))
+    est = np.zeros((20000, 1))
+    for k0 in np.sort(rng.choice(19800, 25, replace=False)):
+        ref[k0:k0 + rng.integers(5, 150), 0] = 1.0
+    for k0 in np.sort(rng.choice(19800, 40, replace=False)):
+        est[k0:k0 + rng.integers(1, 300), 0] = 2.0
+    det = detect(t, est, ["a"], DetectorConfig(thresholds=Thresholds.explicit(1, 1.0, 1.5)))
+    eps = reference_episodes(t, ref)
+    contact = [e for e in det.events if e.level == "contact"]
+    for grace in (0.0, 0.05, 0.5):
+        s = score_detection(det.events, eps, ["a"], grace)["a"]["contact"]
+        assert s["delays"] == _naive_delays(contact, eps, grace)
+        assert s["false_alarms"] == len(contact) - s["detected"]

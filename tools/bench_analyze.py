@@ -1,0 +1,124 @@
+"""Benchmark: end-to-end ``fto-fmi analyze`` (FTO, ESO, GMO) of a 10^6-sample 2-DOF MCAP; goal <= 10 s, <= 500 MB.
+
+1. Makes the log (not timed) with ``tools/make_sample_logs.py --samples N --out TMP/long.mcap`` (the paper
+   motion forth and back at 1 kHz, JointState + ground truth), unless ``--log`` names one.
+2. Runs ``fto-fmi analyze LOG --observer fto,eso,gmo --out TMP/out`` in a child process ``--repeat`` times
+   (every output: CSV, Parquet, plots, overlay) and reports the best wall time and the largest peak RSS
+   (``os.wait4``), each as a ratio to its goal.
+3. In this process, times the stages one by one (read, estimate + detect + score, tables, plots,
+   overlay) so the total can be attributed to its owners.
+
+The last line of output is one JSON object.
+
+    .venv/bin/python tools/bench_analyze.py [--samples 1000000] [--repeat 2] [--log FILE] [--keep DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+GOAL_S = 10.0
+GOAL_BYTES = 500 * 10**6
+OBSERVERS = "fto,eso,gmo"
+
+
+def _make_log(samples: int, path: Path) -> None:
+    cmd = [sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples", str(samples),
+           "--out", str(path)]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+
+
+def _run_child(log: Path, out: Path) -> tuple[float, int]:
+    """Wall time (s) and peak RSS (bytes) of one ``fto-fmi analyze`` child process."""
+    exe = Path(sys.executable).with_name("fto-fmi")
+    cmd = [str(exe), "analyze", str(log), "--observer", OBSERVERS, "--out", str(out)]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_analyze: fto-fmi analyze failed ({proc.returncode}): {err.strip()}")
+    return wall, int(usage.ru_maxrss) * 1024
+
+
+def _stages(log: Path, out: Path) -> dict[str, float]:
+    """Seconds per stage of one analysis, run in this process."""
+    from fto_fmi import analysis as an
+
+    opts = an.AnalyzeOptions(observers=tuple(o.upper() for o in OBSERVERS.split(",")))
+    out.mkdir(parents=True, exist_ok=True)
+    times: dict[str, float] = {}
+    t = time.perf_counter()
+    samples = an.read_samples(log, opts)
+    times["read"] = time.perf_counter() - t
+    t = time.perf_counter()
+    result = an.run_analysis(samples, opts)
+    times["estimate_detect_score"] = time.perf_counter() - t
+    t = time.perf_counter()
+    an.write_tables(an.estimates_table(result), out, parquet=True)
+    times["tables"] = time.perf_counter() - t
+    t = time.perf_counter()
+    an.write_plots(result, out, log.name)
+    times["plots"] = time.perf_counter() - t
+    t = time.perf_counter()
+    an.write_overlay(result, log, out / "overlay.mcap")
+    times["overlay"] = time.perf_counter() - t
+    times["samples"] = float(len(samples))
+    return times
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Make the log, time the child runs and the stages, print the ratios and the JSON line."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=1_000_000, help="samples of the generated log")
+    ap.add_argument("--repeat", type=int, default=2, help="child runs (best wall time is reported)")
+    ap.add_argument("--log", type=Path, help="use this MCAP instead of generating one")
+    ap.add_argument("--keep", type=Path, help="keep the log and outputs in this folder")
+    args = ap.parse_args(argv)
+    if args.repeat < 1 or args.samples < 10:
+        ap.error("--repeat must be >= 1 and --samples >= 10")
+    work = args.keep or Path(tempfile.mkdtemp(prefix="bench_analyze."))
+    work.mkdir(parents=True, exist_ok=True)
+    try:
+        log = args.log or work / "long.mcap"
+        if args.log is None:
+            t = time.perf_counter()
+            _make_log(args.samples, log)
+            print(f"made {log} ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t:.1f} s")
+        runs = [_run_child(log, work / f"out{k}") for k in range(args.repeat)]
+        wall = min(r[0] for r in runs)
+        rss = max(r[1] for r in runs)
+        stages = _stages(log, work / "stages")
+        n = int(stages.pop("samples"))
+        print(f"fto-fmi analyze ({OBSERVERS}) of {n} samples: best wall {wall:.2f} s of {args.repeat} "
+              f"(goal {GOAL_S:.0f} s, ratio {wall / GOAL_S:.2f}), peak RSS {rss / 1e6:.0f} MB "
+              f"(goal {GOAL_BYTES / 1e6:.0f} MB, ratio {rss / GOAL_BYTES:.2f})")
+        total = sum(stages.values())
+        for name, sec in stages.items():
+            print(f"  {name:<24s} {sec:6.2f} s  {100 * sec / total:5.1f} %")
+        result = {"bench": "analyze", "samples": n, "observers": OBSERVERS, "wall_s": round(wall, 3),
+                  "wall_runs_s": [round(r[0], 3) for r in runs], "peak_rss_mb": round(rss / 1e6, 1),
+                  "goal_s": GOAL_S, "goal_mb": GOAL_BYTES / 1e6, "wall_ratio_to_goal": round(wall / GOAL_S, 3),
+                  "rss_ratio_to_goal": round(rss / GOAL_BYTES, 3),
+                  "stages_s": {k: round(v, 3) for k, v in stages.items()},
+                  "cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2)}
+        print(json.dumps(result))
+    finally:
+        if args.keep is None:
+            shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
