@@ -6,9 +6,14 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test fmu bench clean
 
-$(STAMP): pyproject.toml setup.py
+# the C core is compiled into the package at install: re-install when its sources change
+CORE_SRC := $(wildcard fmu/src/fto_core.[ch] fmu/src/fto_arm.[ch])
+
+$(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+
+$(STAMP): $(PY) pyproject.toml setup.py $(CORE_SRC)
 	$(PY) -m pip install -q -e '.[dev,urdf,parquet]'
 	touch $(STAMP)
 
