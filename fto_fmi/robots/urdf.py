@@ -117,28 +117,35 @@ def _chain(model: Any) -> list[_Joint] | None:
 # Vectorised helpers. Layout is component-major: a vector over N samples is [3, N], a matrix [3, 3, N],
 # so that every operation is an element-wise product of contiguous length-N rows.
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for [3, N] arrays."""
-    return np.stack((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+    """a × b for [3, N] arrays (into preallocated rows: several times faster than building temporaries)."""
+    n = np.broadcast_shapes(a.shape, b.shape)[1]
+    out = np.empty((3, n))
+    tmp = np.empty(n)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.multiply(a[j], b[k], out=out[i])
+        np.multiply(a[k], b[j], out=tmp)
+        out[i] -= tmp
+    return out
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a · b for [3, N] arrays → [N]."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return np.einsum("in,in->n", a, b)
 
 
 def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """A x for A [3, 3, N], x [3, N]."""
-    return A[:, 0] * x[0] + A[:, 1] * x[1] + A[:, 2] * x[2]
+    return np.einsum("ijn,jn->in", A, x)
 
 
 def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Aᵀ x for A [3, 3, N], x [3, N]."""
-    return A[0] * x[0] + A[1] * x[1] + A[2] * x[2]
+    return np.einsum("jin,jn->in", A, x)
 
 
 def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A B for A [3, 3, N] and B [3, 3, N] (or B [3, 3, 1])."""
-    return A[:, 0, None] * B[None, 0] + A[:, 1, None] * B[None, 1] + A[:, 2, None] * B[None, 2]
+    """A B for A [3, 3, N] and B [3, 3, N]."""
+    return np.einsum("ijn,jkn->ikn", A, B)
 
 
 class _Vectorised:
