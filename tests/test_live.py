@@ -63,13 +63,13 @@ def test_reordering_and_bursts_within_a_cycle_change_nothing(db) -> None:  # noq
     for c in cycles:
         order = rng.permutation(len(c))
         stamps = sorted(f.timestamp for f in c)
-        for i, f in zip(order, stamps):
+        for i, f in zip(order, stamps, strict=True):
             g = c[i]
             shuffled.append(can.Message(timestamp=f, arbitration_id=g.arbitration_id, data=g.data,
                                         is_extended_id=False))
     got = _feed(CycleAssembler(JointMap.default(), db), shuffled)
     assert len(got) == len(ref)
-    for a, b in zip(ref, got):
+    for a, b in zip(ref, got, strict=True):
         assert a.t == b.t and np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)
 
 
@@ -185,8 +185,8 @@ def test_listener_equals_batch_estimate_of_its_candump_log(db, tmp_path, period)
     assert len(received) == sum(len(c) for c in cycles)
     log = tmp_path / "run.log"
     write_can_log(received, log)
-    options = {} if period is None else {"period": period}
-    samples = read_can_log(log, joint_map=JointMap.default(), **options)
+    samples = read_can_log(log, joint_map=JointMap.default(),
+                           assembler=None if period is None else {"period": period})
     batch = estimate(samples, scenario.robot(), li.estimator.observers, backend="core")
     assert len(live) == len(samples) == li.assembler.counters.cycles
     assert np.array_equal(np.array([t for t, _ in live]), samples.t)

@@ -42,8 +42,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 
 def _status_line(st: dict[str, object]) -> str:
     tau = st["tau_ext"]
-    tau_s = "-" if tau is None else " ".join(f"{v:+7.3f}" for v in tau)  # type: ignore[union-attr]
-    stale = f" stale {','.join(st['stale'])}" if st["stale"] else ""  # type: ignore[arg-type]
+    tau_s = "-" if tau is None else " ".join(f"{v:+7.3f}" for v in tau)  # type: ignore[attr-defined]
+    stale = f" stale {','.join(st['stale'])}" if st["stale"] else ""  # type: ignore[arg-type,attr-defined]
     return (f"{st['elapsed']:7.1f} s  cycles {st['cycles']}  dropped {st['dropped']}  unknown {st['unknown']}"
             f"  p99 {st['p99_ms']} ms  tau_ext [{tau_s}] N.m  alarm {st['alarm']}{stale}")
 
@@ -136,5 +136,6 @@ def _summary_text(s: dict[str, object]) -> str:
                      f"{e['peak']:+.2f} N.m)")
     others = [e for e in s["events"] if e.get("kind") != "detection"]  # type: ignore[union-attr,attr-defined]
     for e in others:
-        lines.append(f"listen: {e['kind']} at {e['t']:.3f} s {json.dumps({k: v for k, v in e.items() if k not in ('t', 'kind')})}")
+        detail = json.dumps({k: v for k, v in e.items() if k not in ("t", "kind")})
+        lines.append(f"listen: {e['kind']} at {e['t']:.3f} s {detail}")
     return "\n".join(lines)

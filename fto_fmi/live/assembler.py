@@ -22,8 +22,9 @@ The same code serves the CAN-log reader and the live listener. Rules:
 - Clock (optional): with ``period`` given (s, the arm's nominal cycle), cycle times follow a grid instead:
   ``t_k = t_{k-1} + period · (1 + cycles dropped in between)``, anchored at the first cycle's frame time
   and re-anchored forward (``clock_resyncs``) when the frame time runs more than ``resync`` s ahead of
-  it (whole cycles lost), and after a reset; late frames (stalls, bursts) never move it backwards. Use it when the interface's timestamps jitter (USB adapters, network bridges): the
-  observers then integrate over the arm's true sample interval instead of the transport's bursts.
+  it (whole cycles lost), and after a reset; late frames (stalls, bursts) never move it backwards. Use it
+  when the interface's timestamps jitter (USB adapters, network bridges): the observers then integrate
+  over the arm's true sample interval instead of the transport's bursts.
 - Continuity: a cycle is flagged ``reset`` (the observer must re-initialise) when it is the first, when
   time went backwards (``time_jumps``), after a silence longer than ``gap`` s (``gaps``), or when the
   position jumps by more than ``jump`` rad beyond what the velocity explains (``restarts``: arm restarted).
@@ -86,6 +87,14 @@ class AssemblerCounters:
         return asdict(self)
 
 
+def _message(db: Any, message: str | int) -> Any:
+    """The cantools message (the joint map was validated against ``db``, so it exists)."""
+    msg = find_message(db, message)
+    if msg is None:  # pragma: no cover - validate() raised already
+        raise LogError(f"DBC has no message {message!r}")
+    return msg
+
+
 @dataclass(frozen=True)
 class _Route:
     message: Any
@@ -113,6 +122,8 @@ class CycleAssembler:
         self._drops_since = 0
         joint_map.validate(db)
         self.joint_map = joint_map
+        self._has_velocity = joint_map.has_velocity
+        self._has_truth = joint_map.has_truth
         self.db = db
         self.n = joint_map.n_joints
         self.gap = float(gap)
@@ -125,7 +136,7 @@ class CycleAssembler:
         required: set[int] = set()
         for j, joint in enumerate(joint_map.joints):
             for fname, ref in joint.signals():
-                msg = find_message(db, ref.message)
+                msg = _message(db, ref.message)
                 messages[msg.frame_id] = msg
                 fields.setdefault(msg.frame_id, []).append(
                     (_KIND_INDEX[fname], j, ref.signal, ref.gain, ref.offset))
@@ -137,7 +148,7 @@ class CycleAssembler:
             raise LogError(f"{joint_map.source}: the joint map uses no position/effort message")
         self._required = frozenset(required)
         self._joints_of = {fid: {f[1] for f in fields[fid] if f[0] != 3} for fid in required}
-        self._ref_id = find_message(db, joint_map.joints[0].position.message).frame_id
+        self._ref_id = _message(db, joint_map.joints[0].position.message).frame_id
         self._truth_active: set[int] = set()
         self._truth_misses: dict[int, int] = {}
         self._open: dict[int, tuple[_Route, dict[str, float]]] = {}
@@ -236,7 +247,8 @@ class CycleAssembler:
         self._last_ref_ts = ts
         if last is not None and ts > last:
             self._intervals.append(ts - last)
-            self.period = float(np.median(self._intervals))
+            ordered = sorted(self._intervals)
+            self.period = ordered[len(ordered) // 2]  # median (upper for an even count)
 
     def _close(self, realign: bool = False) -> list[Cycle]:
         if not self._open:
@@ -285,9 +297,9 @@ class CycleAssembler:
             else:  # late frames (stalls, bursts) stay on the grid: the grid never runs backwards
                 t = t_grid
         self._drops_since = 0
-        q, tau = arr[0].copy(), arr[2].copy()
-        qd = arr[1].copy() if self.joint_map.has_velocity else None
-        ref = arr[3].copy() if self.joint_map.has_truth and np.isfinite(arr[3]).all() else None
+        q, tau = arr[0], arr[2]
+        qd = arr[1] if self._has_velocity else None
+        ref = arr[3] if self._has_truth and not np.isnan(arr[3]).any() else None
         reason = self._pending_reason
         prev = self._prev
         if reason is None and prev is not None:
@@ -295,8 +307,8 @@ class CycleAssembler:
             if dt <= 0:
                 reason = "time_jump"
             else:
-                predicted = prev.q + (0.0 if prev.qd is None else prev.qd * dt)
-                if float(np.max(np.abs(q - predicted))) > self.jump:
+                predicted = prev.q if prev.qd is None else prev.q + prev.qd * dt
+                if np.abs(q - predicted).max() > self.jump:
                     reason = "restart"
         if reason == "time_jump":
             self.counters.time_jumps += 1

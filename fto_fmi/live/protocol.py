@@ -45,7 +45,7 @@ def load_dbc(path: str | Path | None = None) -> Database:
     """The cantools database of ``path`` (default: the packaged arm DBC); a bad file is a LogError naming it."""
     path = default_dbc_path() if path is None else Path(path)
     try:
-        db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+        db: Database = cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except FileNotFoundError:
         raise LogError(f"{path}: DBC file not found; pass an existing .dbc file") from None
     except Exception as exc:  # cantools raises a zoo of parse errors

@@ -1,0 +1,80 @@
+"""Across processes on loopback: python-can-remote's server on 127.0.0.1, ``fto-fmi sim-arm`` and
+``fto-fmi listen`` as separate processes, 10 s at 1 kHz with the 2-DOF arm (collision scenario, looped)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from fto_fmi.cli import main
+from fto_fmi.live.bridge import Bridge, stop_process
+from fto_fmi.logs.mcap_io import read_mcap
+
+SECONDS = 10.0
+RATE = 1000.0
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())", *args]
+
+
+def _wait_for_text(path: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:  # type: ignore[type-arg]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"process exited early ({proc.returncode}): {path.read_text(errors='replace')}")
+        time.sleep(0.05)
+    pytest.fail(f"{text!r} not printed within {timeout} s")
+
+
+@pytest.mark.timeout(90)
+def test_sim_arm_and_listener_in_separate_processes(tmp_path: Path) -> None:
+    procs: list[subprocess.Popen] = []  # type: ignore[type-arg]
+    with Bridge(channel="arm", log=tmp_path / "bridge.log") as bridge:
+        try:
+            listen_out = tmp_path / "listen.out"
+            with open(listen_out, "wb") as out:
+                listener = subprocess.Popen(_cli(
+                    "listen", "-i", "remote", "-c", bridge.url, "--rate", str(RATE), "--send", "--quiet",
+                    "--record", str(tmp_path / "live.mcap"), "--summary", str(tmp_path / "listen.json"),
+                    "--duration", "60"), stdout=out, stderr=subprocess.STDOUT)
+            procs.append(listener)
+            _wait_for_text(listen_out, "listen: FTO on", listener, 30)
+            sim = subprocess.run(_cli(
+                "sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", "collision", "--loop",
+                "--duration", str(SECONDS), "--rate", str(RATE), "--summary", str(tmp_path / "sim.json")),
+                capture_output=True, text=True, timeout=60)
+            assert sim.returncode == 0, sim.stdout + sim.stderr
+            time.sleep(0.5)  # frames still in flight
+            assert stop_process(listener, timeout=15) == 0, listen_out.read_text()
+        finally:
+            for proc in procs:
+                stop_process(proc)
+    sent = json.loads((tmp_path / "sim.json").read_text())
+    got = json.loads((tmp_path / "listen.json").read_text())
+    a, li = got["assembler"], got["listener"]
+    assert sent["frames"] == int(SECONDS * RATE) * 3 and sent["send_errors"] == 0
+    assert a["frames"] == sent["frames"], "frames lost between the processes"
+    assert a["dropped_cycles"] == 0 and a["cycles"] == sent["cycles"] and a["unknown_ids"] == 0
+    assert a["restarts"] == 2 and li["resets"] == 2  # the scenario looped twice: the arm 'restarted'
+    # every collision of the scenario (joint2 at 1.2 s, joint1 at 2.6 s of each 4 s loop) within 20 ms
+    score = got["detection_score"]
+    episodes = sum(score[j]["collision"]["episodes"] for j in score)
+    assert episodes == 5
+    for joint in score:
+        for k in range(score[joint]["collision"]["episodes"]):
+            delays = [score[joint][lvl]["delays"][k] for lvl in ("contact", "collision")]
+            first = min(d for d in delays if d is not None)
+            assert first <= 0.020, (joint, k, delays)
+    assert li["frames_sent"] >= a["cycles"]  # estimates went back on the bus (--send)
+    samples = read_mcap(tmp_path / "live.mcap")
+    assert len(samples) == a["cycles"] - 0 and samples.tau_ext_ref is not None
+    assert main(["analyze", str(tmp_path / "live.mcap"), "--observer", "fto", "--no-plots",
+                 "--out", str(tmp_path / "analysis")]) == 0

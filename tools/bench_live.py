@@ -1,0 +1,102 @@
+"""Cross-process live benchmark: python-can-remote's server on 127.0.0.1, ``fto-fmi sim-arm`` and
+``fto-fmi listen`` as separate processes, the 2-DOF arm at 1 kHz for 60 s (collision scenario, looped).
+
+Reports frames lost (goal 0) and the latency from frame receive to estimate, p50 / p99 / max (goal p99 <= 2
+ms), plus the bus-to-estimate latency (frame timestamp set by the bridge → estimate) and the detection
+delays. Both the frame clock and the grid clock (``listen --rate``) can be measured in one run
+(``--clocks frames,grid``); the ratio printed is p99 / goal. The last line is one JSON object.
+
+    .venv/bin/python tools/bench_live.py --seconds 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from fto_fmi.live.bridge import Bridge, stop_process
+
+GOAL_P99_MS = 2.0
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())", *args]
+
+
+def _wait_for(path: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:  # type: ignore[type-arg]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        if proc.poll() is not None:
+            raise SystemExit(f"listener exited early: {path.read_text(errors='replace')}")
+        time.sleep(0.05)
+    raise SystemExit(f"listener not ready after {timeout} s")
+
+
+def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path) -> dict[str, object]:
+    """One sim-arm → bridge → listen run; the listener's summary and the transmitter's counts."""
+    extra = ["--rate", str(rate)] if clock == "grid" else []
+    with Bridge(channel="bench") as bridge:
+        out_path = work / f"listen-{clock}.out"
+        with open(out_path, "wb") as out:
+            listener = subprocess.Popen(_cli("listen", "-i", "remote", "-c", bridge.url, "--quiet", "--observer",
+                                             observer, "--summary", str(work / f"listen-{clock}.json"), *extra),
+                                        stdout=out, stderr=subprocess.STDOUT)
+        try:
+            _wait_for(out_path, "listen: ", listener, 60)
+            subprocess.run(_cli("sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", "collision", "--loop",
+                                "--duration", str(seconds), "--rate", str(rate),
+                                "--summary", str(work / f"sim-{clock}.json")),
+                           check=True, capture_output=True, timeout=seconds + 120)
+            time.sleep(1.0)
+        finally:
+            stop_process(listener, timeout=20)
+    got = json.loads((work / f"listen-{clock}.json").read_text())
+    sent = json.loads((work / f"sim-{clock}.json").read_text())
+    score = got["detection_score"] or {}
+    delays = [min((d for d in (score[j]["contact"]["delays"][k], score[j]["collision"]["delays"][k])
+                   if d is not None), default=None)
+              for j in score for k in range(score[j]["collision"]["episodes"])]
+    false_alarms = sum(score[j][lvl]["false_alarms"] for j in score for lvl in ("contact", "collision"))
+    return {"clock": clock, "frames_sent": sent["frames"], "frames_received": got["assembler"]["frames"],
+            "frames_lost": sent["frames"] - got["assembler"]["frames"],
+            "dropped_cycles": got["assembler"]["dropped_cycles"], "late_send_cycles": sent["late_cycles"],
+            "worst_send_lateness_ms": round(sent["max_lateness"] * 1e3, 3),
+            "latency": got["latency"], "bus_latency": got["bus_latency"],
+            "detection_delays_ms": [None if d is None else round(d * 1e3, 1) for d in delays],
+            "false_alarms": false_alarms}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=60.0, help="transmit time per run, default 60 s")
+    parser.add_argument("--rate", type=float, default=1000.0, help="cycle rate, default 1000 Hz")
+    parser.add_argument("--clocks", default="grid", help="comma list of frames,grid (default grid)")
+    parser.add_argument("--observer", default="FTO", help="observer(s) of the listener, default FTO")
+    args = parser.parse_args()
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="bench_live.") as tmp:
+        for clock in [c.strip() for c in args.clocks.split(",") if c.strip()]:
+            res = run_once(args.seconds, args.rate, clock, args.observer, Path(tmp))
+            lat = res["latency"]
+            print(f"[{clock}] frames sent {res['frames_sent']}, lost {res['frames_lost']}, dropped cycles "
+                  f"{res['dropped_cycles']}; latency receive->estimate p50 {lat['p50_ms']} ms, p99 "  # type: ignore[index]
+                  f"{lat['p99_ms']} ms, max {lat['max_ms']} ms; p99/goal = "  # type: ignore[index]
+                  f"{lat['p99_ms'] / GOAL_P99_MS:.3f}; bus->estimate p99 {res['bus_latency']['p99_ms']} ms; "  # type: ignore[index]
+                  f"detection delays {res['detection_delays_ms']} ms, false alarms {res['false_alarms']}",
+                  flush=True)
+            runs.append(res)
+    ok = all(r["frames_lost"] == 0 and r["latency"]["p99_ms"] <= GOAL_P99_MS for r in runs)  # type: ignore[index]
+    print(json.dumps({"bench": "live", "seconds": args.seconds, "rate_hz": args.rate, "goal_p99_ms": GOAL_P99_MS,
+                      "runs": runs, "goal_met": ok}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
