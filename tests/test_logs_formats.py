@@ -181,3 +181,17 @@ def test_long_mcap_is_continuous(tmp_path: Path) -> None:
     assert len(s) == 9000
     np.testing.assert_allclose(np.diff(s.t), 1e-3, atol=1e-9)
     assert np.abs(np.diff(s.q, axis=0)).max() < 0.01   # forth and back join without a jump
+
+
+def test_gzipped_candump_reads_like_the_plain_one(tmp_path: Path) -> None:
+    import gzip
+
+    s = record(40)
+    plain = tmp_path / "run.log"
+    write_can_log(_frames(s, 1_767_225_600.0), plain)
+    packed = tmp_path / "run.log.gz"
+    packed.write_bytes(gzip.compress(plain.read_bytes()))
+    assert log_format(packed) == "can"
+    a, b = open_log(plain), open_log(packed)
+    for name in ("t", "q", "qd", "tau", "tau_ext_ref"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))

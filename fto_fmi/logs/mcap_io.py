@@ -487,7 +487,8 @@ class _Collector:
         self.n_vel = 0
         self.layout: cdr.Layout | None = None
         self.seen = 0
-        self.blocks: list[tuple[np.ndarray, ...]] = []
+        #: per field (stamp, log time, position, velocity, effort): one array per batch
+        self.parts: tuple[list[np.ndarray], ...] = ([], [], [], [], [])
         self._decoder: Any = None
         if kind == "generic":
             from mcap_ros2.decoder import DecoderFactory
@@ -587,13 +588,17 @@ class _Collector:
             self._check(msg, k0 + int(i))
             stamps[i], pos[i], eff[i] = msg.stamp_ns, msg.position, msg.effort
             vel[i] = msg.velocity
-        self.blocks.append((stamps, batch.log_times.copy(), pos, vel, eff))
+        for part, arr in zip(self.parts, (stamps, batch.log_times.copy(), pos, vel, eff), strict=True):
+            part.append(arr)
         self.seen += b
 
     def arrays(self, report: ReadReport) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
         """(time ns, position, velocity or None, effort) of every message, in file order."""
-        parts = zip(*self.blocks, strict=True)
-        stamps, log_times, pos, vel, eff = (np.concatenate(p) for p in parts)
+        def take(i: int) -> np.ndarray:  # one field at a time, freeing its batches: bounded peak memory
+            arr = np.concatenate(self.parts[i])
+            self.parts[i].clear()
+            return arr
+        stamps, log_times, pos, vel, eff = (take(i) for i in range(5))
         if stamps.size > 1 and not stamps.any():
             report.count(f"log_time_used:{self.topic}", 1,
                          f"{self.topic}: every header.stamp is zero; used the MCAP log time instead")
