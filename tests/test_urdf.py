@@ -203,3 +203,18 @@ def test_continuous_joints_work_on_both_paths(tmp_path: Path) -> None:
         np.testing.assert_allclose(robot.mass_matrix(q), planar.mass_matrix(q), atol=1e-10)
     np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau), planar.forward_dynamics(q, qd, tau),
                                rtol=1e-9, atol=1e-9)
+
+
+def test_bench_robot_terms_agrees_and_ends_with_json() -> None:
+    """The benchmark's two sides compute the same terms; its last line is one JSON object."""
+    import json
+    import subprocess
+    import sys
+
+    tool = Path(__file__).resolve().parents[1] / "tools" / "bench_robot_terms.py"
+    proc = subprocess.run([sys.executable, str(tool), "--samples", "3000", "--loop-samples", "500"],
+                          capture_output=True, text=True, check=True, timeout=300)
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["samples"] == 3000 and result["loop_samples"] == 500
+    for family in ("momentum", "velocity"):
+        assert result[family]["max_abs_diff"] < 1e-9 and result[family]["loop_scaled"] is True
