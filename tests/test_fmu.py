@@ -217,3 +217,54 @@ def test_get_set_and_serialized_state_round_trip(fmus, model, version):
     finally:
         slave.close()
     assert slave.errors() == []
+
+
+@pytest.mark.parametrize(("model", "version"), ALL)
+def test_the_fmu_sources_rebuild_the_binary(fmus, model, version, tmp_path):
+    """sources/ is self-contained: compiling what the description lists (FMI 2 SourceFiles, FMI 3
+    buildDescription.xml) with only sources/ and the FMI headers on the include path gives a working binary
+    with the same outputs as the shipped one."""
+    import shutil
+    import subprocess
+
+    build = load_tool("build_fmu")
+    d = tmp_path / "fmu"
+    with zipfile.ZipFile(fmus[(model, version)]) as zf:
+        zf.extractall(d)
+    if version == 2:
+        root = ET.parse(d / "modelDescription.xml").getroot()
+        files = [f.get("name") for f in root.iter("File")]
+        opts = ["-std=c99", "-O2", "-ffp-contract=off"]
+    else:
+        root = ET.parse(d / "sources" / "buildDescription.xml").getroot()
+        fs = root.find("BuildConfiguration/SourceFileSet")
+        files = [f.get("name") for f in fs.iter("SourceFile")]
+        opts = ["-std=c99", *fs.get("compilerOptions", "").split()]
+    platform = "linux64" if version == 2 else "x86_64-linux"
+    shipped = d / "binaries" / platform / f"{model}.so"
+    shipped.rename(tmp_path / "shipped.so")
+    cmd = [build.CC, *opts, *build.WARNINGS, "-fPIC", "-shared", f"-I{d / 'sources'}",
+           f"-I{build.fmi_include_dir()}", *[str(d / "sources" / f) for f in files], "-o", str(shipped), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert res.returncode == 0, res.stderr
+    rebuilt = tmp_path / "rebuilt.fmu"
+    shutil.make_archive(str(rebuilt.with_suffix("")), "zip", d)
+    rebuilt.with_suffix(".zip").rename(rebuilt)
+    a = fmpy.simulate_fmu(str(fmus[(model, version)]), stop_time=0.5, output_interval=1e-3)
+    b = fmpy.simulate_fmu(str(rebuilt), stop_time=0.5, output_interval=1e-3)
+    assert a.dtype == b.dtype and len(a) == len(b) == 501
+    for name in a.dtype.names:
+        np.testing.assert_array_equal(a[name], b[name])
+
+
+def test_cli_builds_the_fmus_and_prints_the_table(tmp_path, capsys):
+    from fto_fmi.cli import main
+
+    assert main(["fmu", "build", "--out", str(tmp_path / "dist")]) == 0
+    printed = capsys.readouterr().out.split()
+    assert sorted(p.rsplit("/", 1)[-1] for p in printed) == sorted(
+        f"{m}-fmi{v}.fmu" for m in MODELS for v in VERSIONS)
+    assert all(validate_fmu(p) == [] for p in printed)
+    assert main(["fmu", "variables"]) == 0
+    text = capsys.readouterr().out
+    assert "| `tau_ext[2]` | output | Float64 | N.m |" in text and "**TwoLinkArm**" in text
