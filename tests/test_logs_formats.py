@@ -195,3 +195,22 @@ def test_gzipped_candump_reads_like_the_plain_one(tmp_path: Path) -> None:
     a, b = open_log(plain), open_log(packed)
     for name in ("t", "q", "qd", "tau", "tau_ext_ref"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_a_few_missing_truth_frames_are_bridged_many_drop_the_reference(tmp_path: Path) -> None:
+    s = record(400)
+    frames = _frames(s, 1_767_225_600.0)             # per cycle: truth, joint1, joint2
+    few = [f for i, f in enumerate(frames) if not (i % 3 == 0 and i // 3 in (200, 201))]
+    write_can_log(few, tmp_path / "few.log")
+    a = open_log(tmp_path / "few.log")
+    write_can_log(frames, tmp_path / "full.log")
+    full = open_log(tmp_path / "full.log")
+    assert a.meta["read_report"]["reference_interpolated"] == 2
+    mid = (full.tau_ext_ref[199] + (full.tau_ext_ref[202] - full.tau_ext_ref[199]) / 3)
+    np.testing.assert_allclose(a.tau_ext_ref[200], mid, atol=1e-12)
+    np.testing.assert_array_equal(np.delete(a.tau_ext_ref, [200, 201], 0),
+                                  np.delete(full.tau_ext_ref, [200, 201], 0))
+    many = [f for i, f in enumerate(frames) if not (i % 3 == 0 and i // 3 % 2)]
+    write_can_log(many, tmp_path / "many.log")
+    b = open_log(tmp_path / "many.log")
+    assert b.tau_ext_ref is None and b.meta["read_report"]["reference_missing"] == 1

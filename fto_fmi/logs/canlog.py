@@ -108,11 +108,9 @@ def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = 
     t_us: list[int] = []
     rows: list[np.ndarray] = []   # per cycle: q, qd, tau, ref stacked [4, n]
     resets: list[tuple[int, str]] = []
-    truth_rows = 0
     frames = 0
 
     def take(cycles: Iterable[Any]) -> None:
-        nonlocal truth_rows
         for c in cycles:
             t_us.append(int(round(c.t * 1e6)))
             row = np.full((4, n), np.nan)
@@ -121,7 +119,6 @@ def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = 
                 row[1] = c.qd
             if c.tau_ext_ref is not None:
                 row[3] = c.tau_ext_ref
-                truth_rows += 1
             rows.append(row)
             if c.reset and c.index > 0:
                 resets.append((len(rows) - 1, str(c.reason)))
@@ -154,18 +151,37 @@ def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = 
                        f"{ {k: v for k, v in counters.items() if v and k != 'missing'} }); check the joint map "
                        f"{jm.source} and the DBC")
     arr = np.stack(rows)
+    t, t0 = relative_seconds(np.asarray(t_us, dtype=np.int64) * 1000)
     ref = None
     if jm.has_truth:
-        if truth_rows == len(rows):
-            ref = arr[:, 3]
-        else:
-            report.count("reference_missing", 1, f"ground truth missing in {len(rows) - truth_rows} of "
-                         f"{len(rows)} cycles; no reference torque")
-    t, t0 = relative_seconds(np.asarray(t_us, dtype=np.int64) * 1000)
+        ref = _reference(t, arr[:, 3], report)
     meta: dict[str, object] = {T0_KEY: t0, "format": "can", "joint_map": jm.source, "resets": resets}
     return finish_samples(t, arr[:, 0], arr[:, 1] if jm.has_velocity else None, arr[:, 2], jm.joint_names,
                           source=str(path), report=report, ref=ref, meta=meta, record="cycle",
                           cutoff_hz=cutoff_hz)
+
+
+#: Largest share of cycles without a truth frame that is bridged by interpolation (else: no reference).
+TRUTH_GAP_LIMIT = 0.01
+
+
+def _reference(t: np.ndarray, truth: np.ndarray, report: ReadReport) -> np.ndarray | None:
+    """The truth of every cycle; cycles without it (up to :data:`TRUTH_GAP_LIMIT` of them) are
+    interpolated linearly from their neighbours (held at the ends) and counted."""
+    have = np.isfinite(truth).all(axis=1)
+    lacking = int((~have).sum())
+    if lacking == 0:
+        return truth
+    if not have.any() or lacking > TRUTH_GAP_LIMIT * have.size:
+        report.count("reference_missing", 1, f"ground truth missing in {lacking} of {have.size} cycles; "
+                     "no reference torque")
+        return None
+    report.count("reference_interpolated", lacking, f"ground truth missing in {lacking} of {have.size} "
+                 "cycles; interpolated from the neighbouring cycles")
+    out = truth.copy()
+    for j in range(truth.shape[1]):
+        out[~have, j] = np.interp(t[~have], t[have], truth[have, j])
+    return out
 
 
 def write_can_log(frames: Iterable[Any], path: str | Path, *, channel: str = "can0") -> int:
