@@ -138,6 +138,11 @@ def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.einsum("ijn,jn->in", A, x)
 
 
+def _mvc(A: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """A c for A [3, 3, N] and a constant vector c [3] → [3, N]."""
+    return np.einsum("ijn,j->in", A, c)
+
+
 def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Aᵀ x for A [3, 3, N], x [3, N]."""
     return np.einsum("jin,jn->in", A, x)
@@ -204,8 +209,8 @@ class _Vectorised:
             else:
                 Rp = R[j.parent]
                 Ri = _mm(Rp, rel)
-                pp = _mv(Rp, np.broadcast_to(j.trans[:, None], (3, N))) + P[j.parent]
-                axis_w = _mv(Rp, np.broadcast_to((j.rot @ j.axis)[:, None], (3, N)))
+                pp = _mvc(Rp, j.trans) + P[j.parent]
+                axis_w = _mvc(Rp, j.rot @ j.axis)
                 v_lin, v_ang = V_lin[j.parent], V_ang[j.parent]
             if j.kind == "P":
                 pi = pp + axis_w * qi
@@ -219,7 +224,7 @@ class _Vectorised:
             S_ang.append(s_ang)
             V_lin.append(v_lin + s_lin * qd[i])
             V_ang.append(v_ang + s_ang * qd[i])
-            C_w.append(_mv(Ri, np.broadcast_to(j.lever[:, None], (3, N))) + pi)
+            C_w.append(_mvc(Ri, j.lever) + pi)
 
         if mass_only:
             return {"M": self._mass(R, S_lin, S_ang, C_w)}
@@ -268,15 +273,15 @@ class _Vectorised:
                 if want_cqd:
                     F_lin[par] = F_lin[par] + F_lin[i]
                     F_ang[par] = F_ang[par] + F_ang[i]
-        out = {"p": np.empty((N, n)), "ctqd": np.empty((N, n)), "g": np.empty((N, n))}
-        if want_cqd:
-            out["cqd"] = np.empty((N, n))
+        keys = ("p", "ctqd", "g", "cqd") if want_cqd else ("p", "ctqd", "g")
+        rows = {k: np.empty((n, N)) for k in keys}  # joint-major, transposed once at the end
         for i in range(n):
-            out["p"][:, i] = _dot(S_lin[i], H_lin[i]) + _dot(S_ang[i], H_ang[i])
-            out["ctqd"][:, i] = _dot(SD_lin[i], H_lin[i]) + _dot(SD_ang[i], H_ang[i])
-            out["g"][:, i] = -(_dot(S_lin[i], W_lin[i]) + _dot(S_ang[i], W_ang[i]))
+            rows["p"][i] = _dot(S_lin[i], H_lin[i]) + _dot(S_ang[i], H_ang[i])
+            rows["ctqd"][i] = _dot(SD_lin[i], H_lin[i]) + _dot(SD_ang[i], H_ang[i])
+            rows["g"][i] = -(_dot(S_lin[i], W_lin[i]) + _dot(S_ang[i], W_ang[i]))
             if want_cqd:
-                out["cqd"][:, i] = _dot(S_lin[i], F_lin[i]) + _dot(S_ang[i], F_ang[i])
+                rows["cqd"][i] = _dot(S_lin[i], F_lin[i]) + _dot(S_ang[i], F_ang[i])
+        out = {k: np.ascontiguousarray(v.T) for k, v in rows.items()}
         if want_m:
             out["M"] = self._mass(R, S_lin, S_ang, C_w)
         return out
@@ -295,7 +300,7 @@ class _Vectorised:
             c = C_w[i]
             acc = j.mass * (_dot(c, c) * eye - c[:, None] * c[None, :])
             for u in self._u[i]:
-                ru = _mv(R[i], np.broadcast_to(u[:, None], (3, N)))
+                ru = _mvc(R[i], u)
                 acc += ru[:, None] * ru[None, :]
             rot.append(acc)
         for i in range(n - 1, -1, -1):
