@@ -44,6 +44,9 @@ from .samples import JointSamples
 #: Observers analysed when none are named: the paper's FTO and the two it is compared with most closely.
 DEFAULT_OBSERVERS: tuple[str, ...] = ("FTO", "ESO", "GMO")
 
+#: Rows per batch when writing estimates.csv / .parquet (bounds the writers' memory; one Parquet row group).
+TABLE_BATCH = 1 << 16
+
 #: Per-event and per-episode lists in summary.json stop after this many entries (all are in events.csv;
 #: counts, means and medians cover all).
 MAX_LISTED = 100
@@ -272,7 +275,8 @@ def write_events(analysis: Analysis, folder: Path) -> str:
 
 
 def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> list[str]:
-    """estimates.csv (+ .parquet): pyarrow's C++ writers when installed, else pandas."""
+    """estimates.csv (+ .parquet): pyarrow's C++ writers when installed (in batches of
+    :data:`TABLE_BATCH` rows, so memory stays bounded), else pandas. Floats round-trip exactly."""
     written = ["estimates.csv"]
     try:
         import pyarrow as pa
@@ -282,13 +286,28 @@ def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> li
 
         pd.DataFrame(cols).to_csv(folder / "estimates.csv", index=False, float_format="%.17g")
         return written
-    table = pa.table({k: pa.array(v) for k, v in cols.items()})
-    pacsv.write_csv(table, str(folder / "estimates.csv"))
+    pq = None
     if parquet:
         import pyarrow.parquet as pq
-
-        pq.write_table(table, str(folder / "estimates.parquet"))
+    names = list(cols)
+    schema = pa.schema([(name, pa.float64()) for name in names])
+    n = len(next(iter(cols.values())))
+    csv_writer = pacsv.CSVWriter(str(folder / "estimates.csv"), schema)
+    pq_writer = pq.ParquetWriter(str(folder / "estimates.parquet"), schema) if pq is not None else None
+    try:
+        for start in range(0, n, TABLE_BATCH):
+            batch = pa.record_batch([pa.array(np.ascontiguousarray(cols[k][start:start + TABLE_BATCH]))
+                                     for k in names], schema=schema)
+            csv_writer.write_batch(batch)
+            if pq_writer is not None:
+                pq_writer.write_batch(batch)
+    finally:
+        csv_writer.close()
+        if pq_writer is not None:
+            pq_writer.close()
+    if pq_writer is not None:
         written.append("estimates.parquet")
+    pa.default_memory_pool().release_unused()
     return written
 
 
