@@ -50,9 +50,7 @@ def test_vectorised_terms_equal_pinocchio(preset: str, joints: str | None) -> No
         ref = load_preset(preset, backend="pinocchio", **kw)
     q, qd, tau = _states(vec.n, 300, seed=1)
     for method in ("momentum", "coriolis_t_qd", "coriolis_qd"):
-        np.testing.assert_allclose(
-            getattr(vec, method)(q, qd), getattr(ref, method)(q, qd), atol=1e-10, err_msg=method
-        )
+        np.testing.assert_allclose(getattr(vec, method)(q, qd), getattr(ref, method)(q, qd), atol=1e-10, err_msg=method)
     np.testing.assert_allclose(vec.gravity(q), ref.gravity(q), atol=1e-10)
     np.testing.assert_allclose(vec.mass_matrix(q), ref.mass_matrix(q), atol=1e-10)
     np.testing.assert_allclose(vec.tau_p(q, qd, tau), ref.tau_p(q, qd, tau), atol=1e-10)
@@ -93,9 +91,7 @@ def test_ct_qd_is_the_gradient_of_kinetic_energy(panda: URDFRobot) -> None:
 
 def test_tau_a_is_consistent_with_aba() -> None:
     """M⁻¹ τ_a(q, q̇, τ) is pinocchio's ABA acceleration for τ − τ_f (with friction from a parameter file)."""
-    params = params_from_mapping(
-        {"defaults": {"fc": 0.4, "fv": 0.2}, "joints": {"panda_joint2": {"fc": 1.0}}}
-    )
+    params = params_from_mapping({"defaults": {"fc": 0.4, "fv": 0.2}, "joints": {"panda_joint2": {"fc": 1.0}}})
     robot = load_preset("panda", params=params, backend="vectorised")
     q, qd, tau = _states(7, 100, seed=4)
     qdd = np.linalg.solve(robot.mass_matrix(q), robot.tau_a(q, qd, tau)[..., None])[..., 0]
@@ -145,10 +141,7 @@ def test_streaming_twin_matches_batch_on_a_urdf_robot(paper_run) -> None:  # noq
     urdf = URDFRobot.from_file(PLANAR_URDF)
     batch = estimate(samples, urdf, build_observers(["FTO", "NDOB"], 2), backend="reference")
     live = StreamingEstimator(urdf, build_observers(["FTO", "NDOB"], 2), backend="reference")
-    rows = [
-        live.step(float(samples.t[k]), samples.q[k], samples.qd[k], samples.tau[k])
-        for k in range(len(samples))
-    ]
+    rows = [live.step(float(samples.t[k]), samples.q[k], samples.qd[k], samples.tau[k]) for k in range(len(samples))]
     for name in ("FTO", "NDOB"):
         np.testing.assert_allclose(np.array([r[name] for r in rows]), batch.tau_ext[name], atol=1e-9)
 
@@ -169,7 +162,7 @@ def test_log_joint_mismatch_names_both_lists(panda: URDFRobot) -> None:
     with pytest.raises(SampleError) as err:
         panda.check_log_joints(("panda_joint1", "panda_joint2", "wrist_x"))
     msg = str(err.value)
-    assert "panda_joint7" in msg and "wrist_x" in msg and "log has" in msg
+    assert "panda_joint7" in msg and "wrist_x" in msg and "not in the URDF" in msg and "not in the log" in msg
     panda.check_log_joints(PANDA_ARM + ("panda_finger_joint1",))  # a locked joint may be logged
 
 
@@ -192,8 +185,9 @@ def test_bad_urdf_is_a_clear_error(tmp_path: Path) -> None:
 def test_continuous_joints_work_on_both_paths(tmp_path: Path) -> None:
     """A continuous joint (pinocchio stores cos, sin) takes the angle like a revolute one."""
     path = tmp_path / "planar2_continuous.urdf"
-    path.write_text(PLANAR_URDF.read_text(encoding="utf-8").replace('type="revolute"', 'type="continuous"'),
-                    encoding="utf-8")
+    path.write_text(
+        PLANAR_URDF.read_text(encoding="utf-8").replace('type="revolute"', 'type="continuous"'), encoding="utf-8"
+    )
     planar = Planar2Link()
     q, qd, tau = _states(2, 100, seed=7)
     for backend in ("vectorised", "pinocchio"):
@@ -201,8 +195,9 @@ def test_continuous_joints_work_on_both_paths(tmp_path: Path) -> None:
         assert robot.model.nq == 4
         np.testing.assert_allclose(robot.tau_p(q, qd, tau), planar.tau_p(q, qd, tau), atol=1e-10)
         np.testing.assert_allclose(robot.mass_matrix(q), planar.mass_matrix(q), atol=1e-10)
-    np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau), planar.forward_dynamics(q, qd, tau),
-                               rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        robot.forward_dynamics(q, qd, tau), planar.forward_dynamics(q, qd, tau), rtol=1e-9, atol=1e-9
+    )
 
 
 def test_bench_robot_terms_agrees_and_ends_with_json() -> None:
@@ -212,8 +207,13 @@ def test_bench_robot_terms_agrees_and_ends_with_json() -> None:
     import sys
 
     tool = Path(__file__).resolve().parents[1] / "tools" / "bench_robot_terms.py"
-    proc = subprocess.run([sys.executable, str(tool), "--samples", "3000", "--loop-samples", "500"],
-                          capture_output=True, text=True, check=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(tool), "--samples", "3000", "--loop-samples", "500"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["samples"] == 3000 and result["loop_samples"] == 500
     for family in ("momentum", "velocity"):

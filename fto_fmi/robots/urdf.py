@@ -39,6 +39,7 @@ SMALL_BLOCK = 48
 #: Samples per internal block of the vectorised path (keeps the working set in cache, bounds memory).
 BLOCK = 8192
 
+
 def _pin() -> Any:
     try:
         import pinocchio
@@ -161,9 +162,7 @@ class _Vectorised:
         self.gravity = gravity[:, None]
         # R_i = R_parent · (P + sin q · P[a]× + (1 − cos q) · P[a]×²), P the placement rotation
         self._k = [
-            tuple(
-                m[:, :, None] for m in (j.rot, j.rot @ _skew(j.axis), j.rot @ _skew(j.axis) @ _skew(j.axis))
-            )
+            tuple(m[:, :, None] for m in (j.rot, j.rot @ _skew(j.axis), j.rot @ _skew(j.axis) @ _skew(j.axis)))
             for j in joints
         ]
         # I_c = Σ_k u_k u_kᵀ with u_k = √λ_k e_k (eigen-decomposition), so R I_c Rᵀ = Σ_k (R u_k)(R u_k)ᵀ
@@ -178,9 +177,7 @@ class _Vectorised:
                 chain.append(joints[chain[-1]].parent)
             self.ancestors.append(chain)
 
-    def run(
-        self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool
-    ) -> dict[str, np.ndarray]:
+    def run(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
         """Terms for q, q̇ given as [n, N] (joint-major); results [N, n] (M: [N, n, n]).
         With ``qd`` None only M is computed."""
         joints, n, N = self.joints, len(self.joints), q.shape[1]
@@ -388,9 +385,7 @@ class URDFRobot(RigidBodyModel):
         self.friction: Friction = self.params.friction(self.joint_names)
         #: joint torque per unit of the log's effort: 1, or k_t·N (N·m/A) when the effort is motor current
         self.effort_gain = (
-            np.ones(self.n)
-            if self.params.effort == "torque"
-            else self.params.torque_per_amp(self.joint_names)
+            np.ones(self.n) if self.params.effort == "torque" else self.params.torque_per_amp(self.joint_names)
         )
         self._cache: tuple[np.ndarray, np.ndarray | None, bool, bool, dict[str, np.ndarray]] | None = None
 
@@ -416,9 +411,7 @@ class URDFRobot(RigidBodyModel):
             model = pin.buildModelFromXML(text)
         except (RuntimeError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ParameterError(
-                f"{source}: not a usable URDF ({first}); check the robot description"
-            ) from exc
+            raise ParameterError(f"{source}: not a usable URDF ({first}); check the robot description") from exc
         if model.nv == 0:
             raise ParameterError(f"{source}: the URDF has no movable joint")
         kwargs.setdefault("urdf_text", text)
@@ -439,22 +432,16 @@ class URDFRobot(RigidBodyModel):
     def check_log_joints(self, log_joints: Sequence[str]) -> None:
         """Every joint of this robot must be in the log, and every log joint in the URDF (locked joints such
         as a gripper's may be logged and are ignored); otherwise an error naming both lists."""
-        full = [
-            self.full_model.names[i]
-            for i in range(1, self.full_model.njoints)
-            if self.full_model.joints[i].nv > 0
-        ]
+        full = [self.full_model.names[i] for i in range(1, self.full_model.njoints) if self.full_model.joints[i].nv > 0]
         missing = [j for j in self.joint_names if j not in log_joints]
         unknown = [j for j in log_joints if j not in full]
         if missing or unknown:
-            what = (
-                (f"robot joints {missing} are not in the log" if missing else "")
-                + ("; " if missing and unknown else "")
-                + (f"log joints {unknown} are not in the URDF" if unknown else "")
+            parts = ([f"{missing} not in the log"] if missing else []) + (
+                [f"{unknown} not in the URDF"] if unknown else []
             )
             raise SampleError(
-                f"{what}: log has {list(log_joints)}, robot {self.name!r} ({self.source}) models "
-                f"{list(self.joint_names)} of {full}; choose the joints with --joints or another robot"
+                f"log joints {list(log_joints)} do not match robot {self.name!r} ({self.source}) joints "
+                f"{list(self.joint_names)}: {'; '.join(parts)}; choose a matching --robot or --urdf"
             )
 
     # ------------------------------------------------------------------ evaluation
@@ -481,14 +468,11 @@ class URDFRobot(RigidBodyModel):
         shape = np.broadcast_shapes(*(a.shape for a in arrs))
         if shape[-1:] != (self.n,):
             raise SampleError(
-                f"{self.name}: expected arrays [..., {self.n}] (joints {list(self.joint_names)}), "
-                f"got shape {shape}"
+                f"{self.name}: expected arrays [..., {self.n}] (joints {list(self.joint_names)}), got shape {shape}"
             )
         return shape[:-1], [np.ascontiguousarray(np.broadcast_to(a, shape).reshape(-1, self.n)) for a in arrs]
 
-    def _terms(
-        self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool
-    ) -> dict[str, np.ndarray]:
+    def _terms(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
         """p, Cᵀq̇, G (and Cq̇, M) for flat [N, n] inputs; the last result is kept for the next call.
         ``qd`` None: M only."""
         c = self._cache
@@ -519,9 +503,7 @@ class URDFRobot(RigidBodyModel):
         self._cache = (q.copy(), None if qd is None else qd.copy(), want_cqd, want_m, out)
         return out
 
-    def _terms_pinocchio(
-        self, q: np.ndarray, qd: np.ndarray, want_cqd: bool, want_m: bool
-    ) -> dict[str, np.ndarray]:
+    def _terms_pinocchio(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
         pin, model, data = _pin(), self.model, self.data
         N, n = q.shape
         p, ctqd, g = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
@@ -589,17 +571,13 @@ class URDFRobot(RigidBodyModel):
         ``tau`` is the log's effort (see :meth:`joint_torque`)."""
         lead, (qf, qdf) = self._flat(q, qd)
         t = self._terms(qf, qdf, False, False)
-        return (
-            self.joint_torque(tau) + (t["ctqd"] - t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
-        )
+        return self.joint_torque(tau) + (t["ctqd"] - t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
 
     def tau_a(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """τ_a = τ − Cq̇ − G − τ_f, N·m; ``tau`` is the log's effort (see :meth:`joint_torque`)."""
         lead, (qf, qdf) = self._flat(q, qd)
         t = self._terms(qf, qdf, True, False)
-        return (
-            self.joint_torque(tau) - (t["cqd"] + t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
-        )
+        return self.joint_torque(tau) - (t["cqd"] + t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ by pinocchio's ABA for total joint torque τ (N·m, include τ_d), friction subtracted; rad/s²."""
@@ -617,9 +595,7 @@ class URDFRobot(RigidBodyModel):
         pin = _pin()
         return tuple(f.name for f in self.model.frames if f.type == pin.FrameType.BODY)
 
-    def point_jacobian(
-        self, q: np.ndarray, link: str, point: Sequence[float] = (0.0, 0.0, 0.0)
-    ) -> np.ndarray:
+    def point_jacobian(self, q: np.ndarray, link: str, point: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
         """Linear Jacobian [3, n] (m/rad) of a point of ``link`` (offset in the link frame, m), world axes:
         a force F (N, world axes) on that point acts on the joints as ``J(q)ᵀ F`` (N·m). q [n] rad."""
         pin = _pin()
