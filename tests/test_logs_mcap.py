@@ -294,3 +294,26 @@ def test_copy_from_a_truncated_input(tmp_path: Path) -> None:
     kept = read_mcap(cut, allow_truncated=True)
     assert copied == {"/joint_states": len(kept)}
     assert_same(read_mcap(tmp_path / "o2.mcap"), kept, ref=False)
+
+
+def test_a_damaged_message_index_falls_back_to_walking_the_chunk(tmp_path: Path) -> None:
+    """Message indexes speed reading up but are not trusted blindly: one pointing into the middle of a
+    record is ignored and the chunk's records are walked instead — same samples."""
+    import struct
+
+    s = record(200)
+    path = tmp_path / "idx.mcap"
+    with McapWriter(path, chunk_size=1 << 20, compression="") as w:
+        w.write_samples(s, t0_ns=T0)
+    data = bytearray(path.read_bytes())
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    ci = summary.chunk_indexes[0]
+    first = min(ci.message_index_offsets.values())
+    # first entry of that message index: (log_time u64, offset u64) right after opcode, length, id, size
+    entry = first + 9 + 2 + 4
+    (offset,) = struct.unpack_from("<Q", data, entry + 8)
+    struct.pack_into("<Q", data, entry + 8, offset + 40)
+    path.write_bytes(bytes(data))
+    assert_same(read_mcap(path), s)

@@ -66,10 +66,12 @@ def open_log(path: str | Path, *, topic: str | None = None, joint_map: JointMap 
     if path.is_dir():
         raise LogError(f"{path}: is a directory; give a log file")
     fmt = log_format(path)
+    if topic is not None and fmt != "mcap":
+        raise LogError(f"{path}: topic= (--topic) applies to MCAP logs only")
+    if dbc is not None and fmt != "can":
+        raise LogError(f"{path}: dbc= (--dbc) applies to CAN logs only")
     if fmt == "can":
         return read_can_log(path, joint_map=joint_map, dbc=dbc, cutoff_hz=cutoff_hz, assembler=can_options)
-    if topic is not None and fmt != "mcap":
-        raise LogError(f"{path}: topic= applies to MCAP logs only")
     if fmt == "mcap":
         samples = read_mcap(path, topic=topic, ground_truth_topic=ground_truth_topic,
                             allow_truncated=allow_truncated, cutoff_hz=cutoff_hz)

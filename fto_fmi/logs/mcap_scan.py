@@ -116,7 +116,8 @@ def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
     if off.size == 0:
         empty = np.zeros(0, dtype=np.int64)
         return MessageBatch(buf, empty, np.zeros(0, dtype=np.uint16), empty, empty, file_offset)
-    length = _gather(buf, off + 1, 8).astype(np.int64)
+    # a record inside a chunk (or one top-level message) is < RECORD_LIMIT bytes: its length fits 4 bytes
+    length = _gather(buf, off + 1, 4).astype(np.int64)
     chan = _gather(buf, off + 9, 2).astype(np.uint16)
     log_time = _gather(buf, off + 15, 8).astype(np.int64) if log_times is None else log_times
     return MessageBatch(buf, off, chan, log_time, length - 22, file_offset)
@@ -313,10 +314,14 @@ class McapScanner:
             raise LogError(f"{where}: CRC mismatch; the file is damaged")
         located = self._indexed(raw, indexes) if indexes else None
         if located is not None:
-            self.indexed_chunks += 1
-            self.messages_seen += located[0].size
-            yield _batch(np.frombuffer(raw, dtype=np.uint8), located[0], pos, located[1])
-            return
+            batch = _batch(np.frombuffer(raw, dtype=np.uint8), located[0], pos, located[1])
+            ends = batch.offsets + MESSAGE_HEADER + batch.sizes
+            # trust the index only if its records lie inside the chunk without overlapping
+            if (batch.sizes >= 0).all() and (ends[:-1] <= batch.offsets[1:]).all() and ends[-1] <= len(raw):
+                self.indexed_chunks += 1
+                self.messages_seen += len(batch)
+                yield batch
+                return
         offsets: list[int] = []
         off, n = 0, len(raw)
         unpack = _BQ.unpack_from
