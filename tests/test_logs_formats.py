@@ -140,7 +140,7 @@ def test_effort_as_current_through_the_joint_map(tmp_path: Path) -> None:
 def test_can_csv_and_table_csv_are_told_apart(tmp_path: Path, can_logs: dict[str, JointSamples]) -> None:
     table = write_table(record(5), tmp_path / "table.csv")
     assert log_format(table) == "table"
-    with pytest.raises(LogError, match="topic= applies to MCAP"):
+    with pytest.raises(LogError, match=r"topic= \(--topic\) applies to MCAP"):
         open_log(table, topic="/joint_states")
 
 
