@@ -310,3 +310,49 @@ def test_truth_frames_of_a_seven_joint_arm_assemble(db) -> None:  # noqa: ANN001
     frames = truth_frames(db, 1.0, tau_d) + feedback_frames(db, 1.0, np.zeros(7), np.zeros(7), np.ones(7))
     (cycle,) = _feed(asm, frames)
     assert np.allclose(cycle.tau_ext_ref, tau_d, atol=0.0025) and np.allclose(cycle.tau, 1.0, atol=0.03)
+
+
+def test_send_puts_the_estimate_on_the_bus(db) -> None:  # noqa: ANN001
+    scenario = get_scenario("collision")
+    channel = "send-test"
+    li = _listener(db, scenario, send=True)
+    li.bus = can.Bus(interface="virtual", channel=channel)
+    watcher = can.Bus(interface="virtual", channel=channel)
+    est: list[np.ndarray] = []
+    li.on_estimate = lambda t, e: est.append(e["FTO"].copy())
+    try:
+        for c in _cycles(db, 30):
+            for f in c:
+                li.on_message_received(f)
+        sent = []
+        while (m := watcher.recv(0.05)) is not None:
+            if m.arbitration_id == 0x201:
+                sent.append(db.decode_message(m.arbitration_id, m.data))
+    finally:
+        li.bus.shutdown()
+        watcher.shutdown()
+    assert len(sent) == len(est) == 30
+    got = np.array([[d["tau_ext_1"], d["tau_ext_2"]] for d in sent])
+    assert np.max(np.abs(got - np.clip(np.array(est), -163.84, 163.835))) <= 0.0025 + 1e-12
+
+
+def test_seven_joint_panda_through_the_protocol_detects_its_collision(db) -> None:  # noqa: ANN001
+    from fto_fmi.live.transmitter import scenario_for
+    from fto_fmi.robots.select import robot_from_args
+
+    pytest.importorskip("pinocchio")
+    scenario = scenario_for("panda_collision", duration=1.5)  # link5 hit at 1.2 s
+    cycles = scenario_frames(db, scenario)
+    robot = robot_from_args("panda")
+    est = StreamingEstimator(robot, build_observers(["FTO"], 7), backend="core")
+    li = LiveEstimator(CycleAssembler(JointMap.mit_arm(robot.joint_names), db, period=PERIOD), est)
+    for k, c in enumerate(cycles):
+        for i, f in enumerate(c):
+            li.on_message_received(can.Message(timestamp=1000 + k * PERIOD + i * 1e-5,
+                                               arbitration_id=f.arbitration_id, data=f.data, is_extended_id=False))
+    li.finish()
+    assert li.assembler.counters.cycles == len(cycles) and len(cycles[0]) == 9  # 2 truth + 7 feedback
+    score = li.detection_score()
+    assert score is not None
+    hit = [(j, v["collision"]) for j, v in score.items() if v["collision"]["episodes"]]
+    assert hit and all(s["missed"] == 0 and s["max_delay"] <= 0.02 for _, s in hit)

@@ -78,3 +78,64 @@ def test_sim_arm_and_listener_in_separate_processes(tmp_path: Path) -> None:
     assert len(samples) == a["cycles"] - 0 and samples.tau_ext_ref is not None
     assert main(["analyze", str(tmp_path / "live.mcap"), "--observer", "fto", "--no-plots",
                  "--out", str(tmp_path / "analysis")]) == 0
+
+
+@pytest.mark.timeout(90)
+def test_listener_reconnects_when_the_bridge_goes_away(tmp_path: Path) -> None:
+    """Kill the bridge under a running listener, start it again on the same port: the listener counts the
+    bus error, reconnects with back-off and estimates again."""
+    import can
+    import numpy as np
+
+    from fto_fmi.live.protocol import load_dbc
+    from fto_fmi.live.transmitter import encode_run
+
+    db = load_dbc()
+    k = np.arange(300)
+    cycles = encode_run(db, k * 1e-3, np.tile([0.1, 0.2], (300, 1)), np.zeros((300, 2)), np.ones((300, 2)), None)
+
+    def send_cycles(url: str) -> None:
+        bus = can.Bus(interface="remote", channel=url)
+        try:
+            for c in cycles:
+                for f in c:
+                    bus.send(f)
+                time.sleep(0.001)
+        finally:
+            bus.shutdown()
+
+    bridge = Bridge(channel="arm").start()
+    port = bridge.port
+    listen_out = tmp_path / "listen.out"
+    with open(listen_out, "wb") as out:
+        listener = subprocess.Popen(_cli("listen", "-i", "remote", "-c", bridge.url, "--quiet", "--rate", "1000",
+                                         "--summary", str(tmp_path / "s.json"), "--duration", "60"),
+                                    stdout=out, stderr=subprocess.STDOUT)
+    second = None
+    try:
+        _wait_for_text(listen_out, "listen: FTO on", listener, 30)
+        send_cycles(bridge.url)
+        bridge.stop()            # the bus goes away
+        time.sleep(1.0)          # the listener retries with back-off meanwhile
+        second = Bridge(channel="arm", port=port).start()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            try:
+                send_cycles(second.url)  # cycles reach the listener once it is back
+            except Exception:  # noqa: BLE001 - the bridge may still be starting
+                continue
+            break
+        time.sleep(3.0)          # back-off is at most 5 s; give it a chance, then send once more
+        send_cycles(second.url)
+        time.sleep(0.5)
+        assert stop_process(listener, timeout=15) == 0, listen_out.read_text()
+    finally:
+        stop_process(listener)
+        bridge.stop()
+        if second is not None:
+            second.stop()
+    got = json.loads((tmp_path / "s.json").read_text())
+    assert got["listener"]["bus_errors"] >= 1 and got["listener"]["reconnects"] >= 1
+    assert got["assembler"]["cycles"] >= 600  # before the outage and after the reconnect
+    assert got["listener"]["resets"] >= 1     # the outage was a gap: observer re-initialised

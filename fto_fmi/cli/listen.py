@@ -18,7 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p = sub.add_parser("listen", help="estimate external torque live from CAN frames, flag collisions",
                        description=__doc__)
     add_bus_arguments(p)
-    p.add_argument("--joint-map", metavar="FILE", help="joint map TOML (default: the simulated arm's)")
+    p.add_argument("--joint-map", metavar="FILE",
+                   help="joint map TOML (default: the simulated arm's; for --robot/--urdf other than planar2, "
+                        "robot joint k on JOINT<k>_FEEDBACK of the arm DBC)")
     p.add_argument("--dbc", metavar="FILE", help="DBC (default: the joint map's, else the packaged arm.dbc)")
     add_robot_arguments(p)
     p.add_argument("--observer", default="FTO",
@@ -44,7 +46,8 @@ def _status_line(st: dict[str, object]) -> str:
     tau = st["tau_ext"]
     tau_s = "-" if tau is None else " ".join(f"{v:+7.3f}" for v in tau)  # type: ignore[attr-defined]
     stale = f" stale {','.join(st['stale'])}" if st["stale"] else ""  # type: ignore[arg-type,attr-defined]
-    return (f"{st['elapsed']:7.1f} s  cycles {st['cycles']}  dropped {st['dropped']}  unknown {st['unknown']}"
+    return (f"{st['elapsed']:7.1f} s  {st['rate_hz']:6.0f} cyc/s  cycles {st['cycles']}  dropped {st['dropped']}"
+            f"  unknown {st['unknown']}"
             f"  p99 {st['p99_ms']} ms  tau_ext [{tau_s}] N.m  alarm {st['alarm']}{stale}")
 
 
@@ -61,9 +64,17 @@ def run(args: argparse.Namespace) -> int:
     from ..pipeline import StreamingEstimator, build_observers
     from ..robots.select import robot_from_args
 
-    jm = JointMap.load(args.joint_map) if args.joint_map else JointMap.default()
+    if args.joint_map:
+        jm = JointMap.load(args.joint_map)
+        robot = robot_from_args(args.robot, args.urdf, joint_names=jm.joint_names, params=args.robot_params)
+    elif args.urdf or (args.robot and args.robot.strip().lower() != "planar2"):
+        # another robot on the arm protocol: joint k of the robot on JOINT<k>_FEEDBACK (what sim-arm sends)
+        robot = robot_from_args(args.robot, args.urdf, params=args.robot_params)
+        jm = JointMap.mit_arm(robot.joint_names)
+    else:
+        jm = JointMap.default()
+        robot = robot_from_args(args.robot, None, joint_names=jm.joint_names)
     db = load_dbc(args.dbc or jm.dbc_path)
-    robot = robot_from_args(args.robot, args.urdf, joint_names=jm.joint_names, params=args.robot_params)
     observers = build_observers(parse_observers(args.observer, ("FTO",)), robot.n)
     estimator = StreamingEstimator(robot, observers, backend=args.backend)
     contact, collision = parse_floats(args.contact, "--contact"), parse_floats(args.collision, "--collision")

@@ -9,7 +9,6 @@ import threading
 import time
 from types import FrameType
 
-from ..sim.scenarios import SCENARIOS
 from ._bus import add_bus_arguments, bus_opener
 
 
@@ -18,7 +17,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p = sub.add_parser("sim-arm", help="the simulated arm on a CAN bus (feedback + ground-truth frames)",
                        description=__doc__)
     add_bus_arguments(p)
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="collision",
+    from ..live.transmitter import SCENARIO_NAMES
+
+    p.add_argument("--scenario", choices=SCENARIO_NAMES, default="collision",
                    help="simulated study to play, default %(default)s")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="cycle rate (the scenario is simulated at this sample rate), default 1000")

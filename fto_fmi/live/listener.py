@@ -29,6 +29,8 @@ from .protocol import alarm_frame, estimate_frames
 
 #: Reference |τ_d| (N·m) above which the truth counts as a collision episode when scoring detection.
 TRUTH_LEVEL = 0.1
+#: Listener notes kept for the summary (memory stays bounded on long runs; the rest are only counted).
+MAX_EVENTS = 10_000
 
 
 class LatencyStats:
@@ -129,6 +131,8 @@ class LiveEstimator(can.Listener):
         self.latency = LatencyStats()
         self.bus_latency = LatencyStats(limit=1.0)
         self.events: list[dict[str, object]] = []
+        self.events_omitted = 0
+        self._rate_mark: tuple[float, int] = (time.monotonic(), 0)
         self.last: dict[str, np.ndarray] = {}
         self.alarm = "none"
         self.stale: list[int] = []
@@ -241,7 +245,10 @@ class LiveEstimator(can.Listener):
 
     def _note(self, t: float, event: dict[str, object]) -> None:
         record = {"t": t, **event}
-        self.events.append(record)
+        if len(self.events) < MAX_EVENTS:
+            self.events.append(record)
+        else:
+            self.events_omitted += 1
         if self.recorder is not None:
             self.recorder.write_event(t, record)
 
@@ -281,7 +288,11 @@ class LiveEstimator(can.Listener):
         """A snapshot for the status line: counts, latency, the last estimate, alarm."""
         with self._lock:
             a = self.assembler.counters
-            return {"elapsed": time.monotonic() - self.started, "frames": a.frames, "cycles": a.cycles,
+            now = time.monotonic()
+            mark_t, mark_n = self._rate_mark
+            rate = (a.cycles - mark_n) / (now - mark_t) if now > mark_t else 0.0
+            self._rate_mark = (now, a.cycles)
+            return {"elapsed": now - self.started, "frames": a.frames, "cycles": a.cycles, "rate_hz": rate,
                     "dropped": a.dropped_cycles, "unknown": a.unknown_ids, "bad_dlc": a.bad_dlc,
                     "p99_ms": self.latency.describe()["p99_ms"], "alarm": self.alarm,
                     "stale": [self.joint_names[j] for j in self.stale] if self.stale else [],
@@ -301,7 +312,7 @@ class LiveEstimator(can.Listener):
                 "latency": self.latency.describe(), "bus_latency": self.bus_latency.describe(),
                 "thresholds": None if self.detector.thresholds is None
                 else self.detector.thresholds.describe(self.joint_names),
-                "events": [e for e in self.events],
+                "events": list(self.events), "events_omitted": self.events_omitted,
                 "detections": [e.to_dict() for e in self.detector.events()],
                 "detection_score": self.detection_score(),
                 "last_error": self.last_error,

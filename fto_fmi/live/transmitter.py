@@ -20,13 +20,21 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..sim import Scenario
-from ..sim.scenarios import get_scenario
+from ..sim.nlink import NLINK_SCENARIOS, NLinkScenario
+from ..sim.scenarios import SCENARIOS, get_scenario
 from .protocol import feedback_frames, truth_frames
 
+#: Every scenario sim-arm can play: the planar arm's and the n-DOF ones (e.g. ``panda_collision``).
+SCENARIO_NAMES: tuple[str, ...] = (*SCENARIOS, *NLINK_SCENARIOS)
 
-def scenario_for(name: str, rate: float | None = None, duration: float | None = None) -> Scenario:
+
+def scenario_for(name: str, rate: float | None = None, duration: float | None = None) -> Scenario | NLinkScenario:
     """Scenario ``name`` sampled at ``rate`` Hz (default its own, 1 kHz) lasting ``duration`` s (default its own)."""
-    scenario = get_scenario(name)
+    scenario: Scenario | NLinkScenario
+    if name in NLINK_SCENARIOS:
+        scenario = NLINK_SCENARIOS[name]()
+    else:
+        scenario = get_scenario(name)
     if rate is not None:
         if not (np.isfinite(rate) and 1.0 <= rate <= 20000.0):
             raise ParameterError(f"sim-arm: rate must be in 1 … 20000 Hz, got {rate}")
@@ -49,7 +57,7 @@ def encode_run(db: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.nd
     return cycles
 
 
-def scenario_frames(db: Any, scenario: Scenario, seed: int | None = 0,
+def scenario_frames(db: Any, scenario: Scenario | NLinkScenario, seed: int | None = 0,
                     truth: bool = True) -> list[list[can.Message]]:
     """Simulate ``scenario`` and encode what the arm measured (and τ_d when ``truth``), cycle by cycle."""
     run = scenario.run(seed=seed)
