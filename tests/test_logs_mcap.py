@@ -317,3 +317,20 @@ def test_a_damaged_message_index_falls_back_to_walking_the_chunk(tmp_path: Path)
     struct.pack_into("<Q", data, entry + 8, offset + 40)
     path.write_bytes(bytes(data))
     assert_same(read_mcap(path), s)
+
+
+def test_an_unreadable_side_topic_does_not_block_the_joint_states(tmp_path: Path) -> None:
+    s = record(30)
+    path = tmp_path / "side.mcap"
+    with McapWriter(path) as w:
+        w.write_samples(s, t0_ns=T0)
+        sid = w.register_schema(JOINT_STATE, "ros1msg", b"")
+        cid = w.register_channel("/old/joint_states", "ros1", sid)
+        w.write_message(cid, T0, b"\x00" * 16)
+    assert_same(read_mcap(path), s)
+    with pytest.raises(LogError, match=r"side.mcap: topic /old/joint_states has sensor_msgs/msg/JointState \(ros1\)"):
+        read_mcap(path, topic="/old/joint_states")
+    with pytest.raises(LogError, match="topic /robot_description has"):
+        with McapWriter(tmp_path / "d.mcap") as w:
+            w.write_string("/robot_description", T0, "<robot/>")
+        read_mcap(tmp_path / "d.mcap", topic="/robot_description")

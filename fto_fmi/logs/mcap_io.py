@@ -669,17 +669,17 @@ def read_mcap(path: str | Path, *, topic: str | None = None, ground_truth_topic:
         elif isinstance(item, Channel):
             schema = schemas.get(item.schema_id)
             topics[item.topic] = schema.name if schema is not None else item.message_encoding
-            if item.topic == ROBOT_DESCRIPTION_TOPIC:
+            if item.topic == ROBOT_DESCRIPTION_TOPIC and item.topic != topic:
                 strings[item.id] = item.message_encoding
                 continue
-            wanted = (item.topic in (topic, ground_truth_topic)) if topic is not None else (
-                item.topic == ground_truth_topic
-                or (not item.topic.startswith(ESTIMATE_PREFIX) and _is_joint_state_type(item, schema)))
+            main_topic = item.topic == (topic if topic is not None else JOINT_STATES_TOPIC)
+            wanted = main_topic or item.topic == ground_truth_topic or (
+                topic is None and not item.topic.startswith(ESTIMATE_PREFIX) and _is_joint_state_type(item, schema))
             if not wanted:
                 continue
             kind = _collector_kind(item, schema)
             if kind is None:
-                if item.topic == topic or _is_joint_state_type(item, schema):
+                if main_topic:
                     raise LogError(
                         f"{path}: topic {item.topic} has {topics[item.topic]} ({item.message_encoding}), "
                         f"not {cdr.JOINT_STATE} (CDR or JSON with header, name, position, effort); "
