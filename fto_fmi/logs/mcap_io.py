@@ -526,11 +526,14 @@ class _Collector:
 
     def _from_fields(self, get: Any, k: int) -> cdr.JointStateMessage:
         try:
-            header = get(get(None, "header"), "stamp")
-            stamp = int(get(header, "sec")) * 1_000_000_000 + int(get(header, "nanosec"))
+            stamp_node = get(get(None, "header"), "stamp")
+            nanosec = get(stamp_node, "nanosec", True)
+            if nanosec is None:  # ROS 1 style JSON
+                nanosec = get(stamp_node, "nsec")
+            stamp = int(get(stamp_node, "sec")) * 1_000_000_000 + int(nanosec)
             names = tuple(str(x) for x in get(None, "name"))
-            arrays = [np.asarray(get(None, f) if f != "velocity" or get(None, f, True) is not None else [],
-                                 dtype=np.float64).reshape(-1) for f in ("position", "velocity", "effort")]
+            values = (get(None, "position"), get(None, "velocity", True), get(None, "effort"))
+            arrays = [np.asarray([] if v is None else v, dtype=np.float64).reshape(-1) for v in values]
         except (KeyError, AttributeError, TypeError, ValueError) as exc:
             raise LogError(f"{self.where}: message {k} is not a JointState ({type(exc).__name__}: {exc}); "
                            "choose the joint-state topic") from None
