@@ -334,3 +334,15 @@ def test_an_unreadable_side_topic_does_not_block_the_joint_states(tmp_path: Path
         with McapWriter(tmp_path / "d.mcap") as w:
             w.write_string("/robot_description", T0, "<robot/>")
         read_mcap(tmp_path / "d.mcap", topic="/robot_description")
+
+
+def test_the_one_joint_state_topic_is_the_default(tmp_path: Path) -> None:
+    s = record(40)
+    path = tmp_path / "arm.mcap"
+    with McapWriter(path) as w:
+        w.write_samples(s, topic="/arm/joint_states", t0_ns=T0)
+        w.write_joint_states("/fto/gmo/tau_ext", seconds_to_ns(s.t, T0), s.joint_names, np.zeros((40, 0)), None,
+                             s.tau)
+    back = read_mcap(path)
+    assert back.meta["topic"] == "/arm/joint_states"
+    assert_same(back, s)
