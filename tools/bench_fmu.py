@@ -2,9 +2,10 @@
 """Benchmark doStep of the FtoObserver FMU: 2-DOF FTO, ESO and GMO, from a compiled C driver that dlopens the
 FMU binary (tools/bench_fmu_driver.c), all in one run.
 
-Per observer: µs per doStep with the inputs held, and µs per full master cycle (set q, qd, τ + doStep + get
-τ̂_ext) with a moving input; the fastest of ``--rounds`` rounds of ``--steps`` steps. Printed next to each
-other: FTO/GMO and ESO/GMO cost ratios (paper: 9.64/5.79 = 1.66 and 7.72/5.79 = 1.33), the FTO speed-up
+Per observer, µs per communication step (h = 1 ms), the fastest of ``--rounds`` rounds of ``--steps`` steps:
+``held`` doStep with the inputs held (the observer update alone), ``step`` set q, q̇, τ (a moving signal) +
+doStep (robot terms of the new inputs + observer update: the figure the goals are about), ``cycle`` set +
+doStep + get τ̂_ext (one full master cycle). Printed next to each other: FTO/GMO and ESO/GMO cost ratios (paper: 9.64/5.79 = 1.66 and 7.72/5.79 = 1.33), the FTO speed-up
 over the paper's 9.64 µs MATLAB figure (goal >= 40×, i.e. <= 0.25 µs), and the Python stepping block's
 cost per cycle (fto_fmi.block.ObserverBlock, same core) for scale. The last line is one JSON object.
 """
@@ -98,28 +99,30 @@ def main() -> int:
     block_us = python_block_us(args.block_steps)
 
     print(f"FtoObserver FMI {args.version}, 2 DOF, h = 1 ms, {args.steps} steps x {args.rounds} rounds (best)")
-    print(f"{'observer':10s} {'doStep held µs':>15s} {'cycle µs':>10s} {'paper µs':>9s} {'speed-up':>9s}")
+    print(f"{'observer':9s} {'held µs':>9s} {'step µs':>9s} {'cycle µs':>9s} {'paper µs':>9s} {'speed-up':>9s}")
     for kind in KINDS:
         r = results[kind]
-        print(f"{kind:10s} {r['held_us']:15.4f} {r['cycle_us']:10.4f} {PAPER_US[kind]:9.2f} "
-              f"{PAPER_US[kind] / r['held_us']:8.1f}x")
-    fto_gmo = results["FTO"]["held_us"] / results["GMO"]["held_us"]
-    eso_gmo = results["ESO"]["held_us"] / results["GMO"]["held_us"]
-    fto_gmo_cycle = results["FTO"]["cycle_us"] / results["GMO"]["cycle_us"]
-    speedup = PAPER_US["FTO"] / results["FTO"]["held_us"]
-    print(f"FTO/GMO cost ratio: {fto_gmo:.3f} (cycle {fto_gmo_cycle:.3f}; paper {9.64 / 5.79:.3f}, goal <= 1.66)")
-    print(f"ESO/GMO cost ratio: {eso_gmo:.3f} (paper {7.72 / 5.79:.3f})")
+        print(f"{kind:9s} {r['held_us']:9.4f} {r['step_us']:9.4f} {r['cycle_us']:9.4f} {PAPER_US[kind]:9.2f} "
+              f"{PAPER_US[kind] / r['step_us']:8.1f}x")
+    ratio = {key: results["FTO"][key] / results["GMO"][key] for key in ("held_us", "step_us", "cycle_us")}
+    eso_gmo = results["ESO"]["step_us"] / results["GMO"]["step_us"]
+    speedup = PAPER_US["FTO"] / results["FTO"]["step_us"]
+    print(f"FTO/GMO cost ratio: step {ratio['step_us']:.3f} (held {ratio['held_us']:.3f}, cycle "
+          f"{ratio['cycle_us']:.3f}; paper {9.64 / 5.79:.3f}, goal <= 1.66)")
+    print(f"ESO/GMO cost ratio: step {eso_gmo:.3f} (paper {7.72 / 5.79:.3f})")
     print(f"FTO speed-up over the paper's 9.64 µs: {speedup:.1f}x (goal >= 40x, i.e. <= 0.25 µs/step)")
     print(f"Python ObserverBlock (FTO) cycle: {block_us:.2f} µs = "
           f"{block_us / results['FTO']['cycle_us']:.0f}x the FMU cycle")
     summary = {
         "fmi_version": args.version, "steps": args.steps, "rounds": args.rounds,
-        "us_per_step_held": {k: results[k]["held_us"] for k in KINDS},
+        "us_per_step": {k: results[k]["step_us"] for k in KINDS},
+        "us_per_step_inputs_held": {k: results[k]["held_us"] for k in KINDS},
         "us_per_cycle": {k: results[k]["cycle_us"] for k in KINDS},
-        "fto_gmo_ratio": fto_gmo, "fto_gmo_ratio_cycle": fto_gmo_cycle, "eso_gmo_ratio": eso_gmo,
+        "fto_gmo_ratio": ratio["step_us"], "fto_gmo_ratio_held": ratio["held_us"],
+        "fto_gmo_ratio_cycle": ratio["cycle_us"], "eso_gmo_ratio": eso_gmo,
         "fto_speedup_vs_paper": speedup, "python_block_us_per_cycle": block_us,
-        "goals_met": {"fto_le_0_25_us": results["FTO"]["held_us"] <= 0.25, "speedup_ge_40": speedup >= 40,
-                      "fto_gmo_le_1_66": fto_gmo <= 1.66},
+        "goals_met": {"fto_le_0_25_us": results["FTO"]["step_us"] <= 0.25, "speedup_ge_40": speedup >= 40,
+                      "fto_gmo_le_1_66": ratio["step_us"] <= 1.66},
     }
     print(json.dumps(summary))
     return 0

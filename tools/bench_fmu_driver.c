@@ -8,9 +8,11 @@
  * tau[1], tau_ext[1] and observer (array elements are consecutive).
  *
  * Two loops per round, `steps` communication steps of h = 1 ms each, the fastest round kept:
- *   held:  doStep only (inputs set once, held);
+ *   held:  doStep only (inputs set once, held): the observer update alone;
+ *   step:  set q, qd, tau (a moving signal, precomputed) + doStep: a step with new inputs (robot terms
+ *          computed, observer advanced) — what the benchmark goals are about;
  *   cycle: set q, qd, tau (a moving signal, precomputed) + doStep + get tau_ext — one full master cycle.
- * Prints one JSON object: {"held_us": …, "cycle_us": …, "checksum": …} (µs per step).
+ * Prints one JSON object: {"held_us": …, "step_us": …, "cycle_us": …, "checksum": …} (µs per step).
  */
 #define _POSIX_C_SOURCE 199309L
 #include <dlfcn.h>
@@ -77,7 +79,7 @@ int main(int argc, char **argv) {
     int version, kind, r, rounds;
     long k, steps;
     unsigned vq, vqd, vtau, vext, vobs;
-    double best_held = INFINITY, best_cycle = INFINITY, checksum = 0.0, h = 1e-3;
+    double best_held = INFINITY, best_step = INFINITY, best_cycle = INFINITY, checksum = 0.0, h = 1e-3;
     void *lib;
     if (argc != 12) {
         fprintf(stderr, "usage: %s binary.so version token observer steps rounds vr_q vr_qd vr_tau vr_tau_ext "
@@ -128,7 +130,13 @@ int main(int argc, char **argv) {
             t1 = now();
             if ((t1 - t0) / (double)steps < best_held) best_held = (t1 - t0) / (double)steps;
             t0 = now();
-            for (k = steps; k < 2 * steps; k++) {
+            for (k = steps; k < 2 * steps; k++)
+                if (set(c, in, 3, sig[k & (NSIG - 1)], 6) || step(c, (double)k * h, h, 1, &ev, &term, &early, &last))
+                    FAIL("step");
+            t1 = now();
+            if ((t1 - t0) / (double)steps < best_step) best_step = (t1 - t0) / (double)steps;
+            t0 = now();
+            for (k = 2 * steps; k < 3 * steps; k++) {
                 if (set(c, in, 3, sig[k & (NSIG - 1)], 6) || step(c, (double)k * h, h, 1, &ev, &term, &early, &last) ||
                     get(c, &vext, 1, out, 2))
                     FAIL("cycle");
@@ -161,7 +169,12 @@ int main(int argc, char **argv) {
             t1 = now();
             if ((t1 - t0) / (double)steps < best_held) best_held = (t1 - t0) / (double)steps;
             t0 = now();
-            for (k = steps; k < 2 * steps; k++) {
+            for (k = steps; k < 2 * steps; k++)
+                if (set(c, in, 6, sig[k & (NSIG - 1)]) || step(c, (double)k * h, h, 1)) FAIL("step");
+            t1 = now();
+            if ((t1 - t0) / (double)steps < best_step) best_step = (t1 - t0) / (double)steps;
+            t0 = now();
+            for (k = 2 * steps; k < 3 * steps; k++) {
                 if (set(c, in, 6, sig[k & (NSIG - 1)]) || step(c, (double)k * h, h, 1) || get(c, ext, 2, out)) FAIL("cycle");
                 checksum += out[0];
             }
@@ -170,8 +183,8 @@ int main(int argc, char **argv) {
             fr(c);
         }
     }
-    printf("{\"held_us\": %.6f, \"cycle_us\": %.6f, \"checksum\": %.17g}\n", best_held * 1e6, best_cycle * 1e6,
-           checksum);
+    printf("{\"held_us\": %.6f, \"step_us\": %.6f, \"cycle_us\": %.6f, \"checksum\": %.17g}\n",
+           best_held * 1e6, best_step * 1e6, best_cycle * 1e6, checksum);
     dlclose(lib);
     return 0;
 }

@@ -239,6 +239,7 @@ int mc_set_real(mc_instance *inst, int var, int elem, double value) {
     if (!settable(inst, v, "setFloat64") || !check_bounds(inst, v, elem, value, "setFloat64")) return MC_ERROR;
     inst->d.r[v->slot + elem] = value;
     inst->d.dirty = 1;
+    inst->d.n_sets++;
     return MC_OK;
 }
 
@@ -250,6 +251,7 @@ int mc_set_int(mc_instance *inst, int var, int elem, long long value) {
         return MC_ERROR;
     inst->d.i[v->slot + elem] = value;
     inst->d.dirty = 1;
+    inst->d.n_sets++;
     return MC_OK;
 }
 
@@ -260,6 +262,7 @@ int mc_set_bool(mc_instance *inst, int var, int elem, int value) {
     if (!settable(inst, v, "setBoolean")) return MC_ERROR;
     inst->d.b[v->slot + elem] = value != 0;
     inst->d.dirty = 1;
+    inst->d.n_sets++;
     return MC_OK;
 }
 

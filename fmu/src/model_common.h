@@ -73,6 +73,7 @@ typedef struct {
     int b[MC_NZ(MODEL_N_BOOL)];
     int phase;
     int dirty;                  /* outputs must be recomputed before the next get */
+    unsigned long long n_sets;  /* values set so far (models cache what they derive from the inputs) */
     unsigned long long n_steps; /* completed doStep calls since initialisation */
     double t_start;             /* s */
     double h0;                  /* s, the first step size */

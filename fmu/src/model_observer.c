@@ -37,6 +37,7 @@ int model_configure(mc_instance *inst) {
         for (j = 0; j < N; j++) par.gain[g->gain][j] = d->r[MODEL_VARS[g->var].slot + j];
     }
     par.max_step = d->r[S_max_step];
+    m->x_valid = 0;
     st = fto_init(&m->obs, &par, msg, sizeof msg);
     if (st != FTO_OK) {
         mc_log(inst, MC_ERROR, "parameters of observer %s: %s", kind_name != NULL ? kind_name : "?", msg);
@@ -55,12 +56,16 @@ int model_configure(mc_instance *inst) {
     return report(inst, fto_arm_check(&m->arm, msg, sizeof msg), "arm parameters", msg);
 }
 
-/* Robot terms of the current inputs into m->x. */
+/* Robot terms of the current inputs into m->x (recomputed only when a value was set since). */
 static int terms(mc_instance *inst, fto_terms *view) {
     mc_data *d = &inst->d;
     char msg[FTO_MSG_LEN];
-    int st = fto_arm_terms(&d->m.arm, &d->r[S_q], &d->r[S_qd], &d->r[S_tau], &d->m.x, msg, sizeof msg);
-    if (st != FTO_OK) return report(inst, st, "inputs", msg);
+    if (!d->m.x_valid || d->m.x_sets != d->n_sets) {
+        int st = fto_arm_terms(&d->m.arm, &d->r[S_q], &d->r[S_qd], &d->r[S_tau], &d->m.x, msg, sizeof msg);
+        if (st != FTO_OK) return report(inst, st, "inputs", msg);
+        d->m.x_valid = 1;
+        d->m.x_sets = d->n_sets;
+    }
     fto_terms_view(&d->m.x, view);
     return MC_OK;
 }
