@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fmu_support import built_fmus, closed_loop
+from fmu_support import ROOT, built_fmus, closed_loop, load_tool
 
 from fto_fmi.block import load_table
 from fto_fmi.metrics import rmse, window_mask
@@ -119,3 +119,28 @@ def test_libcosim_closed_loop_without_noise_agrees_with_python(fmus, paper_run_n
     ref, _ = _python(paper_run_noiseless, kind)
     np.testing.assert_array_equal(out["tau_d"], paper_run_noiseless.tau_d[k])
     _assert_agrees(out["tau_ext"], ref[k])
+
+
+def _readme_fmu_section():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    start = text.index("## The FMUs")
+    return text[start:text.index("\n## ", start + 5)]
+
+
+def test_readme_variables_table_is_the_generated_one():
+    section = _readme_fmu_section()
+    table = section.split("<!-- fmu-variables:begin -->\n", 1)[1].split("<!-- fmu-variables:end -->", 1)[0]
+    assert table.strip() == load_tool("gen_fmu_sources").readme_table(load_table()).strip()
+
+
+def test_readme_closed_loop_example_runs(fmus, paper_run, capsys):
+    import re
+
+    blocks = re.findall(r"```python\n(.*?)```", _readme_fmu_section(), re.S)
+    code = next(b for b in blocks if "FMU3Slave" in b)
+    dist = fmus[("FtoObserver", 3)].parent
+    exec(compile(code.replace("fmu/dist/", f"{dist}/"), "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    values = [float(x) for x in printed.split("[", 1)[1].split("]", 1)[0].split()]
+    _, py_rmse = _python(paper_run)
+    np.testing.assert_array_less(np.abs(np.array(values) / py_rmse - 1.0), 0.10)
