@@ -274,6 +274,12 @@ def write_events(analysis: Analysis, folder: Path) -> str:
     return "events.csv"
 
 
+def _arrow_f64(pa: Any, values: np.ndarray) -> Any:
+    """A float64 Arrow array over the values' memory (``pa.array`` would import pandas: +0.6 s)."""
+    arr = np.ascontiguousarray(values, dtype=np.float64)
+    return pa.Array.from_buffers(pa.float64(), arr.size, [None, pa.py_buffer(arr)])
+
+
 def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> list[str]:
     """estimates.csv (+ .parquet): pyarrow's C++ writers when installed (in batches of
     :data:`TABLE_BATCH` rows, so memory stays bounded), else pandas. Floats round-trip exactly."""
@@ -296,8 +302,8 @@ def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> li
     pq_writer = pq.ParquetWriter(str(folder / "estimates.parquet"), schema) if pq is not None else None
     try:
         for start in range(0, n, TABLE_BATCH):
-            batch = pa.record_batch([pa.array(np.ascontiguousarray(cols[k][start:start + TABLE_BATCH]))
-                                     for k in names], schema=schema)
+            batch = pa.RecordBatch.from_arrays([_arrow_f64(pa, cols[k][start:start + TABLE_BATCH])
+                                                for k in names], schema=schema)
             csv_writer.write_batch(batch)
             if pq_writer is not None:
                 pq_writer.write_batch(batch)

@@ -196,7 +196,11 @@ def test_cli_prints_the_table_and_where_the_plots_went(tmp_path, collision_mcap,
                "--no-overlay"])
     out = capsys.readouterr().out
     assert rc == 0
-    assert "RMSE joint1 [N·m]" in out and "FTO" in out and "GMO" in out and " ms" in out
+    lines = out.splitlines()
+    assert lines[1].split() == ["joint1", "joint2"]
+    assert lines[2].split()[:3] == ["observer", "RMSE", "[N·m]"] and "collision delay" in lines[2]
+    rows = {ln.split()[0]: ln.split() for ln in lines[4:6]}
+    assert set(rows) == {"FTO", "GMO"} and all(float(r[1]) > 0 and r[3] == "ms" for r in rows.values())
     assert str(tmp_path / "collision" / "joint1.png") in out
     combined = json.loads((tmp_path / "summary.json").read_text())
     assert [s["name"] for s in combined["logs"]] == ["collision"]

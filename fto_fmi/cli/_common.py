@@ -87,6 +87,26 @@ def existing_files(paths: Sequence[str], what: str = "log") -> list[Path]:
     return out
 
 
+def format_table(rows: Sequence[Sequence[str]], groups: Sequence[tuple[str, int]] | None = None,
+                 indent: str = "  ") -> list[str]:
+    """Lines of a text table: ``rows[0]`` is the header (underlined); ``groups`` (title, columns spanned)
+    adds a line of group titles above it."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    out: list[str] = []
+    if groups:
+        cells, col = [], 0
+        for title, span in groups:
+            width = sum(widths[col:col + span]) + 2 * (span - 1)
+            cells.append(title.center(width) if title else " " * width)
+            col += span
+        out.append(indent + "  ".join(cells).rstrip())
+    for k, r in enumerate(rows):
+        out.append(indent + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+        if k == 0:
+            out.append(indent + "  ".join("-" * w for w in widths))
+    return out
+
+
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:
     """``--topic`` and ``--joint-map``: how a log's joint states are found."""
     parser.add_argument("--topic", help="MCAP topic with the joint states (default: the one JointState "

@@ -18,6 +18,7 @@ from ._common import (
     add_log_arguments,
     add_robot_arguments,
     existing_files,
+    format_table,
     output_dir,
     parse_floats,
     parse_names,
@@ -93,49 +94,46 @@ def _ms(x: object) -> str:
     return "-" if x is None else f"{1e3 * float(x):.1f} ms"  # type: ignore[arg-type]
 
 
+def _delay_cell(d: dict[str, object]) -> str:
+    """Mean delay of a level's detections, with misses and false alarms when there are any."""
+    if not d["episodes"]:
+        return "-"
+    text = "missed" if d["mean_delay"] is None else _ms(d["mean_delay"])
+    extras = []
+    if d["missed"] and d["mean_delay"] is not None:
+        extras.append(f"{d['missed']} missed")
+    if d["false_alarms"]:
+        extras.append(f"{d['false_alarms']} false")
+    return text + (f" ({', '.join(extras)})" if extras else "")
+
+
 def format_log_table(summary: dict[str, object]) -> str:
-    """The printed table of one log: observer × joint RMSE (reference known), contact/collision delays."""
+    """The printed table of one log: per observer and joint the RMSE (N·m) and the mean detection delay of
+    the contact and collision levels (reference known), else the number of events per level."""
     joints: list[str] = list(summary["joints"])  # type: ignore[call-overload]
     has_ref = bool(summary.get("reference"))
     span = summary["time_span"]
     lines = [f"{summary.get('name')}: {summary['samples']} samples, {span[1] - span[0]:.3f} s"  # type: ignore[index]
-             f" at {summary.get('rate_hz') or 0:.0f} Hz, joints {', '.join(joints)}"
-             + ("" if has_ref else " (no reference torque: no RMSE or delays)")]
-    head = ["observer"]
-    for jn in joints:
-        if has_ref:
-            head.append(f"RMSE {jn} [N·m]")
-        head.append(f"delay {jn} contact/collision" if has_ref else f"events {jn} contact/collision")
-    rows = [head]
+             f" at {summary.get('rate_hz') or 0:.0f} Hz, joints {', '.join(joints)}; "
+             + ("reference torque: yes" if has_ref else "no reference torque (no RMSE, no delays)")]
+    sub = ["RMSE [N·m]", "contact delay", "collision delay"] if has_ref else ["contact events",
+                                                                              "collision events"]
+    groups = [("", 1)] + [(jn, len(sub)) for jn in joints]
+    rows = [["observer"] + sub * len(joints)]
     observers: dict[str, dict[str, object]] = summary["observers"]  # type: ignore[assignment]
     for name, obs in observers.items():
         row = [name]
         for jn in joints:
             entry: dict[str, object] = obs["joints"][jn]  # type: ignore[index]
             if has_ref:
-                row.append(f"{float(entry['rmse']):.4f}")  # type: ignore[arg-type]
                 det: dict[str, dict[str, object]] = entry["detection"]  # type: ignore[assignment]
-                cells = []
-                for lvl in ("contact", "collision"):
-                    d = det[lvl]
-                    if not d["episodes"]:
-                        cells.append("-")
-                    elif d["mean_delay"] is None:
-                        cells.append("missed")
-                    else:
-                        miss = f" ({d['missed']} missed)" if d["missed"] else ""
-                        cells.append(_ms(d["mean_delay"]) + miss)
-                fa = sum(int(det[lvl]["false_alarms"]) for lvl in ("contact",))  # type: ignore[call-overload]
-                row.append(" / ".join(cells) + (f", {fa} false" if fa else ""))
+                row += [f"{float(entry['rmse']):.4f}",  # type: ignore[arg-type]
+                        _delay_cell(det["contact"]), _delay_cell(det["collision"])]
             else:
                 ev: dict[str, int] = entry["events"]  # type: ignore[assignment]
-                row.append(f"{ev['contact']} / {ev['collision']}")
+                row += [str(ev["contact"]), str(ev["collision"])]
         rows.append(row)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-    for k, r in enumerate(rows):
-        lines.append("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
-        if k == 0:
-            lines.append("  " + "  ".join("-" * w for w in widths))
+    lines += format_table(rows, groups)
     warnings = summary.get("read_report", {}).get("warnings", [])  # type: ignore[union-attr]
     for w in warnings[:5]:
         lines.append(f"  warning: {w}")

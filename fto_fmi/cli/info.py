@@ -11,14 +11,13 @@ from __future__ import annotations
 import argparse
 import json
 from collections import Counter
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import FtoError, LogError
-from ._common import add_log_arguments, existing_files
+from ._common import add_log_arguments, existing_files, format_table
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -230,7 +229,7 @@ def format_info(info: dict[str, Any]) -> str:
         rows = [("topic", "type", "encoding", "messages", "rate")]
         rows += [(t["topic"], t["type"], t["encoding"], str(t["messages"]), _rate(t.get("rate_hz")))
                  for t in info["topics"]]
-        lines += _table(rows)
+        lines += format_table(rows)
         if info["metadata"]:
             lines.append(f"  metadata records: {', '.join(info['metadata'])}")
     elif info["format"] == "can":
@@ -241,7 +240,7 @@ def format_info(info: dict[str, Any]) -> str:
         rows = [("id", "message", "frames", "dlc")]
         rows += [(f["id"], f["message"] or "(unknown)", str(f["frames"]), ",".join(map(str, f["dlc"])))
                  for f in info["ids"]]
-        lines += _table(rows)
+        lines += format_table(rows)
     else:
         lines.append(f"  rows: {info['rows']}; columns: {', '.join(info['columns'])}")
     for w in info.get("warnings", []):
@@ -260,16 +259,6 @@ def format_info(info: dict[str, Any]) -> str:
         for w in js["warnings"]:
             lines.append(f"  warning: {w}")
     return "\n".join(lines)
-
-
-def _table(rows: Sequence[Sequence[str]]) -> list[str]:
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    out = []
-    for k, r in enumerate(rows):
-        out.append("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
-        if k == 0:
-            out.append("  " + "  ".join("-" * w for w in widths))
-    return out
 
 
 def run(args: argparse.Namespace) -> int:
