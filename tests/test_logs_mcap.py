@@ -346,3 +346,17 @@ def test_the_one_joint_state_topic_is_the_default(tmp_path: Path) -> None:
     back = read_mcap(path)
     assert back.meta["topic"] == "/arm/joint_states"
     assert_same(back, s)
+
+
+@pytest.mark.parametrize("hint", [None, 1, 150, 10_000])
+def test_wrong_size_hints_change_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, hint: int | None) -> None:
+    """Arrays are preallocated from the file's statistics; a missing, short or long count must not matter."""
+    import fto_fmi.logs.mcap_io as mcap_io
+
+    s = record(300)
+    path = tmp_path / "hint.mcap"
+    with McapWriter(path, chunk_size=1024) as w:
+        w.write_samples(s, t0_ns=T0)
+    monkeypatch.setattr(mcap_io, "_summary_counts",
+                        lambda p: None if hint is None else {"/joint_states": hint, "/ground_truth/tau_ext": hint})
+    assert_same(read_mcap(path), s)

@@ -476,7 +476,7 @@ class _Collector:
     """Accumulates one JointState-like topic: stamps, log times, position, velocity, effort."""
 
     def __init__(self, path: Path, topic: str, kind: str, schema: Schema | None,
-                 truth: bool = False) -> None:
+                 truth: bool = False, capacity: int | None = None) -> None:
         self.where = f"{path}: topic {topic}"
         self.topic = topic
         self.truth = truth  #: ground truth: effort only, position may be empty
@@ -487,7 +487,11 @@ class _Collector:
         self.n_vel = 0
         self.layout: cdr.Layout | None = None
         self.seen = 0
-        #: per field (stamp, log time, position, velocity, effort): one array per batch
+        #: messages expected (from the file's statistics): arrays of that size are filled in place
+        self.capacity = capacity
+        self._store: list[np.ndarray] | None = None
+        self._filled = 0
+        #: per field (stamp, log time, position, velocity, effort): batches beyond the capacity
         self.parts: tuple[list[np.ndarray], ...] = ([], [], [], [], [])
         self._decoder: Any = None
         if kind == "generic":
@@ -574,9 +578,8 @@ class _Collector:
             if self.kind == "fast":
                 self.layout = cdr.layout_of(first)
         assert self.names is not None
-        n, nv = len(self.names), self.n_vel
-        stamps = np.empty(b, dtype=np.int64)
-        pos, vel, eff = np.empty((b, self.n_pos)), np.empty((b, nv)), np.empty((b, n))
+        stamps, log_times, pos, vel, eff = self._slots(b)
+        log_times[:] = batch.log_times
         done = np.zeros(b, dtype=bool)
         layout = self.layout
         if layout is not None:
@@ -591,14 +594,31 @@ class _Collector:
             self._check(msg, k0 + int(i))
             stamps[i], pos[i], eff[i] = msg.stamp_ns, msg.position, msg.effort
             vel[i] = msg.velocity
-        for part, arr in zip(self.parts, (stamps, batch.log_times.copy(), pos, vel, eff), strict=True):
-            part.append(arr)
         self.seen += b
+
+    def _slots(self, b: int) -> list[np.ndarray]:
+        """Arrays to decode the next b messages into: views of the preallocated store while it has room,
+        else new arrays kept in ``parts``."""
+        assert self.names is not None
+        widths = (None, None, self.n_pos, self.n_vel, len(self.names))
+        if self._store is None and self.capacity:
+            self._store = [np.empty(self.capacity, dtype=np.int64) if w is None else np.empty((self.capacity, w))
+                           for w in widths]
+        if self._store is not None and not self.parts[0] and self._filled + b <= self.capacity:  # type: ignore[operator]
+            lo, self._filled = self._filled, self._filled + b
+            return [arr[lo:self._filled] for arr in self._store]
+        slots = [np.empty(b, dtype=np.int64) if w is None else np.empty((b, w)) for w in widths]
+        for part, arr in zip(self.parts, slots, strict=True):
+            part.append(arr)
+        return slots
 
     def arrays(self, report: ReadReport) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
         """(time ns, position, velocity or None, effort) of every message, in file order."""
         def take(i: int) -> np.ndarray:  # one field at a time, freeing its batches: bounded peak memory
-            arr = np.concatenate(self.parts[i])
+            head = [] if self._store is None else [self._store[i][:self._filled]]
+            if not self.parts[i]:
+                return head[0]
+            arr = np.concatenate(head + self.parts[i])
             self.parts[i].clear()
             return arr
         stamps, log_times, pos, vel, eff = (take(i) for i in range(5))
@@ -665,6 +685,7 @@ def read_mcap(path: str | Path, *, topic: str | None = None, ground_truth_topic:
     strings: dict[int, str] = {}                      # channel id → encoding of /robot_description
     description: str | None = None
     metadata: dict[str, dict[str, str]] = {}
+    counts = _summary_counts(path)
     scanner = McapScanner(path, report, allow_truncated=allow_truncated)
     for item in scanner:
         if isinstance(item, Schema):
@@ -690,8 +711,9 @@ def read_mcap(path: str | Path, *, topic: str | None = None, ground_truth_topic:
                 continue
             coll = collectors.get(item.topic)
             if coll is None:
-                coll = collectors[item.topic] = _Collector(path, item.topic, kind, schema,
-                                                           truth=item.topic == ground_truth_topic)
+                coll = collectors[item.topic] = _Collector(
+                    path, item.topic, kind, schema, truth=item.topic == ground_truth_topic,
+                    capacity=None if counts is None else counts.get(item.topic))
             by_channel[item.id] = coll
         elif isinstance(item, Metadata):
             metadata[item.name] = dict(item.metadata)
@@ -731,6 +753,26 @@ def read_mcap(path: str | Path, *, topic: str | None = None, ground_truth_topic:
                         "complete": scanner.complete})
     return finish_samples(t, q, qd, tau, coll.names, source=f"{path} {main}", report=report, ref=ref,
                           meta=meta, record=f"message of {main}, index", cutoff_hz=cutoff_hz)
+
+
+def _summary_counts(path: Path) -> dict[str, int] | None:
+    """Messages per topic from the file's summary (statistics record), or None without one. Only a size
+    hint for preallocation: the scan itself decides what is there."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception:  # noqa: BLE001 - no or damaged summary: read without the hint
+        return None
+    if summary is None or summary.statistics is None:
+        return None
+    out: dict[str, int] = {}
+    for cid, n in summary.statistics.channel_message_counts.items():
+        channel = summary.channels.get(cid)
+        if channel is not None and 0 < n < (1 << 31):
+            out[channel.topic] = out.get(channel.topic, 0) + int(n)
+    return out
 
 
 def _choose_topic(path: Path, topic: str | None, gt_topic: str, topics: Mapping[str, str],
