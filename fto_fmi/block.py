@@ -25,15 +25,15 @@ import copy
 import ctypes
 import hashlib
 import math
-import tomllib
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomllib
 
 from . import core as core_types
 from .errors import CoreError, ParameterError
@@ -97,7 +97,7 @@ class Model:
 
     def fmi2_vrs(self) -> list[tuple[int, Variable, int]]:
         """FMI 2 value references: (vr, variable, element) for every scalar, vr from 1 in table order."""
-        out = []
+        out: list[tuple[int, Variable, int]] = []
         vr = 1
         for v in self.variables:
             for e in range(v.size):
@@ -144,7 +144,7 @@ def _variable(model: str, raw: Mapping[str, Any], units: Mapping[str, Any],
         raise _fail(where, f"unit {unit!r} is missing or not in [units]")
     if vtype != "Float64" and unit is not None:
         raise _fail(where, "only Float64 variables carry a unit")
-    declared = raw.get("declared_type")
+    declared: str | None = raw.get("declared_type")
     start = raw.get("start")
     if start is None:
         raise _fail(where, "needs a start value")
@@ -154,7 +154,7 @@ def _variable(model: str, raw: Mapping[str, Any], units: Mapping[str, Any],
     if vtype == "Enumeration":
         if declared not in enums:
             raise _fail(where, f"declared_type {declared!r} is not in [enumerations]")
-        items = enums[declared]
+        items = enums[str(declared)]
         if any(v not in items for v in values):
             raise _fail(where, f"start {values} not among {items}")
         values = [items.index(v) + 1 for v in values]  # FMI enumeration values are 1-based
@@ -168,7 +168,7 @@ def _variable(model: str, raw: Mapping[str, Any], units: Mapping[str, Any],
     var = Variable(name, vtype, causality, variability, size, tuple(values), str(raw.get("description", "")),
                    unit, None if raw.get("min") is None else float(raw["min"]),
                    None if raw.get("max") is None else float(raw["max"]), bool(raw.get("positive", False)),
-                   declared, enums.get(declared, ()) if vtype == "Enumeration" else (), gain)
+                   declared, enums.get(str(declared), ()) if vtype == "Enumeration" else (), gain)
     for v in var.start:
         problem = check_value(var, v)
         if problem:
@@ -276,7 +276,8 @@ class ObserverBlock:
     def __init__(self, **parameters: Any) -> None:
         self.model = load_table().models[self.MODEL]
         self._vars = {v.name: v for v in self.model.variables}
-        self._start = {v.name: np.array(v.start, dtype=_DTYPE[v.type]) for v in self.model.variables}
+        self._start: dict[str, np.ndarray] = {
+            v.name: np.array(v.start, dtype=_DTYPE[v.type]) for v in self.model.variables}
         self.reset()
         self.set(**parameters)
 
@@ -401,7 +402,7 @@ class ObserverBlock:
             arr = np.repeat(arr, var.size)
         if arr.size != var.size:
             raise ParameterError(f"{self.MODEL}.set: {name} takes {var.size} value(s), got {arr.size}")
-        out = np.empty(var.size, dtype=_DTYPE[var.type])
+        out: np.ndarray = np.empty(var.size, dtype=_DTYPE[var.type])
         for j, item in enumerate(arr):
             if var.type == "Float64" and isinstance(item, (int, np.integer)) and not isinstance(item, bool):
                 item = float(item)

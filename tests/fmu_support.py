@@ -93,13 +93,14 @@ class Slave:
 
             self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
         else:
-            from fmpy.fmi2 import (
+            from fmpy.fmi2 import (  # type: ignore[attr-defined]
+                calloc,
                 fmi2CallbackAllocateMemoryTYPE,
                 fmi2CallbackFreeMemoryTYPE,
                 fmi2CallbackFunctions,
                 fmi2CallbackLoggerTYPE,
+                free,
             )
-            from fmpy.fmi2 import calloc, free  # type: ignore[attr-defined]
             from fmpy.logging import addLoggerProxy
 
             cb = fmi2CallbackFunctions()

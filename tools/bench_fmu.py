@@ -5,9 +5,10 @@ FMU binary (tools/bench_fmu_driver.c), all in one run.
 Per observer, µs per communication step (h = 1 ms), the fastest of ``--rounds`` rounds of ``--steps`` steps:
 ``held`` doStep with the inputs held (the observer update alone), ``step`` set q, q̇, τ (a moving signal) +
 doStep (robot terms of the new inputs + observer update: the figure the goals are about), ``cycle`` set +
-doStep + get τ̂_ext (one full master cycle). Printed next to each other: FTO/GMO and ESO/GMO cost ratios (paper: 9.64/5.79 = 1.66 and 7.72/5.79 = 1.33), the FTO speed-up
-over the paper's 9.64 µs MATLAB figure (goal >= 40×, i.e. <= 0.25 µs), and the Python stepping block's
-cost per cycle (fto_fmi.block.ObserverBlock, same core) for scale. The last line is one JSON object.
+doStep + get τ̂_ext (one full master cycle). Printed next to each other: FTO/GMO and ESO/GMO cost ratios
+(paper: 9.64/5.79 = 1.66 and 7.72/5.79 = 1.33), the FTO speed-up over the paper's 9.64 µs MATLAB figure
+(goal >= 40×, i.e. <= 0.25 µs), and the Python stepping block's cost per cycle (fto_fmi.block.ObserverBlock,
+same core) for scale. The last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -85,7 +86,7 @@ def main() -> int:
             vrs = [model.fmi3_vr(n) for n in ("q", "qd", "tau", "tau_ext", "observer")]
         else:
             first = {}
-            for vr, var, e in model.fmi2_vrs():
+            for vr, var, _elem in model.fmi2_vrs():
                 first.setdefault(var.name, vr)
             vrs = [first[n] for n in ("q", "qd", "tau", "tau_ext", "observer")]
         items = model.var("observer").items
