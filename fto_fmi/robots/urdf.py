@@ -3,17 +3,17 @@
 ``URDFRobot`` is a :class:`RobotModel` over a pinocchio model (optionally reduced to chosen joints, the
 others locked). Units: q rad (or m for prismatic joints), q̇ rad/s, τ N·m, M kg·m².
 
-Two evaluation paths, checked against each other in the tests:
+Two evaluation paths, checked against each other in the tests (to 1e-10, Panda, UR5, planar arm):
 
-* **vectorised** (blocks of many samples): one pass over the kinematic tree per block, every quantity a
-  NumPy array over the samples, in world coordinates (spatial vectors ``[linear; angular]`` about the
-  world origin). With ``S_k`` the world axis of joint k, ``v_k`` the spatial velocity of body k, ``h_i`` the
-  momentum of body i and ``H_k`` the momentum of the subtree of k:
-  ``p_k = S_k·H_k``, ``(Cᵀq̇)_k = (v_k × S_k)·H_k`` (= ∂T/∂q_k, so Ṁ = C + Cᵀ), ``G_k = −S_k·W_k`` (W the
-  subtree's gravity wrench), ``(Cq̇)_k = S_k·Σ_subtree(I a + v ×* I v)`` (RNEA at q̈ = 0), and
-  ``M_jk = S_j·(I^c_k S_k)`` for j an ancestor of k (I^c the composite inertia).
+* **vectorised** (blocks of many samples), every quantity a NumPy array over the samples:
+  ``p = M q̇``, ``Cᵀq̇``, ``G`` and ``Cq̇`` from one pass out and back over the tree in joint frames
+  (:class:`_BodyPass`): with ``S_k`` joint k's axis, ``v_k`` body k's velocity and ``H_k``, ``W_k``,
+  ``F_k`` the momentum, gravity wrench and Newton–Euler force of the subtree of k,
+  ``p_k = S_k·H_k``, ``(Cᵀq̇)_k = (v_k × S_k)·H_k`` (= ∂T/∂q_k, so Ṁ = C + Cᵀ), ``G_k = −S_k·W_k``,
+  ``(Cq̇)_k = S_k·F_k``; and ``M_jk = S_j·(I^c_k S_k)`` (j an ancestor of k, I^c the composite inertia)
+  in world coordinates (:class:`_MassPass`).
 * **pinocchio** (a few samples, e.g. live streaming, and any joint type): pinocchio's C++ ``crba``,
-  ``computeCoriolisMatrix``, ``computeGeneralizedGravity`` and ``aba`` per sample.
+  ``computeCoriolisMatrix``, ``computeGeneralizedGravity`` per sample.
 
 Forward dynamics (the simulated arm) always uses pinocchio's ABA.
 """
@@ -37,7 +37,7 @@ Backend = Literal["auto", "vectorised", "pinocchio"]
 #: Below this many samples the per-sample pinocchio path is faster than the vectorised one.
 SMALL_BLOCK = 48
 #: Samples per internal block of the vectorised path (keeps the working set in cache, bounds memory).
-BLOCK = 8192
+BLOCK = 4096
 
 
 def _pin() -> Any:
@@ -115,13 +115,13 @@ def _chain(model: Any) -> list[_Joint] | None:
     return out
 
 
-# Vectorised helpers. Layout is component-major: a vector over N samples is [3, N], a matrix [3, 3, N],
-# so that every operation is an element-wise product of contiguous length-N rows.
+# Vectorised helpers. Layout is component-major: a vector over N samples is [3, N] (or [3, B, N] for a
+# batch of B vectors), a matrix [3, 3, N], so every operation is an element-wise product of contiguous rows.
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for [3, N] arrays (into preallocated rows: several times faster than building temporaries)."""
-    n = np.broadcast_shapes(a.shape, b.shape)[1]
-    out = np.empty((3, n))
-    tmp = np.empty(n)
+    """a × b over the leading axis of length 3 (trailing axes broadcast), into preallocated rows."""
+    shape = np.broadcast_shapes(np.shape(a), np.shape(b))
+    out = np.empty(shape)
+    tmp = np.empty(shape[1:])
     for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
         np.multiply(a[j], b[k], out=out[i])
         np.multiply(a[k], b[j], out=tmp)
@@ -144,22 +144,172 @@ def _mvc(A: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.einsum("ijn,j->in", A, c)
 
 
-def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Aᵀ x for A [3, 3, N], x [3, N]."""
-    return np.einsum("jin,jn->in", A, x)
-
-
 def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """A B for A [3, 3, N] and B [3, 3, N]."""
     return np.einsum("ijn,jkn->ikn", A, B)
 
 
-class _Vectorised:
-    """The world-coordinate tree pass over a block of samples (see the module docstring)."""
+def _const_mul(K: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """K X for a constant 3×3 K and X [3, ...] (one BLAS call on the flattened trailing axes)."""
+    return (K @ X.reshape(3, -1)).reshape(X.shape)
+
+
+def _axis_basis(a: np.ndarray) -> np.ndarray:
+    """A proper rotation Q with Q a = z (rows u, a × u, a)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(a, helper)
+    u /= np.linalg.norm(u)
+    return np.stack([u, np.cross(a, u), a])
+
+
+def _rot_z(c: np.ndarray, s: np.ndarray, X: np.ndarray, transpose: bool) -> np.ndarray:
+    """Rz(q) X (or Rz(q)ᵀ X) for X [3, B, N], with c = cos q, s = sin q of shape [N]."""
+    if transpose:
+        s = -s
+    out = np.empty_like(X)
+    out[0] = c * X[0] - s * X[1]
+    out[1] = s * X[0] + c * X[1]
+    out[2] = X[2]
+    return out
+
+
+class _BodyPass:
+    """p, Cᵀq̇, G (and Cq̇) over a block of samples: one pass out and back over the tree in joint frames.
+
+    Each joint frame is rotated (constant Q_i) so that the joint axis is z: the transform from the parent
+    frame is then ``x_i = Rz(q_i)ᵀ K_i x_λ`` with one constant matrix K_i, the body's inertia and centre of
+    mass are constants, and ``S_i = [0; z]`` (revolute) or ``[z; 0]`` (prismatic). Forward: body velocity
+    v_i (and the acceleration a_i at q̈ = 0, and the gravity vector) per frame. Backward: subtree wrenches
+    (momentum H, gravity W, RNEA force F = Σ I a + v ×* I v) carried to the parent. Then
+    ``p_i = S·H_i``, ``(Cᵀq̇)_i = (v_i × S)·H_i``, ``G_i = −S·W_i``, ``(Cq̇)_i = S·F_i``.
+    """
 
     def __init__(self, joints: list[_Joint], gravity: np.ndarray) -> None:
         self.joints = joints
-        self.gravity = gravity[:, None]
+        self.gravity = np.asarray(gravity, dtype=float)
+        self.Q = [_axis_basis(j.axis) for j in joints]
+        self.K: list[np.ndarray] = []
+        self.r: list[np.ndarray] = []  # O_i − O_λ at q = 0, parent frame, m
+        self.d: list[np.ndarray] = []  # prismatic: ∂O_i/∂q_i, parent frame
+        self.c: list[np.ndarray] = []  # centre of mass, own frame, m
+        self.inertia: list[np.ndarray] = []  # about the centre of mass, own frame, kg·m²
+        for i, j in enumerate(joints):
+            Qp = np.eye(3) if j.parent < 0 else self.Q[j.parent]
+            Qi = self.Q[i]
+            self.K.append(Qi @ j.rot.T @ Qp.T)
+            self.r.append(Qp @ j.trans)
+            self.d.append(Qp @ j.rot @ j.axis)
+            self.c.append(Qi @ j.lever)
+            self.inertia.append(Qi @ j.inertia @ Qi.T)
+
+    def _offset(self, i: int, q: np.ndarray, trailing: int) -> np.ndarray:
+        """O_i − O_λ in the parent frame, shape [3, 1…, N] or [3, 1…] (trailing: axes after the first)."""
+        r = self.r[i].reshape((3,) + (1,) * trailing)
+        if self.joints[i].kind != "P":
+            return r
+        return r + self.d[i].reshape((3,) + (1,) * trailing) * q[i]
+
+    def run(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool) -> dict[str, np.ndarray]:
+        """Terms for q, q̇ given as [n, N] (joint-major); results [N, n]."""
+        joints, n, N = self.joints, len(self.joints), q.shape[1]
+        nb = 5 if want_cqd else 3  # forward batch: v, ω, g (+ a_lin, α)
+        fwd: list[np.ndarray] = []
+        trig: list[tuple[np.ndarray, np.ndarray] | None] = []
+        for i, j in enumerate(joints):
+            X = np.empty((3, nb, N))
+            if j.parent < 0:
+                X[:] = 0.0
+                X[:, 2] = self.gravity[:, None]
+            else:
+                P = fwd[j.parent]
+                r = self._offset(i, q, 1)
+                X[:, 0] = P[:, 0] + _cross(P[:, 1], r)
+                X[:, 1:3] = P[:, 1:3]
+                if want_cqd:
+                    X[:, 3] = P[:, 3] + _cross(P[:, 4], r)
+                    X[:, 4] = P[:, 4]
+            Y = _const_mul(self.K[i], X)
+            if j.kind == "P":
+                trig.append(None)
+            else:
+                cs = (np.cos(q[i]), np.sin(q[i]))
+                trig.append(cs)
+                Y = _rot_z(cs[0], cs[1], Y, transpose=True)
+            lin_or_ang = 0 if j.kind == "P" else 1  # where S = z sits: linear (P) or angular (R) part
+            qdi = qd[i]
+            if want_cqd:
+                # a_i += (v_i × S) q̇_i (v before or after adding S q̇: the same, S × S = 0)
+                v, w = Y[:, 0], Y[:, 1]
+                if j.kind == "P":  # v × [z; 0] = [ω × z; 0]
+                    Y[0, 3] += w[1] * qdi
+                    Y[1, 3] -= w[0] * qdi
+                else:  # v × [0; z] = [v × z; ω × z]
+                    Y[0, 3] += v[1] * qdi
+                    Y[1, 3] -= v[0] * qdi
+                    Y[0, 4] += w[1] * qdi
+                    Y[1, 4] -= w[0] * qdi
+            Y[2, lin_or_ang] += qdi
+            fwd.append(Y)
+        # body wrenches at O_i, own frame: 0 momentum I v, 1 gravity [m g; c × m g], 2 I a + v ×* I v
+        nw = 3 if want_cqd else 2
+        wl: list[np.ndarray] = []
+        wa: list[np.ndarray] = []
+        for i, j in enumerate(joints):
+            Y, c = fwd[i], self.c[i][:, None]
+            fl = np.empty((3, nw, N))
+            fl[:, 0] = j.mass * (Y[:, 0] + _cross(Y[:, 1], c))
+            fl[:, 1] = j.mass * Y[:, 2]
+            if want_cqd:
+                fl[:, 2] = j.mass * (Y[:, 3] + _cross(Y[:, 4], c))
+            fa = _cross(c[:, :, None], fl)
+            fa[:, 0] += self.inertia[i] @ Y[:, 1]
+            if want_cqd:
+                fa[:, 2] += self.inertia[i] @ Y[:, 4]
+                w, v = Y[:, 1], Y[:, 0]
+                hl, ha = fl[:, 0], fa[:, 0]
+                fl[:, 2] += _cross(w, hl)
+                fa[:, 2] += _cross(w, ha) + _cross(v, hl)
+            wl.append(fl)
+            wa.append(fa)
+        keys = ("p", "ctqd", "g", "cqd") if want_cqd else ("p", "ctqd", "g")
+        rows = {k: np.empty((n, N)) for k in keys}
+        for i in range(n - 1, -1, -1):
+            j, Y, fl, fa = joints[i], fwd[i], wl[i], wa[i]
+            v, w = Y[:, 0], Y[:, 1]
+            if j.kind == "P":
+                rows["p"][i] = fl[2, 0]
+                rows["g"][i] = -fl[2, 1]
+                rows["ctqd"][i] = w[1] * fl[0, 0] - w[0] * fl[1, 0]
+                if want_cqd:
+                    rows["cqd"][i] = fl[2, 2]
+            else:
+                rows["p"][i] = fa[2, 0]
+                rows["g"][i] = -fa[2, 1]
+                rows["ctqd"][i] = v[1] * fl[0, 0] - v[0] * fl[1, 0] + w[1] * fa[0, 0] - w[0] * fa[1, 0]
+                if want_cqd:
+                    rows["cqd"][i] = fa[2, 2]
+            if j.parent < 0:
+                continue
+            # to the parent frame: x_λ = K_iᵀ Rz(q_i) x_i; moments about O_λ gain r × f
+            turn = trig[i]
+            if turn is not None:
+                fl = _rot_z(turn[0], turn[1], fl, transpose=False)
+                fa = _rot_z(turn[0], turn[1], fa, transpose=False)
+            KT = self.K[i].T
+            pl = _const_mul(KT, fl)
+            pa = _const_mul(KT, fa)
+            pa += _cross(self._offset(i, q, 2), pl)
+            wl[j.parent] = wl[j.parent] + pl
+            wa[j.parent] = wa[j.parent] + pa
+        return {k: np.ascontiguousarray(v.T) for k, v in rows.items()}
+
+
+class _MassPass:
+    """M(q) over a block of samples in world coordinates: M_jk = S_j·(I^c_k S_k) for j an ancestor of k,
+    with S the joints' world axes and I^c the subtrees' composite inertias about the world origin."""
+
+    def __init__(self, joints: list[_Joint]) -> None:
+        self.joints = joints
         # R_i = R_parent · (P + sin q · P[a]× + (1 − cos q) · P[a]×²), P the placement rotation
         self._k = [
             tuple(m[:, :, None] for m in (j.rot, j.rot @ _skew(j.axis), j.rot @ _skew(j.axis) @ _skew(j.axis)))
@@ -177,38 +327,27 @@ class _Vectorised:
                 chain.append(joints[chain[-1]].parent)
             self.ancestors.append(chain)
 
-    def run(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
-        """Terms for q, q̇ given as [n, N] (joint-major); results [N, n] (M: [N, n, n]).
-        With ``qd`` None only M is computed."""
+    def run(self, q: np.ndarray) -> np.ndarray:
+        """M for q given as [n, N] (joint-major); result [N, n, n], kg·m²."""
         joints, n, N = self.joints, len(self.joints), q.shape[1]
-        mass_only = qd is None
-        if qd is None:
-            qd = np.zeros_like(q)
         R: list[np.ndarray] = []
         S_lin: list[np.ndarray] = []
         S_ang: list[np.ndarray] = []
-        V_lin: list[np.ndarray] = []
-        V_ang: list[np.ndarray] = []
         C_w: list[np.ndarray] = []
         P: list[np.ndarray] = []
         for i, j in enumerate(joints):
             P0, P1, P2 = self._k[i]
             qi = q[i]
-            if j.kind == "P":
-                rel = np.broadcast_to(P0, (3, 3, N))
-            else:
-                rel = P0 + P1 * np.sin(qi) + P2 * (1.0 - np.cos(qi))
+            rel = np.broadcast_to(P0, (3, 3, N)) if j.kind == "P" else P0 + P1 * np.sin(qi) + P2 * (1.0 - np.cos(qi))
             if j.parent < 0:
                 Ri = np.ascontiguousarray(rel)
                 pp = np.broadcast_to(j.trans[:, None], (3, N))
                 axis_w = np.broadcast_to((j.rot @ j.axis)[:, None], (3, N))
-                v_lin = v_ang = np.zeros((3, N))
             else:
                 Rp = R[j.parent]
                 Ri = _mm(Rp, rel)
                 pp = _mvc(Rp, j.trans) + P[j.parent]
                 axis_w = _mvc(Rp, j.rot @ j.axis)
-                v_lin, v_ang = V_lin[j.parent], V_ang[j.parent]
             if j.kind == "P":
                 pi = pp + axis_w * qi
                 s_lin, s_ang = np.array(axis_w), np.zeros((3, N))
@@ -219,75 +358,7 @@ class _Vectorised:
             P.append(pi)
             S_lin.append(s_lin)
             S_ang.append(s_ang)
-            V_lin.append(v_lin + s_lin * qd[i])
-            V_ang.append(v_ang + s_ang * qd[i])
             C_w.append(_mvc(Ri, j.lever) + pi)
-
-        if mass_only:
-            return {"M": self._mass(R, S_lin, S_ang, C_w)}
-
-        def rot_inertia(i: int, x: np.ndarray) -> np.ndarray:
-            """I_w x = R I_c Rᵀ x (rotational inertia about the centre of mass, world axes)."""
-            return _mv(R[i], joints[i].inertia @ _mtv(R[i], x))
-
-        # body momenta h = I v and gravity wrenches w = [m g; c × m g] about the world origin
-        H_lin, H_ang, W_lin, W_ang = [], [], [], []
-        for i, j in enumerate(joints):
-            lin = j.mass * (V_lin[i] + _cross(V_ang[i], C_w[i]))
-            H_lin.append(lin)
-            H_ang.append(rot_inertia(i, V_ang[i]) + _cross(C_w[i], lin))
-            f = j.mass * self.gravity
-            W_lin.append(np.broadcast_to(f, (3, N)))
-            W_ang.append(_cross(C_w[i], f))
-        # Ṡ_k = v_k × S_k (motion cross product [ω × s_lin + v × s_ang; ω × s_ang])
-        SD_lin = [_cross(V_ang[i], S_lin[i]) + _cross(V_lin[i], S_ang[i]) for i in range(n)]
-        SD_ang = [_cross(V_ang[i], S_ang[i]) for i in range(n)]
-        F_lin: list[np.ndarray] = []
-        F_ang: list[np.ndarray] = []
-        if want_cqd:
-            A_lin: list[np.ndarray] = []
-            A_ang: list[np.ndarray] = []
-            for i, j in enumerate(joints):
-                a_lin, a_ang = SD_lin[i] * qd[i], SD_ang[i] * qd[i]
-                if j.parent >= 0:
-                    a_lin = a_lin + A_lin[j.parent]
-                    a_ang = a_ang + A_ang[j.parent]
-                A_lin.append(a_lin)
-                A_ang.append(a_ang)
-                ia_lin = j.mass * (a_lin + _cross(a_ang, C_w[i]))
-                ia_ang = rot_inertia(i, a_ang) + _cross(C_w[i], ia_lin)
-                # force = I a + v ×* h, with v ×* h = [ω × h_lin; ω × h_ang + v × h_lin]
-                F_lin.append(ia_lin + _cross(V_ang[i], H_lin[i]))
-                F_ang.append(ia_ang + _cross(V_ang[i], H_ang[i]) + _cross(V_lin[i], H_lin[i]))
-        # subtree sums, leaves first (pinocchio orders parents before children)
-        for i in range(n - 1, -1, -1):
-            par = joints[i].parent
-            if par >= 0:
-                H_lin[par] = H_lin[par] + H_lin[i]
-                H_ang[par] = H_ang[par] + H_ang[i]
-                W_lin[par] = W_lin[par] + W_lin[i]
-                W_ang[par] = W_ang[par] + W_ang[i]
-                if want_cqd:
-                    F_lin[par] = F_lin[par] + F_lin[i]
-                    F_ang[par] = F_ang[par] + F_ang[i]
-        keys = ("p", "ctqd", "g", "cqd") if want_cqd else ("p", "ctqd", "g")
-        rows = {k: np.empty((n, N)) for k in keys}  # joint-major, transposed once at the end
-        for i in range(n):
-            rows["p"][i] = _dot(S_lin[i], H_lin[i]) + _dot(S_ang[i], H_ang[i])
-            rows["ctqd"][i] = _dot(SD_lin[i], H_lin[i]) + _dot(SD_ang[i], H_ang[i])
-            rows["g"][i] = -(_dot(S_lin[i], W_lin[i]) + _dot(S_ang[i], W_ang[i]))
-            if want_cqd:
-                rows["cqd"][i] = _dot(S_lin[i], F_lin[i]) + _dot(S_ang[i], F_ang[i])
-        out = {k: np.ascontiguousarray(v.T) for k, v in rows.items()}
-        if want_m:
-            out["M"] = self._mass(R, S_lin, S_ang, C_w)
-        return out
-
-    def _mass(
-        self, R: list[np.ndarray], S_lin: list[np.ndarray], S_ang: list[np.ndarray], C_w: list[np.ndarray]
-    ) -> np.ndarray:
-        """M from composite inertias: (I^c S_k) for each k, dotted with the axes of k's ancestors."""
-        joints, n, N = self.joints, len(self.joints), S_lin[0].shape[1]
         # composite body data: mass, first moment m·c, rotational inertia about the world origin
         mass = [j.mass for j in joints]
         mc = [j.mass * C_w[i] for i, j in enumerate(joints)]
@@ -377,8 +448,9 @@ class URDFRobot(RigidBodyModel):
                 )
         chain = _chain(self.model)
         self._continuous = [i - 1 for i in range(1, self.model.njoints) if self.model.joints[i].nq == 2]
-        self._vec = None if chain is None else _Vectorised(chain, np.array(self.model.gravity.linear))
-        if backend == "vectorised" and self._vec is None:
+        self._body = None if chain is None else _BodyPass(chain, np.array(self.model.gravity.linear))
+        self._mass = None if chain is None else _MassPass(chain)
+        if backend == "vectorised" and self._body is None:
             raise ParameterError(f"{source}: a joint type has no vectorised form; use backend='pinocchio'")
         self.backend = backend
         self.params = params or RobotParams()
@@ -459,7 +531,7 @@ class URDFRobot(RigidBodyModel):
         return cfg
 
     def _use_vectorised(self, n_samples: int) -> bool:
-        if self._vec is None or self.backend == "pinocchio":
+        if self._body is None or self.backend == "pinocchio":
             return False
         return self.backend == "vectorised" or n_samples >= SMALL_BLOCK
 
@@ -487,21 +559,24 @@ class URDFRobot(RigidBodyModel):
         ):
             return c[4]
         if self._use_vectorised(q.shape[0]):
-            assert self._vec is not None
-            parts = [
-                self._vec.run(
-                    np.ascontiguousarray(q[s : s + BLOCK].T),
-                    None if qd is None else np.ascontiguousarray(qd[s : s + BLOCK].T),
-                    want_cqd,
-                    want_m,
-                )
-                for s in range(0, q.shape[0], BLOCK)
-            ]
-            out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if len(parts) > 1 else parts[0]
+            out = self._terms_vectorised(q, qd, want_cqd, want_m)
         else:
             out = self._terms_pinocchio(q, np.zeros_like(q) if qd is None else qd, want_cqd, want_m)
         self._cache = (q.copy(), None if qd is None else qd.copy(), want_cqd, want_m, out)
         return out
+
+    def _terms_vectorised(
+        self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool
+    ) -> dict[str, np.ndarray]:
+        assert self._body is not None and self._mass is not None
+        parts: list[dict[str, np.ndarray]] = []
+        for s in range(0, q.shape[0], BLOCK):
+            qb = np.ascontiguousarray(q[s : s + BLOCK].T)
+            part = {} if qd is None else self._body.run(qb, np.ascontiguousarray(qd[s : s + BLOCK].T), want_cqd)
+            if want_m:
+                part["M"] = self._mass.run(qb)
+            parts.append(part)
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if len(parts) > 1 else parts[0]
 
     def _terms_pinocchio(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
         pin, model, data = _pin(), self.model, self.data
