@@ -292,9 +292,11 @@ def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> li
 
         pd.DataFrame(cols).to_csv(folder / "estimates.csv", index=False, float_format="%.17g")
         return written
-    pq = None
+    pq: Any = None
     if parquet:
-        import pyarrow.parquet as pq
+        import pyarrow.parquet
+
+        pq = pyarrow.parquet
     names = list(cols)
     schema = pa.schema([(name, pa.float64()) for name in names])
     n = len(next(iter(cols.values())))
@@ -498,9 +500,9 @@ def analyze_samples(samples: JointSamples, out_root: str | Path, name: str, opti
 
 def log_names(paths: Sequence[str | Path]) -> list[str]:
     """A distinct output folder name per log: the file stem, the file name where stems clash, then -2, -3…"""
-    paths = [Path(p) for p in paths]
-    stems = [p.stem for p in paths]
-    names = [p.stem if stems.count(p.stem) == 1 else p.name for p in paths]
+    files = [Path(p) for p in paths]
+    stems = [p.stem for p in files]
+    names = [p.stem if stems.count(p.stem) == 1 else p.name for p in files]
     seen: dict[str, int] = {}
     out = []
     for nm in names:

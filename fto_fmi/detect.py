@@ -94,9 +94,10 @@ class Thresholds:
         if self.n == n:
             return self
         if self.n == 1:
-            return Thresholds(*(np.full(n, float(getattr(self, k)[0])) for k in
-                                ("contact_upper", "contact_lower", "collision_upper", "collision_lower")),
-                              origin=self.origin)
+            def full(a: np.ndarray) -> np.ndarray:
+                return np.full(n, float(a[0]))
+            return Thresholds(full(self.contact_upper), full(self.contact_lower), full(self.collision_upper),
+                              full(self.collision_lower), origin=self.origin)
         raise ParameterError(f"detection: thresholds given for {self.n} joints, the record has {n}; "
                              "give one value or one per joint")
 
@@ -422,6 +423,11 @@ def score_detection(events: Sequence[Event], episodes: Sequence[Episode], joint_
     return out
 
 
+def _on_at(ev: Event, t: float) -> bool:
+    """Whether the event is still on at time t (s)."""
+    return ev.end is None or ev.end > t
+
+
 def _match(evs: Sequence[Event], eps: Sequence[Episode], grace: float) -> list[float | None]:
     """Delay (s) per episode of the event that detects it (None: missed); both sorted by onset.
 
@@ -432,7 +438,7 @@ def _match(evs: Sequence[Event], eps: Sequence[Episode], grace: float) -> list[f
     i = 0
     for ep in eps:
         stop = np.inf if ep.end is None else ep.end + grace
-        while i < len(evs) and evs[i].onset < ep.onset and not (evs[i].end is None or evs[i].end > ep.onset):
+        while i < len(evs) and evs[i].onset < ep.onset and not _on_at(evs[i], ep.onset):
             i += 1  # over before this episode began: a false alarm
         hit: float | None = None
         if i < len(evs) and evs[i].onset <= stop:

@@ -134,7 +134,8 @@ def format_log_table(summary: dict[str, object]) -> str:
                 row += [str(ev["contact"]), str(ev["collision"])]
         rows.append(row)
     lines += format_table(rows, groups)
-    warnings = summary.get("read_report", {}).get("warnings", [])  # type: ignore[union-attr]
+    report: dict[str, list[str]] = summary.get("read_report") or {}  # type: ignore[assignment]
+    warnings = report.get("warnings", [])
     for w in warnings[:5]:
         lines.append(f"  warning: {w}")
     if len(warnings) > 5:

@@ -226,8 +226,8 @@ def format_info(info: dict[str, Any]) -> str:
         lines.append(f"  time span: {_clock(info['start_s'])} .. {_clock(info['end_s'])} "
                      f"({info['duration_s']:.3f} s)")
     if info["format"] == "mcap":
-        rows = [("topic", "type", "encoding", "messages", "rate")]
-        rows += [(t["topic"], t["type"], t["encoding"], str(t["messages"]), _rate(t.get("rate_hz")))
+        rows: list[list[str]] = [["topic", "type", "encoding", "messages", "rate"]]
+        rows += [[t["topic"], t["type"], t["encoding"], str(t["messages"]), _rate(t.get("rate_hz"))]
                  for t in info["topics"]]
         lines += format_table(rows)
         if info["metadata"]:
@@ -237,8 +237,8 @@ def format_info(info: dict[str, Any]) -> str:
                      f"{info['remote_frames']} remote, {info['unknown_frames']} of unknown IDs"
                      + (f": {', '.join(info['unknown_ids'])}" if info["unknown_ids"] else "") + ")")
         lines.append(f"  DBC: {info['dbc'] or '(none)'} via joint map {info['joint_map']}")
-        rows = [("id", "message", "frames", "dlc")]
-        rows += [(f["id"], f["message"] or "(unknown)", str(f["frames"]), ",".join(map(str, f["dlc"])))
+        rows = [["id", "message", "frames", "dlc"]]
+        rows += [[f["id"], f["message"] or "(unknown)", str(f["frames"]), ",".join(map(str, f["dlc"]))]
                  for f in info["ids"]]
         lines += format_table(rows)
     else:
