@@ -97,7 +97,7 @@ def fmi2_model_description(model: Model, table: Table) -> str:
     root = _header(2, model)
     cs = ET.SubElement(root, "CoSimulation", modelIdentifier=model.name,
                        canHandleVariableCommunicationStepSize="true", canGetAndSetFMUstate="true",
-                       canSerializeFMUstate="true", canNotUseMemoryManagementFunctions="false")
+                       canSerializeFMUstate="true", canNotUseMemoryManagementFunctions="true")
     files = ET.SubElement(cs, "SourceFiles")
     for src in model_sources(model, 2):
         ET.SubElement(files, "File", name=src)
