@@ -26,6 +26,7 @@ CASE_NAMES = [
     "Inf torque in a table", "text in a number column", "torque column missing", "unknown unit",
     "unknown suffix", "CAN frames with wrong DLC", "cycles dropped for wrong DLC", "unknown CAN IDs",
     "CAN error frames", "joint2 frames missing for 50 cycles", "damaged candump line",
+    "damaged TRC line (python-can skips it)",
     "DBC lacking a mapped signal", "joint map naming a missing message",
 ]
 
@@ -108,3 +109,43 @@ def test_joint_names_not_matching_the_robot(tmp_path: Path) -> None:
         check_joints(Planar2Link(), samples)
     message = str(info.value)
     assert "other_arm.mcap" in message and "shoulder" in message and "joint1" in message
+
+
+@pytest.mark.parametrize("suffix", [".mcap", ".csv", ".parquet", ".log", ".asc", ".blf", ".trc"])
+def test_damaged_files_never_crash(tmp_path: Path, suffix: str) -> None:
+    """Empty, random, cut and bit-flipped versions of a good file: each read gives samples (with any
+    damage counted) or one FtoError line — never another exception. Seeded, 12 files per format."""
+    from fto_fmi.errors import FtoError
+    from fto_fmi.logs import McapWriter, write_can_log, write_table
+    from make_bad_inputs import _can_frames, clean_samples
+
+    s = clean_samples(120)
+    good = tmp_path / f"good{suffix}"
+    if suffix == ".mcap":
+        with McapWriter(good, chunk_size=2048) as w:
+            w.write_samples(s)
+    elif suffix in (".csv", ".parquet"):
+        write_table(s, good)
+    else:
+        write_can_log([f for c in _can_frames(s) for f in c], good)
+    data = good.read_bytes()
+    rng = np.random.default_rng(sum(map(ord, suffix)))
+    for trial in range(12):
+        kind = trial % 4
+        if kind == 0:
+            damaged = b""
+        elif kind == 1:
+            damaged = rng.integers(0, 256, 3000, dtype=np.uint8).tobytes()
+        elif kind == 2:
+            damaged = data[: int(rng.integers(1, len(data)))]
+        else:
+            buf = bytearray(data)
+            for i in rng.integers(0, len(buf), 16):
+                buf[i] = int(rng.integers(0, 256))
+            damaged = bytes(buf)
+        path = tmp_path / f"damaged{trial}{suffix}"
+        path.write_bytes(damaged)
+        try:
+            open_log(path)
+        except FtoError as exc:
+            assert "\n" not in str(exc) and path.name in str(exc)

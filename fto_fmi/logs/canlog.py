@@ -11,7 +11,9 @@ are in seconds since the first cycle, its absolute time in ns is ``meta["t0_ns"]
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import logging
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -89,8 +91,46 @@ def _reader(path: Path) -> Any:
         return can.LogReader(path, **kwargs)
     except FileNotFoundError:
         raise LogError(f"{path}: file not found") from None
-    except (OSError, ValueError) as exc:
-        raise LogError(f"{path}: cannot open as a CAN log ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - python-can readers raise struct.error, BLFParseError, ...
+        raise LogError(f"{path}: cannot open as a {base_suffix(path)} CAN log ({type(exc).__name__}: {exc})"
+                       ) from None
+
+
+class _SkippedLines(logging.Handler):
+    """Counts what python-can's readers log and skip (e.g. TRC lines they cannot parse), so that it lands
+    in the read report instead of on stderr."""
+
+    #: what the readers say when they drop a record (TRC logs some at INFO level)
+    MARKERS = ("Failed to parse", "Unsupported type", "could not", "invalid")
+
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.count = 0
+        self.first: str | None = None
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if record.levelno >= logging.WARNING or any(m in message for m in self.MARKERS):
+            self.count += 1
+            if self.first is None:
+                self.first = message
+
+
+@contextmanager
+def _capture_can_warnings() -> Iterator[_SkippedLines]:
+    logger = logging.getLogger("can")
+    handler = _SkippedLines()
+    propagate, level = logger.propagate, logger.level
+    logger.addHandler(handler)
+    logger.propagate = False
+    if logger.getEffectiveLevel() > logging.INFO:
+        logger.setLevel(logging.INFO)
+    try:
+        yield handler
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+        logger.setLevel(level)
 
 
 def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = None, dbc: Any = None,
@@ -123,20 +163,24 @@ def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = 
             if c.reset and c.index > 0:
                 resets.append((len(rows) - 1, str(c.reason)))
 
-    reader = _reader(path)
-    try:
-        for msg in reader:
-            frames += 1
-            take(asm.feed(msg))
-    except LogError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - python-can readers raise ValueError/struct.error/...
-        raise LogError(f"{path}: cannot parse the record after frame {frames} ({type(exc).__name__}: {exc}); "
-                       "the log is damaged or not in the format its suffix says") from None
-    finally:
-        stop = getattr(reader, "stop", None)
-        if stop is not None:
-            stop()
+    with _capture_can_warnings() as skipped:
+        reader = _reader(path)
+        try:
+            for msg in reader:
+                frames += 1
+                take(asm.feed(msg))
+        except LogError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - python-can readers raise ValueError/struct.error/...
+            raise LogError(f"{path}: cannot parse the record after frame {frames} ({type(exc).__name__}: "
+                           f"{exc}); the log is damaged or not in the format its suffix says") from None
+        finally:
+            stop = getattr(reader, "stop", None)
+            if stop is not None:
+                stop()
+    report.count("unparsed_records", skipped.count,
+                 f"{skipped.count} record(s) the {base_suffix(path)} reader could not parse and skipped "
+                 f"(first: {skipped.first})")
     take(asm.flush())
     counters = asm.counters.as_dict()
     for key, text in _COUNTERS.items():
@@ -205,4 +249,9 @@ def write_can_log(frames: Iterable[Any], path: str | Path, *, channel: str = "ca
                 count += 1
         finally:
             writer.stop()
+        if suffix == ".trc":  # the TRC header names the file it was written to: name the final one
+            with open(tmp, encoding="utf-8", newline="") as fh:
+                text = fh.read()
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                fh.write(text.replace(str(tmp.resolve()), str(path.resolve()), 1))
     return count

@@ -243,6 +243,14 @@ def make_bad_inputs(out: Path) -> list[Case]:
     cases.append(Case("damaged candump line", out / "garbage_line.log", error=LogError,
                       fragments=("garbage_line.log", "after frame 30")))
 
+    write_can_log(flat, out / "good.trc")
+    trc = (out / "good.trc").read_text().splitlines()
+    body = [i for i, line in enumerate(trc) if line.strip() and not line.lstrip().startswith(";")]
+    k = body[60]
+    (out / "damaged.trc").write_text("\n".join(trc[:k] + ["     61        20.000 DT"] + trc[k:]) + "\n")
+    cases.append(Case("damaged TRC line (python-can skips it)", out / "damaged.trc", counter="unparsed_records",
+                      count=1, fragments=("20.000 DT",), samples=N))
+
     dbc_src = Path(str(resources.files("fto_fmi").joinpath("data", "arm.dbc"))).read_text()
     lacking = dbc_src.replace(" SG_ torque ", " SG_ trq ")
     (out / "lacking.dbc").write_text(lacking)
