@@ -115,9 +115,10 @@ def test_joint_names_not_matching_the_robot(tmp_path: Path) -> None:
 def test_damaged_files_never_crash(tmp_path: Path, suffix: str) -> None:
     """Empty, random, cut and bit-flipped versions of a good file: each read gives samples (with any
     damage counted) or one FtoError line — never another exception. Seeded, 12 files per format."""
+    from make_bad_inputs import can_cycles, clean_samples
+
     from fto_fmi.errors import FtoError
     from fto_fmi.logs import McapWriter, write_can_log, write_table
-    from make_bad_inputs import _can_frames, clean_samples
 
     s = clean_samples(120)
     good = tmp_path / f"good{suffix}"
@@ -127,7 +128,7 @@ def test_damaged_files_never_crash(tmp_path: Path, suffix: str) -> None:
     elif suffix in (".csv", ".parquet"):
         write_table(s, good)
     else:
-        write_can_log([f for c in _can_frames(s) for f in c], good)
+        write_can_log([f for c in can_cycles(s) for f in c], good)
     data = good.read_bytes()
     rng = np.random.default_rng(sum(map(ord, suffix)))
     for trial in range(12):

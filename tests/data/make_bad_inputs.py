@@ -68,7 +68,7 @@ def _js(w: McapWriter, t_ns: np.ndarray, s: JointSamples, sl: slice = slice(None
     w.write_joint_states("/joint_states", t_ns[sl], names, q[sl][:, cols], s.qd[sl][:, cols], s.tau[sl][:, cols])
 
 
-def _can_frames(s: JointSamples, t0: float = 1_767_225_600.0) -> list[object]:
+def can_cycles(s: JointSamples, t0: float = 1_767_225_600.0) -> list[object]:
     from fto_fmi.live.protocol import feedback_frames, load_dbc, truth_frames
 
     db = load_dbc()
@@ -206,7 +206,7 @@ def make_bad_inputs(out: Path) -> list[Case]:
     cases.append(Case("unknown suffix", out / "data.xyz", error=LogError, fragments=("data.xyz", "unknown log format")))
 
     # ------------------------------------------------------------------ CAN logs
-    cycles = _can_frames(s)
+    cycles = can_cycles(s)
     flat = [f for c in cycles for f in c]
 
     def can_case(name: str, frames: list[object]) -> Path:
