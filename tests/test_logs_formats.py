@@ -214,3 +214,18 @@ def test_a_few_missing_truth_frames_are_bridged_many_drop_the_reference(tmp_path
     write_can_log(many, tmp_path / "many.log")
     b = open_log(tmp_path / "many.log")
     assert b.tau_ext_ref is None and b.meta["read_report"]["reference_missing"] == 1
+
+
+def test_joint_map_scales_a_derived_velocity_like_the_position(tmp_path: Path) -> None:
+    s = record(60)
+    path = tmp_path / "deg.mcap"
+    with McapWriter(path) as w:   # positions in degrees, no velocity
+        w.write_joint_states("/joint_states", seconds_to_ns(s.t), s.joint_names, np.degrees(s.q), None, s.tau)
+    jm = JointMap.from_dict({"joint": [
+        {"name": n, "position": {"message": "X", "signal": "p", "scale": math.pi / 180, "offset": 0.25},
+         "effort": {"message": "X", "signal": "t"}} for n in s.joint_names]})
+    for cutoff in (None, 20.0):
+        back = open_log(path, joint_map=jm, cutoff_hz=cutoff)
+        np.testing.assert_allclose(back.q, s.q + 0.25, atol=1e-12)
+        direct = derive_velocity(back.t, back.q, cutoff_hz=cutoff)
+        np.testing.assert_allclose(back.qd, direct, rtol=1e-9, atol=1e-9)

@@ -96,7 +96,6 @@ def apply_joint_map(samples: JointSamples, joint_map: object) -> JointSamples:
     from dataclasses import replace
 
     from .joint_map import JointMap
-    from .velocity import backward_difference
 
     assert isinstance(joint_map, JointMap)
     missing = [nm for nm in joint_map.joint_names if nm not in samples.joint_names]
@@ -104,13 +103,14 @@ def apply_joint_map(samples: JointSamples, joint_map: object) -> JointSamples:
         raise LogError(f"{samples.source}: joint map {joint_map.source} names joints {missing} that the log "
                        f"lacks; log has {list(samples.joint_names)}, map has {list(joint_map.joint_names)}")
     s = samples.reorder(joint_map.joint_names)
+    report = s.meta.get("read_report")
+    derived = isinstance(report, ReadReport) and report["velocity_derived"] > 0
     q, qd, tau = s.q.copy(), s.qd.copy(), s.tau.copy()
     for j, joint in enumerate(joint_map.joints):
         q[:, j] = joint.position.gain * q[:, j] + joint.position.offset
         tau[:, j] = joint.effort.gain * tau[:, j] + joint.effort.offset
-        if joint.velocity is not None:
+        if derived:  # the velocity filter is linear: the derivative of gain·q + offset is gain·q̇
+            qd[:, j] = joint.position.gain * qd[:, j]
+        elif joint.velocity is not None:
             qd[:, j] = joint.velocity.gain * qd[:, j] + joint.velocity.offset
-    report = s.meta.get("read_report")
-    if isinstance(report, ReadReport) and report["velocity_derived"]:
-        qd = backward_difference(s.t, q)
     return replace(s, q=q, qd=qd, tau=tau, meta=dict(s.meta) | {"joint_map": joint_map.source})
