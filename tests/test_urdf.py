@@ -218,3 +218,15 @@ def test_bench_robot_terms_agrees_and_ends_with_json() -> None:
     assert result["samples"] == 3000 and result["loop_samples"] == 500
     for family in ("momentum", "velocity"):
         assert result[family]["max_abs_diff"] < 1e-9 and result[family]["loop_scaled"] is True
+
+
+def test_results_do_not_alias_the_cache(panda: URDFRobot) -> None:
+    """Two calls on the same samples share one tree pass, but altering a result cannot alter the next."""
+    q, qd, _ = _states(7, 200, seed=8)
+    first = panda.momentum(q, qd)
+    expected = first.copy()
+    first[:] = 0.0
+    np.testing.assert_array_equal(panda.momentum(q, qd), expected)
+    q2 = q.copy()
+    q2[0, 0] += 0.1  # same shape, different content: recomputed, not served from the cache
+    assert not np.allclose(panda.momentum(q2, qd)[0], expected[0])

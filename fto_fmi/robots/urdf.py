@@ -545,8 +545,8 @@ class URDFRobot(RigidBodyModel):
         return shape[:-1], [np.ascontiguousarray(np.broadcast_to(a, shape).reshape(-1, self.n)) for a in arrs]
 
     def _terms(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
-        """p, Cᵀq̇, G (and Cq̇, M) for flat [N, n] inputs; the last result is kept for the next call.
-        ``qd`` None: M only."""
+        """p, Cᵀq̇, G (and Cq̇, M) for flat [N, n] inputs; the last result is kept for the next call (callers
+        return copies, so nobody can alter the cache). ``qd`` None: M only."""
         c = self._cache
         if (
             c is not None
@@ -605,7 +605,7 @@ class URDFRobot(RigidBodyModel):
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q), kg·m², shape [..., n, n]."""
         lead, (qf,) = self._flat(q)
-        return self._terms(qf, None, False, True)["M"].reshape(lead + (self.n, self.n))
+        return self._terms(qf, None, False, True)["M"].reshape(lead + (self.n, self.n)).copy()
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, q̇) as pinocchio computes it (Ṁ = C + Cᵀ), kg·m²/s, shape [..., n, n]."""
@@ -619,22 +619,22 @@ class URDFRobot(RigidBodyModel):
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """G(q), N·m, shape [..., n]."""
         lead, (qf,) = self._flat(q)
-        return self._terms(qf, np.zeros_like(qf), False, False)["g"].reshape(lead + (self.n,))
+        return self._terms(qf, np.zeros_like(qf), False, False)["g"].reshape(lead + (self.n,)).copy()
 
     def momentum(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """p = M(q) q̇, N·m·s, shape [..., n]."""
         lead, (qf, qdf) = self._flat(q, qd)
-        return self._terms(qf, qdf, False, False)["p"].reshape(lead + (self.n,))
+        return self._terms(qf, qdf, False, False)["p"].reshape(lead + (self.n,)).copy()
 
     def coriolis_t_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Cᵀ(q, q̇) q̇, N·m, shape [..., n]."""
         lead, (qf, qdf) = self._flat(q, qd)
-        return self._terms(qf, qdf, False, False)["ctqd"].reshape(lead + (self.n,))
+        return self._terms(qf, qdf, False, False)["ctqd"].reshape(lead + (self.n,)).copy()
 
     def coriolis_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, q̇) q̇, N·m, shape [..., n]."""
         lead, (qf, qdf) = self._flat(q, qd)
-        return self._terms(qf, qdf, True, False)["cqd"].reshape(lead + (self.n,))
+        return self._terms(qf, qdf, True, False)["cqd"].reshape(lead + (self.n,)).copy()
 
     def joint_torque(self, effort: np.ndarray) -> np.ndarray:
         """The log's effort as joint torque, N·m: unchanged, or ``k_t·N·i`` for motor current i (A) when
