@@ -228,5 +228,5 @@ def test_results_do_not_alias_the_cache(panda: URDFRobot) -> None:
     first[:] = 0.0
     np.testing.assert_array_equal(panda.momentum(q, qd), expected)
     q2 = q.copy()
-    q2[0, 0] += 0.1  # same shape, different content: recomputed, not served from the cache
+    q2[0, 1] += 0.1  # same shape, different content: recomputed, not served from the cache
     assert not np.allclose(panda.momentum(q2, qd)[0], expected[0])
