@@ -356,3 +356,37 @@ def test_seven_joint_panda_through_the_protocol_detects_its_collision(db) -> Non
     assert score is not None
     hit = [(j, v["collision"]) for j, v in score.items() if v["collision"]["episodes"]]
     assert hit and all(s["missed"] == 0 and s["max_delay"] <= 0.02 for _, s in hit)
+
+
+def test_sim_arm_waits_for_a_listener_and_says_when_none_came(db, capsys) -> None:  # noqa: ANN001
+    from fto_fmi.live.transmitter import wait_for_frame
+
+    bus = can.Bus(interface="virtual", channel="announce-test")
+    other = can.Bus(interface="virtual", channel="announce-test")
+    try:
+        assert not wait_for_frame(bus, 0x080, 0.1)
+        li = _listener(db, get_scenario("collision"), send=True)
+        li.bus = other
+        li.announce()
+        assert wait_for_frame(bus, 0x080, 1.0)
+    finally:
+        bus.shutdown()
+        other.shutdown()
+    rc = main(["sim-arm", "-i", "virtual", "-c", "nobody-here", "--duration", "0.05", "--wait-for-listener", "0.2"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "\n" not in err and "no listener announced itself within 0.2 s" in err
+
+
+def test_sim_arm_sends_every_cycle_of_a_short_scenario(db) -> None:  # noqa: ANN001
+    rx = can.Bus(interface="virtual", channel="short-run")
+    try:
+        assert main(["sim-arm", "-i", "virtual", "-c", "short-run", "--duration", "0.2", "--rate", "500"]) == 0
+        frames = []
+        while (m := rx.recv(0.05)) is not None:
+            frames.append(m)
+    finally:
+        rx.shutdown()
+    assert len(frames) == 101 * 3  # 0.2 s at 500 Hz: cycles 0 … 100, truth + 2 feedback each
+    asm = CycleAssembler(JointMap.default(), db)
+    cycles = _feed(asm, frames)
+    assert len(cycles) == 101 and asm.counters.dropped_cycles == 0

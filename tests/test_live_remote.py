@@ -46,11 +46,11 @@ def test_sim_arm_and_listener_in_separate_processes(tmp_path: Path) -> None:
                     "--record", str(tmp_path / "live.mcap"), "--summary", str(tmp_path / "listen.json"),
                     "--duration", "60"), stdout=out, stderr=subprocess.STDOUT)
             procs.append(listener)
-            _wait_for_text(listen_out, "listen: FTO on", listener, 30)
+            # started together: sim-arm simulates while the listener starts, and sends once it announced itself
             sim = subprocess.run(_cli(
                 "sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", "collision", "--loop",
-                "--duration", str(SECONDS), "--rate", str(RATE), "--summary", str(tmp_path / "sim.json")),
-                capture_output=True, text=True, timeout=60)
+                "--duration", str(SECONDS), "--rate", str(RATE), "--summary", str(tmp_path / "sim.json"),
+                "--wait-for-listener", "40"), capture_output=True, text=True, timeout=90)
             assert sim.returncode == 0, sim.stdout + sim.stderr
             time.sleep(0.5)  # frames still in flight
             assert stop_process(listener, timeout=15) == 0, listen_out.read_text()

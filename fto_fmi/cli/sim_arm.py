@@ -29,6 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--loop", action="store_true", help="start the scenario over after its end (arm restart)")
     p.add_argument("--seed", type=int, default=0, help="noise seed, default 0")
     p.add_argument("--no-truth", action="store_true", help="do not send the ground-truth frames")
+    p.add_argument("--wait-for-listener", type=float, default=None, metavar="S",
+                   help="start sending only once a listener announced itself (its FTO_ALARM frame, sent by "
+                        "'listen --send' on connect); give up after S seconds")
     p.add_argument("--dbc", metavar="FILE", help="DBC of the protocol (default: the packaged arm.dbc)")
     p.add_argument("--summary", metavar="FILE", help="write the transmit counts as JSON")
     p.set_defaults(func=run)
@@ -37,8 +40,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 def run(args: argparse.Namespace) -> int:
     """Simulate, encode, open the bus, send paced against a monotonic clock, report the counts."""
     from ..atomic import write_text_atomic
+    from ..errors import BusError
     from ..live.protocol import load_dbc
-    from ..live.transmitter import Transmitter, scenario_for, scenario_frames
+    from ..live.transmitter import Transmitter, scenario_for, scenario_frames, wait_for_frame
 
     stop = threading.Event()
 
@@ -49,8 +53,17 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, on_signal)
     db = load_dbc(args.dbc)
     scenario = scenario_for(args.scenario, args.rate, None if args.loop else args.duration)
-    cycles = scenario_frames(db, scenario, seed=args.seed, truth=not args.no_truth)
-    bus = bus_opener(args)()
+    bus = bus_opener(args)()  # opened first: a listener's announcement during the simulation is kept
+    try:
+        cycles = scenario_frames(db, scenario, seed=args.seed, truth=not args.no_truth)
+        if args.wait_for_listener is not None:
+            alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
+            if not wait_for_frame(bus, alarm_id, args.wait_for_listener, stop):
+                raise BusError(f"no listener announced itself within {args.wait_for_listener} s on "
+                               f"{bus.channel_info}; start 'fto-fmi listen --send' on the same bus")
+    except BaseException:
+        bus.shutdown()
+        raise
     print(f"sim-arm: {args.scenario}, {len(cycles)} cycles of {len(cycles[0])} frames at "
           f"{1 / scenario.dt:g} Hz on {bus.channel_info}{' (looping)' if args.loop else ''}", flush=True)
     t0 = time.monotonic()

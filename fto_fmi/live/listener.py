@@ -252,6 +252,12 @@ class LiveEstimator(can.Listener):
         if self.recorder is not None:
             self.recorder.write_event(t, record)
 
+    def announce(self) -> None:
+        """With ``send``: put the current alarm state on the bus (done on every (re)connect, so an arm or
+        ``sim-arm --wait-for-listener`` knows a listener is there)."""
+        with self._lock:
+            self._send_alarm(time.time(), "joint_timeout" if self.stale else self.alarm, None, 0.0)
+
     def _send_alarm(self, t: float, state: str, joint: int | None, peak: float) -> None:
         if not (self.send and self.bus is not None):
             return
@@ -362,6 +368,7 @@ def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration
         listener.bus = bus
         listener.bus_failed.clear()
         notifier = can.Notifier(bus, [listener], timeout=0.05)
+        listener.announce()
         try:
             next_status = time.monotonic() + status_every
             while not stop.is_set() and remaining() > 0 and not listener.bus_failed.is_set():

@@ -57,6 +57,19 @@ def encode_run(db: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.nd
     return cycles
 
 
+def wait_for_frame(bus: can.BusABC, frame_id: int, timeout: float,
+                   stop: threading.Event | None = None) -> bool:
+    """Receive until a frame with ``frame_id`` arrives (True) or ``timeout`` s pass (False)."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        if stop is not None and stop.is_set():
+            return False
+        msg = bus.recv(min(0.1, left))
+        if msg is not None and msg.arbitration_id == frame_id and not msg.is_error_frame:
+            return True
+    return False
+
+
 def scenario_frames(db: Any, scenario: Scenario | NLinkScenario, seed: int | None = 0,
                     truth: bool = True) -> list[list[can.Message]]:
     """Simulate ``scenario`` and encode what the arm measured (and τ_d when ``truth``), cycle by cycle."""
