@@ -222,6 +222,13 @@ static void observer_cases(void) {
             free(buf);
         }
         MUST_FAIL(fmi2SetFMUstate(c, NULL));
+        {
+            unsigned char *junk = (unsigned char *)calloc(1, 64); /* not a state: refused, never read past */
+            CHECK(junk != NULL);
+            memset(junk, 'x', 63);
+            MUST_FAIL(fmi2SetFMUstate(c, (fmi2FMUstate)junk));
+            free(junk);
+        }
         MUST_PASS(fmi2FreeFMUstate(c, &s));
         MUST_FAIL(fmi2Instantiate("me", fmi2ModelExchange, INSTANTIATION_TOKEN, "", &callbacks, 0, 0) == NULL ? 3 : 0);
         CHECK(fmi2DoStep(NULL, 0.0, 1e-3, fmi2True) >= fmi2Error);
@@ -245,6 +252,13 @@ static void observer_cases(void) {
         memset(small, 0x5a, sizeof small);
         MUST_FAIL(fmi3DeserializeFMUState(c, small, sizeof small, &s));
         MUST_FAIL(fmi3SetFMUState(c, NULL));
+        {
+            unsigned char *junk = (unsigned char *)calloc(1, 64); /* not a state: refused, never read past */
+            CHECK(junk != NULL);
+            memset(junk, 'x', 63);
+            MUST_FAIL(fmi3SetFMUState(c, (fmi3FMUState)junk));
+            free(junk);
+        }
         MUST_PASS(fmi3FreeFMUState(c, &s));
         MUST_FAIL(fmi3EnterEventMode(c));
         CHECK(fmi3InstantiateModelExchange("me", INSTANTIATION_TOKEN, "", 0, 0, NULL, logger) == NULL);

@@ -90,6 +90,11 @@ def test_a_state_from_another_model_is_refused(fmus, version):
     obs = Slave("FtoObserver", version).instantiate()
     obs.initialize(0.0)
     _fails(obs, obs.deserialize, data, match="deserializeFMUState: ")
+    arm_state = arm.get_state()
+    _fails(obs, obs.set_state, arm_state, match="setFMUState: not a state of FtoObserver")
+    _fails(obs, obs.serialize, arm_state, match="serializeFMUState: not a state of FtoObserver")
+    arm.free_state(arm_state)
+    obs.do_step(0.0, 1e-3)  # still fine
     arm.close()
     obs.close()
 

@@ -179,24 +179,24 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state ---- */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    mc_data *copy;
+    mc_saved *copy;
     GUARD("fmi2GetFMUstate", PH_ANY);
     if (state == NULL) {
         mc_log(INST, MC_ERROR, "fmi2GetFMUstate: NULL state pointer");
         return fmi2Error;
     }
-    copy = (mc_data *)*state;
-    if (copy == NULL && (copy = (mc_data *)malloc(sizeof *copy)) == NULL) {
+    copy = (mc_saved *)*state;
+    if (copy == NULL && (copy = (mc_saved *)malloc(sizeof *copy)) == NULL) {
         mc_log(INST, MC_ERROR, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
-    *copy = INST->d;
+    mc_save(INST, copy);
     *state = copy;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    return (fmi2Status)mc_restore(INST, (const mc_data *)state);
+    return (fmi2Status)mc_restore(INST, (const mc_saved *)state);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
@@ -221,19 +221,19 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
     GUARD("fmi2SerializeFMUstate", PH_ANY);
-    return (fmi2Status)mc_serialize(INST, (const mc_data *)state, (unsigned char *)bytes, size);
+    return (fmi2Status)mc_serialize(INST, (const mc_saved *)state, (unsigned char *)bytes, size);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
-    mc_data tmp, *copy;
+    mc_saved tmp, *copy;
     GUARD("fmi2DeSerializeFMUstate", PH_ANY);
     if (state == NULL) {
         mc_log(INST, MC_ERROR, "fmi2DeSerializeFMUstate: NULL state pointer");
         return fmi2Error;
     }
     if (mc_deserialize(INST, (const unsigned char *)bytes, size, &tmp) != MC_OK) return fmi2Error;
-    copy = (mc_data *)*state;
-    if (copy == NULL && (copy = (mc_data *)malloc(sizeof *copy)) == NULL) {
+    copy = (mc_saved *)*state;
+    if (copy == NULL && (copy = (mc_saved *)malloc(sizeof *copy)) == NULL) {
         mc_log(INST, MC_ERROR, "fmi2DeSerializeFMUstate: out of memory");
         return fmi2Error;
     }

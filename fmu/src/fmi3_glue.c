@@ -290,24 +290,24 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueRef
 
 /* ---- FMU state ---- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    mc_data *copy;
+    mc_saved *copy;
     GUARD("fmi3GetFMUState", PH_ANY);
     if (FMUState == NULL) {
         mc_log(INST, MC_ERROR, "fmi3GetFMUState: NULL state pointer");
         return fmi3Error;
     }
-    copy = (mc_data *)*FMUState;
-    if (copy == NULL && (copy = (mc_data *)malloc(sizeof *copy)) == NULL) {
+    copy = (mc_saved *)*FMUState;
+    if (copy == NULL && (copy = (mc_saved *)malloc(sizeof *copy)) == NULL) {
         mc_log(INST, MC_ERROR, "fmi3GetFMUState: out of memory");
         return fmi3Error;
     }
-    *copy = INST->d;
+    mc_save(INST, copy);
     *FMUState = copy;
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    return (fmi3Status)mc_restore(INST, (const mc_data *)FMUState);
+    return (fmi3Status)mc_restore(INST, (const mc_saved *)FMUState);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
@@ -333,20 +333,20 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
     GUARD("fmi3SerializeFMUState", PH_ANY);
-    return (fmi3Status)mc_serialize(INST, (const mc_data *)FMUState, (unsigned char *)serializedState, size);
+    return (fmi3Status)mc_serialize(INST, (const mc_saved *)FMUState, (unsigned char *)serializedState, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    mc_data tmp, *copy;
+    mc_saved tmp, *copy;
     GUARD("fmi3DeserializeFMUState", PH_ANY);
     if (FMUState == NULL) {
         mc_log(INST, MC_ERROR, "fmi3DeserializeFMUState: NULL state pointer");
         return fmi3Error;
     }
     if (mc_deserialize(INST, (const unsigned char *)serializedState, size, &tmp) != MC_OK) return fmi3Error;
-    copy = (mc_data *)*FMUState;
-    if (copy == NULL && (copy = (mc_data *)malloc(sizeof *copy)) == NULL) {
+    copy = (mc_saved *)*FMUState;
+    if (copy == NULL && (copy = (mc_saved *)malloc(sizeof *copy)) == NULL) {
         mc_log(INST, MC_ERROR, "fmi3DeserializeFMUState: out of memory");
         return fmi3Error;
     }

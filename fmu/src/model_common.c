@@ -321,57 +321,68 @@ const mv_ref *mc_ref_of_fmi2(unsigned vr) {
 }
 
 /* ------------------------------------------------------------------------------------------- FMU state */
-#define STATE_MAGIC "fto-fmi-state-1"
-#define STATE_HEADER (16 + 40 + 8) /* magic, token, data size */
+#define STATE_MAGIC "fto-fmi-state-2"
+#define STATE_HEADER (16 + 8) /* magic, data size; then the mc_saved (token + data) */
 
-size_t mc_serialized_size(void) { return STATE_HEADER + sizeof(mc_data); }
+static int token_ok(const mc_saved *saved) {
+    return memchr(saved->token, '\0', sizeof saved->token) != NULL && strcmp(saved->token, INSTANTIATION_TOKEN) == 0;
+}
 
-int mc_serialize(const mc_instance *inst, const mc_data *data, unsigned char *buf, size_t size) {
-    unsigned long long n = sizeof(mc_data);
-    if (buf == NULL || data == NULL || size < mc_serialized_size()) {
+void mc_save(const mc_instance *inst, mc_saved *saved) {
+    memset(saved->token, 0, sizeof saved->token);
+    memcpy(saved->token, INSTANTIATION_TOKEN, strlen(INSTANTIATION_TOKEN));
+    saved->d = inst->d;
+}
+
+size_t mc_serialized_size(void) { return STATE_HEADER + sizeof(mc_saved); }
+
+int mc_serialize(const mc_instance *inst, const mc_saved *saved, unsigned char *buf, size_t size) {
+    unsigned long long n = sizeof(mc_saved);
+    if (saved == NULL || !token_ok(saved)) {
+        mc_log(inst, MC_ERROR, "serializeFMUState: not a state of " MODEL_IDENTIFIER_STR "; pass one from getFMUState");
+        return MC_ERROR;
+    }
+    if (buf == NULL || size < mc_serialized_size()) {
         mc_log(inst, MC_ERROR, "serializeFMUState: buffer of %lu bytes, need %lu (ask serializedFMUStateSize)",
                (unsigned long)size, (unsigned long)mc_serialized_size());
         return MC_ERROR;
     }
     memset(buf, 0, STATE_HEADER);
     memcpy(buf, STATE_MAGIC, sizeof STATE_MAGIC);
-    memcpy(buf + 16, INSTANTIATION_TOKEN, strlen(INSTANTIATION_TOKEN) < 40 ? strlen(INSTANTIATION_TOKEN) : 40);
-    memcpy(buf + 56, &n, 8);
-    memcpy(buf + STATE_HEADER, data, sizeof(mc_data));
+    memcpy(buf + 16, &n, 8);
+    memcpy(buf + STATE_HEADER, saved, sizeof(mc_saved));
     return MC_OK;
 }
 
-int mc_deserialize(mc_instance *inst, const unsigned char *buf, size_t size, mc_data *data) {
+int mc_deserialize(mc_instance *inst, const unsigned char *buf, size_t size, mc_saved *saved) {
     unsigned long long n = 0;
-    char token[41];
-    if (buf == NULL || data == NULL || size != mc_serialized_size()) {
+    mc_saved tmp;
+    if (buf == NULL || saved == NULL || size != mc_serialized_size()) {
         mc_log(inst, MC_ERROR, "deserializeFMUState: %lu bytes given, a state of " MODEL_IDENTIFIER_STR
                " has %lu", (unsigned long)size, (unsigned long)mc_serialized_size());
         return MC_ERROR;
     }
-    memcpy(token, buf + 16, 40);
-    token[40] = '\0';
-    memcpy(&n, buf + 56, 8);
-    if (memcmp(buf, STATE_MAGIC, sizeof STATE_MAGIC) != 0 || strcmp(token, INSTANTIATION_TOKEN) != 0 ||
-        n != sizeof(mc_data)) {
+    memcpy(&n, buf + 16, 8);
+    memcpy(&tmp, buf + STATE_HEADER, sizeof tmp);
+    if (memcmp(buf, STATE_MAGIC, sizeof STATE_MAGIC) != 0 || n != sizeof(mc_saved) || !token_ok(&tmp)) {
         mc_log(inst, MC_ERROR, "deserializeFMUState: the bytes are not a state of this " MODEL_IDENTIFIER_STR
                " build; serialize it with the same FMU");
         return MC_ERROR;
     }
-    memcpy(data, buf + STATE_HEADER, sizeof(mc_data));
-    if ((data->phase & PH_ANY) == 0) {
-        mc_log(inst, MC_ERROR, "deserializeFMUState: corrupt state (phase %d)", data->phase);
+    if ((tmp.d.phase & PH_ANY) == 0) {
+        mc_log(inst, MC_ERROR, "deserializeFMUState: corrupt state (phase %d)", tmp.d.phase);
         return MC_ERROR;
     }
+    *saved = tmp;
     return MC_OK;
 }
 
-int mc_restore(mc_instance *inst, const mc_data *data) {
+int mc_restore(mc_instance *inst, const mc_saved *saved) {
     if (mc_allowed(inst, "setFMUState", PH_ANY) != MC_OK) return MC_ERROR;
-    if (data == NULL || (data->phase & PH_ANY) == 0) {
-        mc_log(inst, MC_ERROR, "setFMUState: no valid state given; pass one from getFMUState");
+    if (saved == NULL || !token_ok(saved) || (saved->d.phase & PH_ANY) == 0) {
+        mc_log(inst, MC_ERROR, "setFMUState: not a state of " MODEL_IDENTIFIER_STR "; pass one from its getFMUState");
         return MC_ERROR;
     }
-    inst->d = *data;
+    inst->d = saved->d;
     return MC_OK;
 }

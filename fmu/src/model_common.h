@@ -134,11 +134,18 @@ int mc_var_of_fmi3(unsigned vr);
 const mv_ref *mc_ref_of_fmi2(unsigned vr);
 
 /* ---- FMU state ---- */
+/* A saved FMU state: the model's token first (so a state of another FMU is recognised), then the data. */
+typedef struct {
+    char token[48];
+    mc_data d;
+} mc_saved;
+
+void mc_save(const mc_instance *inst, mc_saved *saved);
 size_t mc_serialized_size(void);
-int mc_serialize(const mc_instance *inst, const mc_data *data, unsigned char *buf, size_t size);
-int mc_deserialize(mc_instance *inst, const unsigned char *buf, size_t size, mc_data *data);
-/* Restore a saved state (must come from an instance of the same model). */
-int mc_restore(mc_instance *inst, const mc_data *data);
+int mc_serialize(const mc_instance *inst, const mc_saved *saved, unsigned char *buf, size_t size);
+int mc_deserialize(mc_instance *inst, const unsigned char *buf, size_t size, mc_saved *saved);
+/* Restore a saved state (refused unless it comes from an instance of this model). */
+int mc_restore(mc_instance *inst, const mc_saved *saved);
 
 /* ---- implemented by each model (model_<x>.c); return MC_OK, or MC_ERROR after mc_log ---- */
 int model_configure(mc_instance *inst);            /* parameters → inst->d.m (checked) */
