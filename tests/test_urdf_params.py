@@ -150,3 +150,15 @@ def test_robot_from_args_checks_the_log_joints(paper_run) -> None:  # noqa: ANN0
 def test_params_on_the_planar_preset_is_an_error(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="only URDF robots"):
         robot_from_args("planar2", params=str(_write(tmp_path, GOOD)))
+
+
+def test_a_description_without_joints_is_a_clear_error(paper_run) -> None:  # noqa: ANN001
+    s = paper_run.samples.take(slice(0, 20))
+    bare = JointSamples(s.t, s.q, s.qd, s.tau, s.joint_names, source="bag.mcap",
+                        meta={"robot_description": '<robot name="two_link"><link name="base"/></robot>'})
+    with pytest.raises(ParameterError, match="bag.mcap: /robot_description: the URDF has no movable joint"):
+        robot_from_args(samples=bare)
+    broken = JointSamples(s.t, s.q, s.qd, s.tau, s.joint_names, source="bag.mcap",
+                          meta={"robot_description": "<robot name='x'><joint name='j' type='revolute'>"})
+    with pytest.raises(ParameterError, match="not a usable URDF"):
+        robot_from_args(samples=broken)

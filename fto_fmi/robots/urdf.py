@@ -483,9 +483,12 @@ class URDFRobot(RigidBodyModel):
             model = pin.buildModelFromXML(text)
         except (RuntimeError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ParameterError(f"{source}: not a usable URDF ({first}); check the robot description") from exc
+            raise ParameterError(
+                f"{source}: not a usable URDF ({first}); fix the robot description or name the robot "
+                "with --robot / --urdf"
+            ) from exc
         if model.nv == 0:
-            raise ParameterError(f"{source}: the URDF has no movable joint")
+            raise ParameterError(f"{source}: the URDF has no movable joint; name the robot with --robot / --urdf")
         kwargs.setdefault("urdf_text", text)
         return cls(model, **kwargs)
 
