@@ -34,8 +34,8 @@ from .params import RobotParams
 
 Backend = Literal["auto", "vectorised", "pinocchio"]
 
-#: Below this many samples the per-sample pinocchio path is faster than the vectorised one.
-SMALL_BLOCK = 48
+#: Below this many samples the per-sample pinocchio path is faster than the vectorised one (Panda: ~110).
+SMALL_BLOCK = 96
 #: Samples per internal block of the vectorised path (keeps the working set in cache, bounds memory).
 BLOCK = 4096
 
