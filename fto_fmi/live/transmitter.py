@@ -81,7 +81,7 @@ def scenario_frames(db: Any, scenario: Scenario | NLinkScenario, seed: int | Non
 @dataclass
 class TransmitStats:
     """What the transmitter did: cycles and frames sent, late cycles (> 1 period behind), worst lateness (s),
-    send errors, loops started."""
+    send errors, loops started, frames received from others."""
 
     cycles: int = 0
     frames: int = 0
@@ -89,6 +89,7 @@ class TransmitStats:
     max_lateness: float = 0.0
     send_errors: int = 0
     loops: int = 0
+    received: int = 0   #: frames from others (estimates, alarms) read and discarded while waiting
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready copy."""
@@ -100,7 +101,7 @@ class Transmitter:
 
     def __init__(self, bus: can.BusABC, cycles: list[list[can.Message]], period: float, *,
                  clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep, drain: bool = True) -> None:
         if not cycles:
             raise ParameterError("sim-arm: nothing to send (the scenario has no samples)")
         if not (np.isfinite(period) and period > 0):
@@ -110,6 +111,7 @@ class Transmitter:
         self.period = float(period)
         self.clock = clock
         self.sleep = sleep
+        self.drain = drain
         self.stats = TransmitStats()
 
     def run(self, duration: float | None = None, loop: bool = False,
@@ -128,7 +130,7 @@ class Transmitter:
             due = start + k * self.period
             wait = due - self.clock()
             if wait > 0:
-                self.sleep(wait)
+                self._idle(due)
             else:
                 lateness = -wait
                 st.max_lateness = max(st.max_lateness, lateness)
@@ -148,3 +150,17 @@ class Transmitter:
             st.cycles += 1
             k += 1
         return st
+
+    def _idle(self, due: float) -> None:
+        """Wait until ``due`` (monotonic s); with ``drain``, read and discard what others send meanwhile
+        (estimates, alarms), so no queue on the bus or a bridge grows while the arm only talks."""
+        if not self.drain:
+            self.sleep(due - self.clock())
+            return
+        while (left := due - self.clock()) > 0:
+            try:
+                if self.bus.recv(left) is not None:
+                    self.stats.received += 1
+            except can.CanError:
+                self.sleep(max(0.0, due - self.clock()))
+                return
