@@ -124,12 +124,15 @@ def test_planar_urdf_matches_the_analytic_model(backend: str) -> None:
     )
 
 
-def test_planar_urdf_gives_the_same_estimates_on_the_paper_run(paper_run) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("backend", ["reference", "core"])
+def test_planar_urdf_gives_the_same_estimates_on_the_paper_run(paper_run, backend: str) -> None:  # noqa: ANN001
+    if backend == "core":
+        pytest.importorskip("fto_fmi.core")
     samples = paper_run.samples
     urdf = URDFRobot.from_file(PLANAR_URDF)
     obs = build_observers(PAPER_GAINS, 2)
-    a = estimate(samples, urdf, obs, backend="reference")
-    b = estimate(samples, Planar2Link(), obs, backend="reference")
+    a = estimate(samples, urdf, obs, backend=backend)  # type: ignore[arg-type]
+    b = estimate(samples, Planar2Link(), obs, backend=backend)  # type: ignore[arg-type]
     for name in PAPER_GAINS:
         np.testing.assert_allclose(a.tau_ext[name], b.tau_ext[name], atol=1e-8, err_msg=name)
     assert a.metrics["FTO"]["rmse"] == pytest.approx(b.metrics["FTO"]["rmse"], rel=1e-9)
