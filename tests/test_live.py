@@ -390,3 +390,42 @@ def test_sim_arm_sends_every_cycle_of_a_short_scenario(db) -> None:  # noqa: ANN
     asm = CycleAssembler(JointMap.default(), db)
     cycles = _feed(asm, frames)
     assert len(cycles) == 101 and asm.counters.dropped_cycles == 0
+
+
+def test_record_writes_the_overlay_topics_and_reads_back(db, tmp_path) -> None:  # noqa: ANN001
+    import json as _json
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from fto_fmi.live.recorder import McapRecorder
+    from fto_fmi.logs.mcap_io import read_mcap
+
+    scenario = replace(get_scenario("collision"), duration=1.5)  # joint2 hit at 1.2 s
+    cycles = scenario_frames(db, scenario)
+    path = tmp_path / "live.mcap"
+    rec = McapRecorder(path, ("joint1", "joint2"), ["FTO", "GMO"])
+    live: list[np.ndarray] = []
+    li = _listener(db, scenario, recorder=rec, on_estimate=lambda t, e: live.append(e["FTO"].copy()))
+    for k, c in enumerate(cycles):
+        for f in c:
+            li.on_message_received(can.Message(timestamp=1000.0 + k * scenario.dt, arbitration_id=f.arbitration_id,
+                                               data=f.data, is_extended_id=False))
+    li.finish()
+    assert not path.exists()  # nothing under the final name before close
+    rec.close()
+    samples = read_mcap(path)
+    assert len(samples) == len(cycles) == len(live) and samples.tau_ext_ref is not None
+    assert samples.meta["t0_ns"] == 1000 * 10**9
+    est, events = [], []
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _schema, channel, message in reader.iter_messages(topics=["/fto/events"]):
+            if channel.topic == "/fto/events":
+                events.append(_json.loads(message.data))
+        fh.seek(0)
+        for _, _, _, ros in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/fto/FTO/tau_ext"]):
+            est.append(list(ros.effort))
+    assert np.array_equal(np.array(est), np.array(live))
+    assert any(e["joint"] == "joint2" and e["level"] == "collision" and 1.2 <= e["onset"] <= 1.22 for e in events)

@@ -87,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--rate must be in (0, 100000) Hz, got {args.rate}")
     if args.duration is not None and not args.duration > 0:
         raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    open_bus = bus_opener(args)
+    first = open_bus()  # a bus that cannot be opened at all is an error, not a reconnect loop
     recorder = None
     if args.record:
         from ..live.recorder import McapRecorder
@@ -95,8 +97,6 @@ def run(args: argparse.Namespace) -> int:
     period = None if args.rate is None else 1.0 / args.rate
     listener = LiveEstimator(CycleAssembler(jm, db, period=period), estimator, detector=config,
                              joint_timeout=args.joint_timeout, send=args.send, recorder=recorder)
-    open_bus = bus_opener(args)
-    first = open_bus()  # a bus that cannot be opened at all is an error, not a reconnect loop
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

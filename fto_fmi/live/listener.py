@@ -281,6 +281,9 @@ class LiveEstimator(can.Listener):
             arrival = time.perf_counter()
             for cycle in self.assembler.flush():
                 self._process(cycle, arrival, cycle.t)
+            if self.recorder is not None:  # events still on at the end: recorded with end = None
+                for ev in self.detector.finish():
+                    self.recorder.write_event(ev.onset, {"kind": "detection", "phase": "open", **ev.to_dict()})
 
     def detection_score(self) -> dict[str, object] | None:
         """Detection delays / misses / false alarms against the truth frames (None without truth)."""

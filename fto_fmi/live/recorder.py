@@ -3,7 +3,8 @@
 - ``/joint_states`` — sensor_msgs/msg/JointState: decoded q (rad), q̇ (rad/s), τ (N·m) per cycle;
 - ``/ground_truth/tau_ext`` — JointState, effort = τ_d (N·m) when the arm sends truth frames;
 - ``/fto/<observer>/tau_ext`` — JointState, effort = τ̂_ext (N·m);
-- ``/fto/events`` — collision events (JSON, the overlay's schema), written when each event ends;
+- ``/fto/events`` — collision events (JSON, the overlay's schema), written when each event ends (events
+  still on when recording stops are written with ``end`` null);
 - ``/fto/listener`` — the listener's other notes (observer resets, joint timeouts), JSON.
 
 Times are the bus clock (ns). Writing happens on a background thread fed through a bounded queue, so the
@@ -120,8 +121,8 @@ class McapRecorder:
     def _event(self, t: float, event: dict[str, object]) -> None:
         t_ns = int(self._ns(t))
         if event.get("kind") == "detection":
-            if event.get("phase") != "end":
-                return
+            if event.get("phase") == "onset":
+                return  # written once, when it ends (or as still open when recording stops)
             msg = {"observer": self.observers[0], "joint": event["joint_name"], "joint_index": event["joint"],
                    "level": event["level"], "onset": event["onset"], "end": event["end"],
                    "duration": event["duration"], "peak": event["peak"], "peak_time": event["peak_time"]}
