@@ -438,7 +438,7 @@ def write_outputs(analysis: Analysis, source: Path | None, final: Path, label: s
             write_overlay(analysis, source, tmp / "overlay.mcap", options.allow_truncated)
             files.append("overlay.mcap")
         summary = dict(analysis.summary)
-        summary["outputs"] = files
+        summary["outputs"] = [*files, "summary.json"]
         (tmp / "summary.json").write_text(dump_json(summary), "utf-8")
         os.chmod(tmp, 0o777 & ~_umask())
         _replace_dir(tmp, final)

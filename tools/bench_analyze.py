@@ -4,7 +4,8 @@
    motion forth and back at 1 kHz, JointState + ground truth), unless ``--log`` names one.
 2. Runs ``fto-fmi analyze LOG --observer fto,eso,gmo --out TMP/out`` in a child process ``--repeat`` times
    (every output: CSV, Parquet, plots, overlay) and reports the best wall time and the largest peak RSS
-   (``os.wait4``), each as a ratio to its goal.
+   (``os.wait4``), each as a ratio to its goal, and the peak of the RSS summed over the process and any
+   children (sampled every 20 ms; shared pages counted in each, so an upper bound).
 3. In this process, times the stages one by one (read, estimate + detect + score, tables, plots,
    overlay) so the total can be attributed to its owners.
 
@@ -22,6 +23,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -37,19 +39,48 @@ def _make_log(samples: int, path: Path) -> None:
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
-def _run_child(log: Path, out: Path) -> tuple[float, int]:
-    """Wall time (s) and peak RSS (bytes) of one ``fto-fmi analyze`` child process."""
+def _tree_rss(pid: int) -> int:
+    """Resident bytes of a process and all its descendants now (shared pages counted in each: an upper
+    bound), 0 once it is gone."""
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            with open(f"/proc/{p}/status") as fh:
+                total += next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmRSS"))
+            for task in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{task}/children") as fh:
+                    todo += [int(c) for c in fh.read().split()]
+        except (OSError, StopIteration, ValueError):
+            continue
+    return total
+
+
+def _sample_tree(pid: int, peak: list[int], stop: threading.Event) -> None:
+    while not stop.is_set():
+        peak[0] = max(peak[0], _tree_rss(pid))
+        stop.wait(0.02)
+
+
+def _run_child(log: Path, out: Path) -> tuple[float, int, int]:
+    """Wall time (s), peak RSS of the process (bytes, ``wait4``) and the sampled peak of the sum over the
+    process and its children of one ``fto-fmi analyze`` run."""
     exe = Path(sys.executable).with_name("fto-fmi")
     cmd = [str(exe), "analyze", str(log), "--observer", OBSERVERS, "--out", str(out)]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak, stop = [0], threading.Event()
+    sampler = threading.Thread(target=_sample_tree, args=(proc.pid, peak, stop), daemon=True)
+    sampler.start()
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
+    stop.set()
+    sampler.join()
     proc.returncode = os.waitstatus_to_exitcode(status)
     err = proc.stderr.read().decode() if proc.stderr else ""
     if proc.returncode != 0:
         raise SystemExit(f"bench_analyze: fto-fmi analyze failed ({proc.returncode}): {err.strip()}")
-    return wall, int(usage.ru_maxrss) * 1024
+    return wall, int(usage.ru_maxrss) * 1024, peak[0]
 
 
 def _stages(log: Path, out: Path) -> dict[str, float]:
@@ -99,18 +130,21 @@ def main(argv: list[str] | None = None) -> int:
         runs = [_run_child(log, work / f"out{k}") for k in range(args.repeat)]
         wall = min(r[0] for r in runs)
         rss = max(r[1] for r in runs)
+        tree = max(r[2] for r in runs)
         stages = _stages(log, work / "stages")
         n = int(stages.pop("samples"))
         print(f"fto-fmi analyze ({OBSERVERS}) of {n} samples: best wall {wall:.2f} s of {args.repeat} "
               f"(goal {GOAL_S:.0f} s, ratio {wall / GOAL_S:.2f}), peak RSS {rss / 1e6:.0f} MB "
-              f"(goal {GOAL_BYTES / 1e6:.0f} MB, ratio {rss / GOAL_BYTES:.2f})")
+              f"(goal {GOAL_BYTES / 1e6:.0f} MB, ratio {rss / GOAL_BYTES:.2f}); process tree "
+              f"{tree / 1e6:.0f} MB")
         total = sum(stages.values())
         for name, sec in stages.items():
             print(f"  {name:<24s} {sec:6.2f} s  {100 * sec / total:5.1f} %")
         result = {"bench": "analyze", "samples": n, "observers": OBSERVERS, "wall_s": round(wall, 3),
                   "wall_runs_s": [round(r[0], 3) for r in runs], "peak_rss_mb": round(rss / 1e6, 1),
                   "goal_s": GOAL_S, "goal_mb": GOAL_BYTES / 1e6, "wall_ratio_to_goal": round(wall / GOAL_S, 3),
-                  "rss_ratio_to_goal": round(rss / GOAL_BYTES, 3),
+                  "rss_ratio_to_goal": round(rss / GOAL_BYTES, 3), "tree_peak_rss_mb": round(tree / 1e6, 1),
+                  "tree_rss_ratio_to_goal": round(tree / GOAL_BYTES, 3),
                   "stages_s": {k: round(v, 3) for k, v in stages.items()},
                   "cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2)}
         print(json.dumps(result))

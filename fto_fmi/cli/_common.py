@@ -20,6 +20,8 @@ def progress_bar(total: int | None, desc: str, unit: str = "it", stream: Any = N
 
     if enabled is None:
         enabled = sys.stdout.isatty()
+    # no monitor thread (it starts even for a disabled bar): a single-threaded CLI may fork its writers
+    tqdm.monitor_interval = 0
     return tqdm(total=total, desc=desc, unit=unit, file=stream or sys.stderr, disable=not enabled,
                 dynamic_ncols=True, leave=False, unit_scale=True)
 
