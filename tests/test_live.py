@@ -377,10 +377,13 @@ def test_sim_arm_waits_for_a_listener_and_says_when_none_came(db, capsys) -> Non
     assert rc == 2 and "\n" not in err and "no listener announced itself within 0.2 s" in err
 
 
-def test_sim_arm_sends_every_cycle_of_a_short_scenario(db) -> None:  # noqa: ANN001
+def test_sim_arm_sends_every_cycle_of_a_short_scenario(db, monkeypatch) -> None:  # noqa: ANN001
+    """The bus comes from python-can's environment when -i/-c are not given, as python-can's tools do."""
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", "short-run")
     rx = can.Bus(interface="virtual", channel="short-run")
     try:
-        assert main(["sim-arm", "-i", "virtual", "-c", "short-run", "--duration", "0.2", "--rate", "500"]) == 0
+        assert main(["sim-arm", "--duration", "0.2", "--rate", "500"]) == 0
         frames = []
         while (m := rx.recv(0.05)) is not None:
             frames.append(m)
