@@ -432,3 +432,29 @@ def test_record_writes_the_overlay_topics_and_reads_back(db, tmp_path) -> None: 
             est.append(list(ros.effort))
     assert np.array_equal(np.array(est), np.array(live))
     assert any(e["joint"] == "joint2" and e["level"] == "collision" and 1.2 <= e["onset"] <= 1.22 for e in events)
+
+
+def test_robot_may_model_a_subset_of_the_mapped_joints_in_its_own_order(db) -> None:  # noqa: ANN001
+    from fto_fmi.errors import SampleError
+    from fto_fmi.robots import Planar2Link
+
+    jm = JointMap.mit_arm([f"j{k}" for k in range(1, 8)], truth=False)
+    robot = Planar2Link(joint_names=("j3", "j1"))
+    seen: list[np.ndarray] = []
+    li = LiveEstimator(CycleAssembler(jm, db), StreamingEstimator(robot, build_observers(["GMO"], 2)),
+                       on_estimate=lambda t, e: seen.append(e["GMO"]))
+    q = np.arange(7) * 0.1
+    for k in range(5):
+        for f in feedback_frames(db, 1 + k * PERIOD, q, np.zeros(7), np.arange(7) + 1.0):
+            li.on_message_received(f)
+    assert li.counters.estimates == 5
+    ref = StreamingEstimator(robot, build_observers(["GMO"], 2))
+    decoded = [db.decode_message(0x101 + j, feedback_frames(db, 0.0, q, np.zeros(7), np.arange(7) + 1.0)[j].data)
+               for j in (2, 0)]
+    qq = np.array([d["position"] for d in decoded])
+    tt = np.array([d["torque"] for d in decoded])
+    expect = [ref.step(k * PERIOD, qq, np.array([d["velocity"] for d in decoded]), tt)["GMO"] for k in range(5)]
+    assert np.array_equal(np.array(seen), np.array(expect))
+    with pytest.raises(SampleError, match="not all in the joint map"):
+        LiveEstimator(CycleAssembler(jm, db), StreamingEstimator(Planar2Link(joint_names=("j1", "x")),
+                                                                 build_observers(["GMO"], 2)))

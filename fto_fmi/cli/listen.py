@@ -64,16 +64,18 @@ def run(args: argparse.Namespace) -> int:
     from ..pipeline import StreamingEstimator, build_observers
     from ..robots.select import robot_from_args
 
+    chosen = None if not args.joints else [j.strip() for j in args.joints.split(",") if j.strip()]
     if args.joint_map:
         jm = JointMap.load(args.joint_map)
-        robot = robot_from_args(args.robot, args.urdf, joint_names=jm.joint_names, params=args.robot_params)
+        robot = robot_from_args(args.robot, args.urdf, joint_names=chosen or jm.joint_names,
+                                params=args.robot_params)
     elif args.urdf or (args.robot and args.robot.strip().lower() != "planar2"):
         # another robot on the arm protocol: joint k of the robot on JOINT<k>_FEEDBACK (what sim-arm sends)
-        robot = robot_from_args(args.robot, args.urdf, params=args.robot_params)
+        robot = robot_from_args(args.robot, args.urdf, joint_names=chosen, params=args.robot_params)
         jm = JointMap.mit_arm(robot.joint_names)
     else:
         jm = JointMap.default()
-        robot = robot_from_args(args.robot, None, joint_names=jm.joint_names)
+        robot = robot_from_args(args.robot, None, joint_names=chosen or jm.joint_names)
     db = load_dbc(args.dbc or jm.dbc_path)
     observers = build_observers(parse_observers(args.observer, ("FTO",)), robot.n)
     estimator = StreamingEstimator(robot, observers, backend=args.backend)

@@ -98,7 +98,8 @@ class LiveCounters:
 class LiveEstimator(can.Listener):
     """Frames in, estimates and events out (see the module docstring).
 
-    ``estimator`` works in the robot's joint order; the joint map's order is mapped onto it by name.
+    ``estimator`` works in the robot's joint order; the joint map's joints are mapped onto it by name (the
+    robot may model a subset of them).
     The first observer of the estimator drives detection, alarms and the estimate frames.
     ``joint_timeout``: s without frames of a joint before a joint-timeout alarm.
     """
@@ -111,9 +112,9 @@ class LiveEstimator(can.Listener):
         self.estimator = estimator
         robot_names = tuple(estimator.robot.joint_names)
         map_names = assembler.joint_map.joint_names
-        if set(robot_names) != set(map_names) or len(robot_names) != len(map_names):
-            raise SampleError(f"listen: joint map joints {list(map_names)} do not match the robot's "
-                              f"{list(robot_names)}; rename them in the joint map")
+        if not set(robot_names) <= set(map_names):
+            raise SampleError(f"listen: the robot's joints {list(robot_names)} are not all in the joint map "
+                              f"{list(map_names)}; rename them in the joint map or choose --joints")
         self.joint_names = robot_names
         self._order = np.array([map_names.index(name) for name in robot_names])
         self.primary = estimator.observers[0].name
@@ -304,7 +305,7 @@ class LiveEstimator(can.Listener):
             return {"elapsed": now - self.started, "frames": a.frames, "cycles": a.cycles, "rate_hz": rate,
                     "dropped": a.dropped_cycles, "unknown": a.unknown_ids, "bad_dlc": a.bad_dlc,
                     "p99_ms": self.latency.describe()["p99_ms"], "alarm": self.alarm,
-                    "stale": [self.joint_names[j] for j in self.stale] if self.stale else [],
+                    "stale": [self.assembler.joint_map.joint_names[j] for j in self.stale],
                     "tau_ext": None if not self.last else self.last[self.primary].tolist(),
                     "reconnects": self.counters.reconnects}
 
