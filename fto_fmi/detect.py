@@ -260,7 +260,8 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
         lead = x[_lead_mask(t, config)]
         if arm >= t.size or lead.shape[0] < 2:
             warnings.append(f"detection off: the record ({t[-1] - t[0]:.3f} s) is shorter than the "
-                            f"{config.lead_in} s lead-in needed to measure noise; give explicit thresholds")
+                            f"{config.lead_in} s lead-in needed to measure noise; "
+                            "shorten the lead-in or give explicit thresholds")
             return Detection([], None, None, warnings)
         thr = thresholds_from_noise(lead, config)
     thr = thr.for_joints(len(names))

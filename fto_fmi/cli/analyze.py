@@ -135,7 +135,9 @@ def format_log_table(summary: dict[str, object]) -> str:
         rows.append(row)
     lines += format_table(rows, groups)
     report: dict[str, list[str]] = summary.get("read_report") or {}  # type: ignore[assignment]
-    warnings = report.get("warnings", [])
+    warnings = list(report.get("warnings", []))
+    for obs in observers.values():  # detection warnings (the same for every observer: shown once)
+        warnings += [w for w in obs.get("warnings", []) if w not in warnings]  # type: ignore[union-attr]
     for w in warnings[:5]:
         lines.append(f"  warning: {w}")
     if len(warnings) > 5:
