@@ -458,3 +458,22 @@ def test_robot_may_model_a_subset_of_the_mapped_joints_in_its_own_order(db) -> N
     with pytest.raises(SampleError, match="not all in the joint map"):
         LiveEstimator(CycleAssembler(jm, db), StreamingEstimator(Planar2Link(joint_names=("j1", "x")),
                                                                  build_observers(["GMO"], 2)))
+
+
+def test_a_failing_cycle_is_counted_and_the_listener_goes_on(db, monkeypatch) -> None:  # noqa: ANN001
+    li = _listener(db, get_scenario("collision"))
+    real = li.estimator.step
+    calls = {"n": 0}
+
+    def flaky(*args):  # noqa: ANN002, ANN202
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise FloatingPointError("boom")
+        return real(*args)
+
+    monkeypatch.setattr(li.estimator, "step", flaky)
+    for c in _cycles(db, 10):
+        for f in c:
+            li.on_message_received(f)
+    assert li.counters.processing_errors == 1 and li.counters.estimates == 9
+    assert li.last_error == "FloatingPointError: boom" and li.counters.bus_errors == 0

@@ -156,9 +156,9 @@ class LiveEstimator(can.Listener):
                 for cycle in self.assembler.feed(msg):
                     self._process(cycle, arrival, float(msg.timestamp))
                 self._check_stale(float(msg.timestamp))
-            except FtoError as exc:
+            except Exception as exc:  # noqa: BLE001 - must not reach the Notifier (it would look like a bus fault)
                 self.counters.processing_errors += 1
-                self.last_error = str(exc)
+                self.last_error = str(exc) if isinstance(exc, FtoError) else f"{type(exc).__name__}: {exc}"
 
     def on_error(self, exc: Exception) -> None:
         """The bus failed under the Notifier: count it and let :func:`run` reconnect."""
