@@ -77,7 +77,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=60.0, help="transmit time per run, default 60 s")
     parser.add_argument("--rate", type=float, default=1000.0, help="cycle rate, default 1000 Hz")
-    parser.add_argument("--clocks", default="grid", help="comma list of frames,grid (default grid)")
+    parser.add_argument("--clocks", default="grid,frames",
+                        help="cycle clocks to measure side by side: grid (listen --rate), frames (default both)")
     parser.add_argument("--observer", default="FTO", help="observer(s) of the listener, default FTO")
     args = parser.parse_args()
     runs = []
