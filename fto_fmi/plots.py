@@ -71,10 +71,12 @@ def _style(name: str, k: int) -> dict[str, object]:
 
 def _zoom_window(t: np.ndarray, joint: int, reference: np.ndarray | None,
                  events: Sequence[Event]) -> tuple[float, float] | None:
-    """[onset − 0.05, onset + 0.25] s around the first reference onset on the joint (else the first event)."""
+    """[onset − 0.05, onset + 0.25] s around the first reference onset on the joint (|τ| above 2 % of its
+    peak), else around the first event."""
     onset: float | None = None
     if reference is not None:
-        on = np.flatnonzero(np.abs(reference[:, joint]) > 0)
+        mag = np.abs(reference[:, joint])
+        on = np.flatnonzero(mag > 0.02 * mag.max()) if mag.max() > 0 else np.zeros(0, dtype=int)
         if on.size:
             onset = float(t[on[0]])
     if onset is None:

@@ -205,3 +205,25 @@ def test_cli_prints_the_table_and_where_the_plots_went(tmp_path, collision_mcap,
     combined = json.loads((tmp_path / "summary.json").read_text())
     assert [s["name"] for s in combined["logs"]] == ["collision"]
     assert combined["options"]["observers"] == ["FTO", "GMO"]
+
+
+def test_many_joints_print_one_row_per_joint_and_observer(tmp_path) -> None:
+    from dataclasses import replace
+
+    from fto_fmi.cli.analyze import WIDE_LIMIT, format_log_table
+
+    base = get_scenario("paper").run(seed=0).samples.crop(0.0, 1.2)
+    summary = analyze_samples(base, tmp_path, "p", AnalyzeOptions(observers=OBS, plots=False))
+    wide = format_log_table(summary).splitlines()
+    assert wide[1].split() == ["joint1", "joint2"] and len(wide) == 4 + len(OBS)
+    names = ("shoulder_" + "x" * 45, "elbow_" + "y" * 45)  # wider than their columns
+    renamed = replace(base, joint_names=names)
+    summary = analyze_samples(renamed, tmp_path, "q", AnalyzeOptions(observers=OBS, plots=False, joints=names))
+    long = format_log_table(summary).splitlines()
+    assert long[1].split()[:3] == ["joint", "observer", "RMSE"]
+    body = long[3:3 + 2 * len(OBS)]
+    firsts = [ln[2:].split("  ")[0] for ln in body]
+    assert firsts == [names[0], "", "", names[1], "", ""]
+    col = long[1].index("observer")
+    assert [ln[col:].split()[0] for ln in body] == list(OBS) * 2
+    assert max(len(ln) for ln in long[1:]) <= WIDE_LIMIT  # the table (line 0 names the record)

@@ -94,6 +94,10 @@ def _ms(x: object) -> str:
     return "-" if x is None else f"{1e3 * float(x):.1f} ms"  # type: ignore[arg-type]
 
 
+#: Widest printed table (characters) before it turns to one row per joint and observer.
+WIDE_LIMIT = 120
+
+
 def _delay_cell(d: dict[str, object]) -> str:
     """Mean delay of a level's detections, with misses and false alarms when there are any."""
     if not d["episodes"]:
@@ -118,22 +122,28 @@ def format_log_table(summary: dict[str, object]) -> str:
              + ("reference torque: yes" if has_ref else "no reference torque (no RMSE, no delays)")]
     sub = ["RMSE [N·m]", "contact delay", "collision delay"] if has_ref else ["contact events",
                                                                               "collision events"]
-    groups = [("", 1)] + [(jn, len(sub)) for jn in joints]
-    rows = [["observer"] + sub * len(joints)]
     observers: dict[str, dict[str, object]] = summary["observers"]  # type: ignore[assignment]
-    for name, obs in observers.items():
-        row = [name]
+
+    def cells(name: str, jn: str) -> list[str]:
+        entry: dict[str, object] = observers[name]["joints"][jn]  # type: ignore[index]
+        if has_ref:
+            det: dict[str, dict[str, object]] = entry["detection"]  # type: ignore[assignment]
+            return [f"{float(entry['rmse']):.4f}",  # type: ignore[arg-type]
+                    _delay_cell(det["contact"]), _delay_cell(det["collision"])]
+        ev: dict[str, int] = entry["events"]  # type: ignore[assignment]
+        return [str(ev["contact"]), str(ev["collision"])]
+
+    # wide (a column group per joint) while it fits a terminal, else one row per joint and observer
+    groups = [("", 1)] + [(jn, len(sub)) for jn in joints]
+    wide = [["observer"] + sub * len(joints)]
+    wide += [[name] + [c for jn in joints for c in cells(name, jn)] for name in observers]
+    table = format_table(wide, groups)
+    if max(len(line) for line in table) > WIDE_LIMIT or len(table[0]) > len(table[1]):  # or a name overflows
+        long = [["joint", "observer", *sub]]
         for jn in joints:
-            entry: dict[str, object] = obs["joints"][jn]  # type: ignore[index]
-            if has_ref:
-                det: dict[str, dict[str, object]] = entry["detection"]  # type: ignore[assignment]
-                row += [f"{float(entry['rmse']):.4f}",  # type: ignore[arg-type]
-                        _delay_cell(det["contact"]), _delay_cell(det["collision"])]
-            else:
-                ev: dict[str, int] = entry["events"]  # type: ignore[assignment]
-                row += [str(ev["contact"]), str(ev["collision"])]
-        rows.append(row)
-    lines += format_table(rows, groups)
+            long += [[jn if k == 0 else "", name, *cells(name, jn)] for k, name in enumerate(observers)]
+        table = format_table(long)
+    lines += table
     report: dict[str, list[str]] = summary.get("read_report") or {}  # type: ignore[assignment]
     warnings = list(report.get("warnings", []))
     for obs in observers.values():  # detection warnings (the same for every observer: shown once)
@@ -182,8 +192,10 @@ def run(args: argparse.Namespace) -> int:
         pngs = [f for f in summary["outputs"] if str(f).endswith(".png")]  # type: ignore[attr-defined]
         others = [f for f in summary["outputs"] if not str(f).endswith(".png")]  # type: ignore[attr-defined]
         print(f"  outputs: {folder}/ ({', '.join(others)})")
-        if pngs:
+        if 0 < len(pngs) <= 3:
             print(f"  plots:   {', '.join(str(Path(folder) / p) for p in pngs)}")
+        elif pngs:
+            print(f"  plots:   {folder}/ ({', '.join(pngs)})")
         print()
     print(f"analysed {len(logs)} of {len(paths)} log(s) in {elapsed:.1f} s; "
           f"combined summary: {out / 'summary.json'}")
