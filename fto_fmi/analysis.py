@@ -11,7 +11,7 @@ failed run leaves either the complete previous folder or the complete new one, n
   noise / settling times (reference known), detection delays, misses, false alarms, reader warnings
   (lists cut at :data:`MAX_LISTED` entries; the counts cover all);
 - ``<joint>.png`` per joint (see :mod:`fto_fmi.plots`);
-- ``overlay.mcap`` for MCAP inputs (see :func:`write_overlay`).
+- ``overlay.mcap``: the input with the estimates and events beside it (see :func:`write_overlay`).
 
 :func:`analyze_logs` runs several logs in worker processes and writes the combined ``OUT/summary.json``.
 Times in s, torques in N·m.
@@ -368,13 +368,14 @@ def estimate_topic(observer: str) -> str:
     return f"/fto/{observer}/tau_ext"
 
 
-def write_overlay(analysis: Analysis, source: Path, target: Path,
+def write_overlay(analysis: Analysis, source: Path | None, target: Path,
                   allow_truncated: bool = False) -> dict[str, int]:
-    """``overlay.mcap``: the input's messages and metadata copied raw, ``/fto/<observer>/tau_ext`` as
+    """``overlay.mcap``: the input — an MCAP's messages and metadata copied raw, for other inputs the joint
+    states as read (``/joint_states``, ``/ground_truth/tau_ext``) — plus ``/fto/<observer>/tau_ext`` as
     JointState (effort = τ̂_ext in N·m, stamped at the input samples' times), one ``/fto/events`` JSON
-    message per event (at its onset) and the observer parameters as the metadata record ``fto_observers``.
-    Returns topic → messages copied from the input. With ``allow_truncated`` a cut-off input is copied
-    up to its last complete record (as the reader read it)."""
+    message per event (at its onset) and the observer parameters and thresholds as the metadata record
+    ``fto_observers``. Returns topic → messages copied from an MCAP input. With ``allow_truncated`` a
+    cut-off input is copied up to its last complete record (as the reader read it)."""
     from .logs.assemble import T0_KEY
     from .logs.mcap_io import McapWriter, seconds_to_ns
 
@@ -382,14 +383,17 @@ def write_overlay(analysis: Analysis, source: Path, target: Path,
     t0_ns = int(s.meta.get(T0_KEY, 0))  # type: ignore[call-overload]
     t_ns = seconds_to_ns(s.t, t0_ns)
     empty = np.zeros((len(s), 0))
+    copied: dict[str, int] = {}
     with McapWriter(target, compression=OVERLAY_COMPRESSION) as writer:
-        try:
-            copied = writer.copy_from(source)
-        except LogError:
-            # the scanner yields every complete record before it reports the cut: keep those
-            if not (allow_truncated and _was_truncated(s)):
-                raise
-            copied = {}
+        if source is not None and source.suffix.lower() == ".mcap":
+            try:
+                copied = writer.copy_from(source)
+            except LogError:
+                # the scanner yields every complete record before it reports the cut: keep those
+                if not (allow_truncated and _was_truncated(s)):
+                    raise
+        else:
+            writer.write_samples(s, t0_ns=t0_ns)
         for name, tau in analysis.estimates.tau_ext.items():
             writer.write_joint_states(estimate_topic(name), t_ns, s.joint_names, empty, None, tau)
         events = [(name, ev) for name, det in analysis.detections.items() for ev in det.events]
@@ -402,6 +406,9 @@ def write_overlay(analysis: Analysis, source: Path, target: Path,
                               schema_name="fto_fmi/CollisionEvent", json_schema=EVENT_SCHEMA)
         meta = {name: json.dumps(params, sort_keys=True)
                 for name, params in analysis.estimates.params.items()}
+        for name, det in analysis.detections.items():
+            if det.thresholds is not None:
+                meta[f"{name}.thresholds"] = json.dumps(det.thresholds.describe(s.joint_names))
         meta["backend"] = str(analysis.summary.get("backend"))
         meta["fto_fmi_version"] = __version__
         writer.add_metadata("fto_observers", meta)
@@ -434,7 +441,7 @@ def write_outputs(analysis: Analysis, source: Path | None, final: Path, label: s
         files.append(write_events(analysis, tmp))
         if options.plots:
             files += write_plots(analysis, tmp, label)
-        if options.overlay and source is not None and source.suffix.lower() == ".mcap":
+        if options.overlay:
             write_overlay(analysis, source, tmp / "overlay.mcap", options.allow_truncated)
             files.append("overlay.mcap")
         summary = dict(analysis.summary)
@@ -490,7 +497,8 @@ def analyze_log(path: str | Path, out_root: str | Path, name: str, options: Anal
 
 def analyze_samples(samples: JointSamples, out_root: str | Path, name: str, options: AnalyzeOptions,
                     progress: Progress | None = None) -> dict[str, object]:
-    """Analyse in-memory samples (no overlay) into ``out_root/name``; return the summary."""
+    """Analyse in-memory samples into ``out_root/name`` (the overlay holds them as read); return the
+    summary."""
     analysis = run_analysis(samples, options, progress)
     analysis.summary = {"log": None, "name": name, **analysis.summary}
     return write_outputs(analysis, None, Path(out_root) / name, name, options)

@@ -173,7 +173,8 @@ def test_in_memory_samples_without_reference(tmp_path, collision_samples) -> Non
     assert summary["reference"] is False and "rmse" not in summary["observers"]["FTO"]["joints"]["joint1"]
     assert summary["observers"]["FTO"]["joints"]["joint2"]["events"]["collision"] >= 1
     assert sorted(p.name for p in (tmp_path / "bare").iterdir()) == [
-        "estimates.csv", "estimates.parquet", "events.csv", "joint1.png", "joint2.png", "summary.json"]
+        "estimates.csv", "estimates.parquet", "events.csv", "joint1.png", "joint2.png", "overlay.mcap",
+        "summary.json"]
 
 
 def test_rerun_replaces_the_folder_atomically(tmp_path, collision_mcap) -> None:
@@ -227,3 +228,21 @@ def test_many_joints_print_one_row_per_joint_and_observer(tmp_path) -> None:
     col = long[1].index("observer")
     assert [ln[col:].split()[0] for ln in body] == list(OBS) * 2
     assert max(len(ln) for ln in long[1:]) <= WIDE_LIMIT  # the table (line 0 names the record)
+
+
+def test_overlay_of_a_table_log_analyses_to_the_same_estimates(tmp_path, collision_samples) -> None:
+    from fto_fmi.logs import write_table
+
+    csv_log = tmp_path / "run.csv"
+    write_table(collision_samples, csv_log)
+    opts = AnalyzeOptions(observers=("FTO", "GMO"), plots=False)
+    first = analyze_log(csv_log, tmp_path / "a", "run", opts)
+    again = analyze_log(tmp_path / "a" / "run" / "overlay.mcap", tmp_path / "b", "run", opts)
+    a = pd.read_csv(tmp_path / "a" / "run" / "estimates.csv")
+    b = pd.read_csv(tmp_path / "b" / "run" / "estimates.csv")
+    # MCAP stamps are whole nanoseconds: the times (and with them each Euler step) move by < 1 ns
+    assert list(a.columns) == list(b.columns)
+    np.testing.assert_allclose(a.to_numpy(), b.to_numpy(), rtol=0, atol=1e-9)
+    def key(s: dict) -> list:
+        return [(e["joint"], e["level"], e["onset_index"], e["end_index"]) for e in s["observers"]["FTO"]["events"]]
+    assert key(first) == key(again) and len(key(first)) >= 4

@@ -1,8 +1,8 @@
 """``fto-fmi analyze``: external-torque estimates, collision events, metrics and plots for recorded logs.
 
-Writes ``OUT/<log>/`` (estimates.csv[/.parquet], summary.json, one PNG per joint, overlay.mcap for MCAP
-inputs) and ``OUT/summary.json`` for all logs; prints a table of RMSE (reference known) and detection
-delays per observer and joint.
+Writes ``OUT/<log>/`` (estimates.csv and .parquet, events.csv, summary.json, one PNG per joint,
+overlay.mcap) and ``OUT/summary.json`` for all logs; prints a table of RMSE (reference known) and
+detection delays per observer and joint.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     det.add_argument("--lead-in", type=float, default=0.5, metavar="S",
                      help="quiet lead-in (s) whose noise sets the default thresholds (default 0.5)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--no-overlay", action="store_true", help="skip overlay.mcap for MCAP inputs")
+    p.add_argument("--no-overlay", action="store_true", help="skip overlay.mcap (input + estimates + events)")
     p.set_defaults(func=run)
 
 
