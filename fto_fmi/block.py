@@ -303,6 +303,7 @@ class ObserverBlock:
         self._phase = "instantiated"
         self._stream: Any = None
         self._config: Any = None
+        self._x: Any = None
         self._dirty = True
         self._n_steps, self._t_start, self._h0, self._uniform, self._t_now = 0, 0.0, 0.0, True, 0.0
 
@@ -363,6 +364,7 @@ class ObserverBlock:
         self._values.update(staged)
         if staged:
             self._dirty = True
+            self._x = None  # robot terms of the inputs: recomputed on next use
 
     def get(self, name: str) -> Any:
         """A variable's value: a float/bool/int for scalars, an array for per-joint variables."""
@@ -430,6 +432,7 @@ class ObserverBlock:
         self._phase = state.phase
         self._n_steps, self._t_start, self._h0, self._uniform, self._t_now = state.counters
         self._config = copy.deepcopy(state.config)
+        self._x = None
         if state.core_state is None:
             self._stream = None
         else:
@@ -474,15 +477,19 @@ class ObserverBlock:
         config = (kind, params, self._scalar("max_step"), arm, friction)
         stream = self._make_stream(config)
         self._config = config
+        self._x = None
         stream.start(self._terms())
         self._stream = stream
 
     def _terms(self) -> Any:
+        """The C arm's robot terms of the current inputs (cached until a value is set)."""
         from . import core
 
-        _, _, _, arm, friction = self._config
-        q, qd, tau = (self._values[k][None, :] for k in ("q", "qd", "tau"))
-        return core.arm_terms_c(np.zeros(1), q, qd, tau, arm, friction).row(0)
+        if self._x is None:
+            _, _, _, arm, friction = self._config
+            q, qd, tau = (self._values[k][None, :] for k in ("q", "qd", "tau"))
+            self._x = core.arm_terms_c(np.zeros(1), q, qd, tau, arm, friction).row(0)
+        return self._x
 
     def _outputs(self) -> None:
         x = self._terms()
