@@ -69,6 +69,8 @@ class AnalyzeOptions:
     """
 
     observers: tuple[str, ...] = DEFAULT_OBSERVERS
+    #: observer name → parameters (gain name → one value or one per joint, ``alpha``); others: defaults
+    params: dict[str, dict[str, object]] = field(default_factory=dict)
     robot: str | None = None
     urdf: str | None = None
     robot_params: str | None = None
@@ -164,7 +166,7 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions,
     """Estimate with every observer, detect, score: the summary of one record (nothing written)."""
     robot = robot_from_args(options.robot, options.urdf, joint_names=options.joints, samples=samples,
                             params=options.robot_params)
-    observers = build_observers(list(options.observers), robot.n)
+    observers = build_observers({name: options.params.get(name, {}) for name in options.observers}, robot.n)
     backend = options.backend or default_backend()
     est = estimate(samples, robot, observers, backend=backend, max_step=options.max_step, progress=progress)
     s = est.samples

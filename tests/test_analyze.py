@@ -246,3 +246,21 @@ def test_overlay_of_a_table_log_analyses_to_the_same_estimates(tmp_path, collisi
     def key(s: dict) -> list:
         return [(e["joint"], e["level"], e["onset_index"], e["end_index"]) for e in s["observers"]["FTO"]["events"]]
     assert key(first) == key(again) and len(key(first)) >= 4
+
+
+def test_observer_parameters_from_the_command_line(tmp_path, collision_mcap) -> None:
+    from fto_fmi.analysis import read_samples
+
+    rc = main(["analyze", str(collision_mcap), "--out", str(tmp_path), "--observer", "fto,gmo", "--no-plots",
+               "--no-overlay", "--param", "fto.alpha=0.8", "--param", "GMO.K=40,90"])
+    assert rc == 0
+    summary = json.loads((tmp_path / "collision" / "summary.json").read_text())
+    assert summary["observers"]["FTO"]["params"]["alpha"] == 0.8
+    assert summary["observers"]["GMO"]["params"]["K"] == [40.0, 90.0]
+    samples = read_samples(collision_mcap, AnalyzeOptions())
+    exp = estimate(samples, Planar2Link(joint_names=samples.joint_names),
+                   build_observers({"FTO": {"alpha": 0.8}, "GMO": {"K": [40.0, 90.0]}}, 2),
+                   backend=summary["backend"])
+    table = pd.read_csv(tmp_path / "collision" / "estimates.csv")
+    np.testing.assert_array_equal(table["FTO_tau_ext_joint2 [N*m]"].to_numpy(), exp.tau_ext["FTO"][:, 1])
+    np.testing.assert_array_equal(table["GMO_tau_ext_joint1 [N*m]"].to_numpy(), exp.tau_ext["GMO"][:, 0])

@@ -78,6 +78,11 @@ def test_truncated_mcap_names_the_place_and_the_remedy(tmp_path, good_mcap, caps
     (["--jobs", "0"], "--jobs must be a positive integer"),
     (["--robot", "nonesuch"], "unknown robot 'nonesuch'"),
     (["--hysteresis", "2", "--contact", "1", "--collision", "2"], "hysteresis (lower/upper) must be in (0, 1]"),
+    (["--param", "FTO.alpha=1.5"], "FTO: alpha must satisfy 0.5 < alpha <= 1, got 1.5"),
+    (["--param", "NDOB.Y=3"], "NDOB is not among the observers run (FTO, ESO, GMO)"),
+    (["--param", "FTO.K3=1"], "FTO: unknown parameter(s) ['K3']"),
+    (["--param", "FTO=1"], "expected OBSERVER.NAME=VALUE"),
+    (["--param", "GMO.K=1,2,3"], "GMO: gain K needs 1 or 2 values (one per joint), got 3"),
 ])
 def test_bad_options_give_one_line(tmp_path, good_mcap, capsys, extra: list[str], message: str) -> None:
     out = tmp_path / "out"

@@ -42,6 +42,29 @@ def parse_observers(text: str | None, default: Sequence[str] = DEFAULT_OBSERVERS
     return tuple(names)
 
 
+def parse_params(items: Sequence[str] | None, observers: Sequence[str]) -> dict[str, dict[str, object]]:
+    """``["FTO.alpha=0.8", "GMO.K=50,80"]`` → {"FTO": {"alpha": 0.8}, "GMO": {"K": [50.0, 80.0]}}.
+
+    The observer must be one of ``observers`` (canonical names); values are one number or one per joint.
+    The observer checks the parameter's name and range when it is built.
+    """
+    out: dict[str, dict[str, object]] = {}
+    for item in items or ():
+        target, sep, value = item.partition("=")
+        obs, dot, key = target.partition(".")
+        if not (sep and dot and obs.strip() and key.strip()):
+            raise ParameterError(f"--param {item!r}: expected OBSERVER.NAME=VALUE, e.g. FTO.alpha=0.8 or "
+                                 "GMO.K=50,80")
+        name = canonical_name(obs)
+        if name not in observers:
+            raise ParameterError(f"--param {item!r}: {name} is not among the observers run "
+                                 f"({', '.join(observers)}); add it to --observer")
+        values = parse_floats(value, f"--param {target.strip()}")
+        assert values is not None
+        out.setdefault(name, {})[key.strip()] = values[0] if len(values) == 1 else values
+    return out
+
+
 def parse_floats(text: str | None, option: str) -> list[float] | None:
     """``"1.5,2"`` → [1.5, 2.0] (one value or one per joint); None stays None."""
     if text is None:

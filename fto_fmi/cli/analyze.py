@@ -23,6 +23,7 @@ from ._common import (
     parse_floats,
     parse_names,
     parse_observers,
+    parse_params,
     progress_bar,
 )
 
@@ -37,6 +38,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--observer", metavar="LIST",
                    help="comma-separated observers (default fto,eso,gmo; "
                         "also ndob, sta, fto_reduced, fto_basic)")
+    p.add_argument("--param", action="append", metavar="OBS.NAME=V",
+                   help="an observer parameter, repeatable: FTO.alpha=0.8, GMO.K=50,80 (one value or one "
+                        "per joint; default: the paper's gains)")
     add_robot_arguments(p)
     add_log_arguments(p)
     p.add_argument("--start", type=float, metavar="S", help="analyse from this time on (s, the log's t)")
@@ -80,8 +84,9 @@ def options_from_args(args: argparse.Namespace) -> object:
 
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise ParameterError(f"--end {args.end} s must be after --start {args.start} s")
+    observers = parse_observers(args.observer)
     return AnalyzeOptions(
-        observers=parse_observers(args.observer), robot=args.robot, urdf=args.urdf,
+        observers=observers, params=parse_params(args.param, observers), robot=args.robot, urdf=args.urdf,
         robot_params=args.robot_params, joints=parse_names(args.joints, "--joints"),
         allow_truncated=args.allow_truncated,
         joint_map=args.joint_map, topic=args.topic, start=args.start, end=args.end,
