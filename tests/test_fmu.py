@@ -268,3 +268,23 @@ def test_cli_builds_the_fmus_and_prints_the_table(tmp_path, capsys):
     assert main(["fmu", "variables"]) == 0
     text = capsys.readouterr().out
     assert "| `tau_ext[2]` | output | Float64 | N.m |" in text and "**TwoLinkArm**" in text
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_arm_noise_seed_and_start_values_through_simulate_fmu(fmus, version):
+    path = str(fmus[("TwoLinkArm", version)])
+    q = "q[1]" if version == 2 else "q"
+
+    def run(**start):
+        return fmpy.simulate_fmu(path, stop_time=0.3, output_interval=1e-3, start_values=start)[q]
+
+    a, b, c = run(seed=3), run(seed=3), run(seed=4)
+    np.testing.assert_array_equal(a, b)              # equal seeds give equal runs
+    assert not np.array_equal(a, c)                  # other seeds other noise
+    quiet = run(seed=3, q_var=0.0, tau_var=0.0)
+    assert 0 < np.max(np.abs(a - quiet)) < 1e-3      # the noise is small against the motion
+    obs = fmpy.simulate_fmu(str(fmus[("FtoObserver", version)]), stop_time=0.01, output_interval=1e-3,
+                            start_values={"observer": 6, **({"Y[1]": 5.0} if version == 2 else {"Y": [5.0, 5.0]})},
+                            output=["observer", "Y[1]" if version == 2 else "Y"])
+    assert len(obs) == 11 and set(obs["observer"]) == {6}
+    assert np.all(np.asarray(obs["Y[1]" if version == 2 else "Y"]) == 5.0)
