@@ -152,7 +152,8 @@ def format_log_table(summary: dict[str, object]) -> str:
     report: dict[str, list[str]] = summary.get("read_report") or {}  # type: ignore[assignment]
     warnings = list(report.get("warnings", []))
     for obs in observers.values():  # detection warnings (the same for every observer: shown once)
-        warnings += [w for w in obs.get("warnings", []) if w not in warnings]  # type: ignore[union-attr]
+        det_warnings: list[str] = obs.get("warnings") or []  # type: ignore[assignment]
+        warnings += [w for w in det_warnings if w not in warnings]
     for w in warnings[:5]:
         lines.append(f"  warning: {w}")
     if len(warnings) > 5:
