@@ -12,6 +12,9 @@ from types import FrameType
 from ._bus import add_bus_arguments, bus_opener
 from ._common import add_robot_arguments, parse_floats, parse_observers
 
+#: Seconds between status lines when stdout is not a terminal.
+LOG_EVERY = 5.0
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``listen``."""
@@ -38,7 +41,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--record", metavar="OUT.mcap", help="record joint states, estimates and events as MCAP")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     p.add_argument("--summary", metavar="FILE", help="write the exit summary as JSON")
-    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.add_argument("--quiet", action="store_true",
+                   help="no live status line (on a terminal it updates in place; otherwise one line every 5 s)")
     p.set_defaults(func=run)
 
 
@@ -114,9 +118,14 @@ def run(args: argparse.Namespace) -> int:
     def opener():  # noqa: ANN202 - first call hands over the bus opened above
         return pending.pop() if pending else open_bus()
 
+    last_line = [0.0]
+
     def status(st: dict[str, object]) -> None:
         if tty:
             print("\r" + _status_line(st), end="", flush=True)
+        elif not args.quiet and float(st["elapsed"]) - last_line[0] >= LOG_EVERY:  # type: ignore[arg-type]
+            last_line[0] = float(st["elapsed"])  # type: ignore[arg-type]
+            print(_status_line(st), flush=True)  # not a terminal (a log): one line every LOG_EVERY s
 
     try:
         listen(opener, listener, duration=args.duration, stop=stop, on_status=status)
