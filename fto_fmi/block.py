@@ -1,6 +1,6 @@
 """The FMU-compatible stepping block: the FMI co-simulation life cycle of ``FtoObserver`` in Python.
 
-It reads the same variable table as the FMUs (``fmu/variables.toml``) and runs the same C core
+It reads the same variable table as the FMUs (``fto_fmi/data/fmu_variables.toml``) and runs the same C core
 (:mod:`fto_fmi.core`), so a Python master or script can use the observer exactly as it would use the FMU:
 
     blk = ObserverBlock(observer="FTO", alpha=0.9)          # instantiate with parameters (FMI 3 names)
@@ -39,7 +39,7 @@ from . import core as core_types
 from .errors import CoreError, ParameterError
 
 #: The variable table, next to the FMU sources in the checkout.
-TABLE_PATH = Path(__file__).resolve().parents[1] / "fmu" / "variables.toml"
+TABLE_PATH = Path(__file__).resolve().parent / "data" / "fmu_variables.toml"
 
 TYPES = ("Float64", "Boolean", "Int32", "Enumeration")
 CAUSALITIES = ("parameter", "input", "output")
@@ -117,7 +117,7 @@ class Table:
 
 
 def _fail(where: str, what: str) -> ParameterError:
-    return ParameterError(f"{TABLE_PATH.name}: {where}: {what}; fix fmu/variables.toml")
+    return ParameterError(f"{TABLE_PATH.name}: {where}: {what}; fix fto_fmi/data/fmu_variables.toml")
 
 
 def _variable(model: str, raw: Mapping[str, Any], units: Mapping[str, Any],
@@ -190,7 +190,7 @@ def load_table(path: Path = TABLE_PATH) -> Table:
         raise CoreError(f"the FMU variable table {path} is missing; fto_fmi.block needs a source checkout "
                         "(pip install -e .)") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML ({exc}); fix fmu/variables.toml") from None
+        raise ParameterError(f"{path}: not valid TOML ({exc}); fix fto_fmi/data/fmu_variables.toml") from None
     units = {str(k): dict(v) for k, v in raw.get("units", {}).items()}
     enums = {str(k): tuple(v["items"]) for k, v in raw.get("enumerations", {}).items()}
     enum_docs = {str(k): str(v.get("description", "")) for k, v in raw.get("enumerations", {}).items()}

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Build the four FMUs (FtoObserver and TwoLinkArm, FMI 2.0 and FMI 3.0 co-simulation) into ``fmu/dist``.
 
-Per model and FMI version: generate the descriptions and C tables from ``fmu/variables.toml``
+Per model and FMI version: generate the descriptions and C tables from ``fto_fmi/data/fmu_variables.toml``
 (tools/gen_fmu_sources.py), compile the glue, the model and the core with gcc
 (``-std=c99 -Wall -Wextra -Wpedantic -Werror -ffp-contract=off``) against the FMI headers fmpy ships, and
 zip ``modelDescription.xml``, ``binaries/<platform>/<Model>.so`` and ``sources/`` (FMI 3: with
@@ -27,7 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "fmu" / "src"
 DIST = ROOT / "fmu" / "dist"
-TABLE = ROOT / "fmu" / "variables.toml"
+TABLE = ROOT / "fto_fmi" / "data" / "fmu_variables.toml"
 CC = os.environ.get("CC", "gcc")
 WARNINGS = ("-Wall", "-Wextra", "-Wpedantic", "-Werror")
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
