@@ -254,8 +254,8 @@ class LiveEstimator(can.Listener):
             self.recorder.write_event(t, record)
 
     def announce(self) -> None:
-        """With ``send``: put the current alarm state on the bus (done on every (re)connect, so an arm or
-        ``sim-arm --wait-for-listener`` knows a listener is there)."""
+        """With ``send``: put the current alarm state on the bus (:func:`run` does it on every (re)connect
+        and every second, a heartbeat: an arm or ``sim-arm --wait-for-listener`` knows a listener is there)."""
         with self._lock:
             self._send_alarm(time.time(), "joint_timeout" if self.stale else self.alarm, None, 0.0)
 
@@ -345,9 +345,11 @@ def _quiet(func: Callable[[], Any]) -> None:
 
 def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration: float | None = None,
         stop: threading.Event | None = None, on_status: Callable[[dict[str, object]], None] | None = None,
-        status_every: float = 0.5, backoff: tuple[float, float] = (0.1, 5.0)) -> LiveEstimator:
+        status_every: float = 0.5, backoff: tuple[float, float] = (0.1, 5.0),
+        heartbeat: float = 1.0) -> LiveEstimator:
     """Listen until ``duration`` s passed or ``stop`` is set; reconnect (back-off from ``backoff[0]`` doubling
-    to ``backoff[1]`` s) when opening or reading the bus fails. Returns the listener (ask it for a summary)."""
+    to ``backoff[1]`` s) when opening or reading the bus fails. With ``listener.send`` the alarm state goes
+    on the bus at every connect and every ``heartbeat`` s. Returns the listener (ask it for a summary)."""
     stop = stop or threading.Event()
     deadline = None if duration is None else time.monotonic() + duration
 
@@ -375,9 +377,14 @@ def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration
         listener.announce()
         try:
             next_status = time.monotonic() + status_every
+            next_beat = time.monotonic() + heartbeat
             while not stop.is_set() and remaining() > 0 and not listener.bus_failed.is_set():
                 listener.bus_failed.wait(min(0.05, max(0.0, remaining())))
-                if on_status is not None and time.monotonic() >= next_status:
+                now = time.monotonic()
+                if now >= next_beat:
+                    next_beat += heartbeat
+                    listener.announce()
+                if on_status is not None and now >= next_status:
                     next_status += status_every
                     on_status(listener.status())
         finally:
