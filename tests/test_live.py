@@ -187,9 +187,20 @@ def test_listener_equals_batch_estimate_of_its_candump_log(db, tmp_path, period)
     write_can_log(received, log)
     samples = read_can_log(log, joint_map=JointMap.default(),
                            assembler=None if period is None else {"period": period})
-    batch = estimate(samples, scenario.robot(), li.estimator.observers, backend="core")
-    assert len(live) == len(samples) == li.assembler.counters.cycles
-    assert np.array_equal(np.array([t for t, _ in live]), samples.t)
+    if period is None:  # what `fto-fmi analyze run.log` computes: its reader, robot, estimates, detection
+        from fto_fmi.analysis import AnalyzeOptions, read_samples, run_analysis
+
+        options = AnalyzeOptions(observers=("FTO", "GMO"), backend="core",
+                                 params={k: dict(scenario.observers[k]) for k in ("FTO", "GMO")})
+        analysis = run_analysis(read_samples(log, options), options)
+        batch = analysis.estimates
+        batch_events = [(e.joint, e.level, e.onset, e.peak, e.end) for e in analysis.detections["FTO"].events]
+        live_events = [(e.joint, e.level, e.onset, e.peak, e.end) for e in li.detector.events()]
+        assert batch_events and live_events == batch_events  # the streaming detector finds the same events
+    else:
+        batch = estimate(samples, scenario.robot(), li.estimator.observers, backend="core")
+    assert len(live) == len(samples) == li.assembler.counters.cycles == len(batch.samples)
+    assert np.array_equal(np.array([t for t, _ in live]), batch.samples.t)
     for name in ("FTO", "GMO"):
         assert np.array_equal(np.array([e[name] for _, e in live]), batch.tau_ext[name])
 
