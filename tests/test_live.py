@@ -104,6 +104,14 @@ def test_missing_truth_keeps_the_cycle_without_reference(db) -> None:  # noqa: A
     assert got[5].tau_ext_ref is None and got[6].tau_ext_ref is not None
 
 
+def test_a_stamp_slightly_behind_is_not_a_time_jump(db) -> None:  # noqa: ANN001
+    frames = [f for c in _cycles(db, 20) for f in c]
+    frames[31].timestamp = frames[30].timestamp - 5e-5  # merged channels: 50 µs out of order
+    asm = CycleAssembler(JointMap.default(), db)
+    got = _feed(asm, frames)
+    assert len(got) == 20 and asm.counters.time_jumps == 0 and [c.index for c in got if c.reset] == [0]
+
+
 @pytest.mark.parametrize("fault,reason", [("time_jump", "time_jump"), ("gap", "gap"), ("restart", "restart")])
 def test_time_jumps_gaps_and_restarts_flag_a_reset(db, fault: str, reason: str) -> None:  # noqa: ANN001
     first = _cycles(db, 20)

@@ -26,8 +26,10 @@ The same code serves the CAN-log reader and the live listener. Rules:
   when the interface's timestamps jitter (USB adapters, network bridges): the observers then integrate
   over the arm's true sample interval instead of the transport's bursts.
 - Continuity: a cycle is flagged ``reset`` (the observer must re-initialise) when it is the first, when
-  time went backwards (``time_jumps``), after a silence longer than ``gap`` s (``gaps``), or when the
-  position jumps by more than ``jump`` rad beyond what the velocity explains (``restarts``: arm restarted).
+  time went backwards by more than ``backstep`` s (default 1 ms; less is taken as stamps of merged
+  channels) or a cycle is not later than the one before (``time_jumps``), after a silence longer than
+  ``gap`` s (``gaps``), or when the position jumps by more than ``jump`` rad beyond what the velocity
+  explains (``restarts``: arm restarted).
 """
 
 from __future__ import annotations
@@ -107,18 +109,21 @@ class CycleAssembler:
     """Feed CAN frames, get completed :class:`Cycle` objects (see the module docstring for the rules).
 
     ``gap``: silence (s) after which the next cycle re-initialises the observer; ``jump``: position
-    discontinuity (rad) taken as an arm restart; ``span_fraction``: how much of a period one cycle's
-    frames may spread over.
+    discontinuity (rad) taken as an arm restart; ``span_fraction``: the silence, as a fraction of the
+    period, that starts a new cycle while unaligned; ``period``/``resync``: the grid clock (s);
+    ``backstep``: how far (s) a stamp may lie behind the newest without counting as a time jump.
     """
 
     def __init__(self, joint_map: JointMap, db: Any, *, gap: float = 0.1, jump: float = 0.1,
-                 span_fraction: float = 0.5, period: float | None = None, resync: float = 0.02) -> None:
+                 span_fraction: float = 0.5, period: float | None = None, resync: float = 0.02,
+                 backstep: float = 1e-3) -> None:
         if period is not None and not (np.isfinite(period) and period > 0):
             raise LogError(f"cycle assembler: period must be > 0 s, got {period}")
         if not (np.isfinite(resync) and resync > 0):
             raise LogError(f"cycle assembler: resync must be > 0 s, got {resync}")
         self.grid_period = None if period is None else float(period)
         self.resync = float(resync)
+        self.backstep = float(backstep)
         self._drops_since = 0
         joint_map.validate(db)
         self.joint_map = joint_map
@@ -188,15 +193,19 @@ class CycleAssembler:
         prev_ts = self._last_ts
         if prev_ts is None:
             self._first_ts = ts
-        elif ts < prev_ts:
+            self._last_ts = ts
+        elif ts < prev_ts - self.backstep:
             out += self._close()
             self._pending_reason = "time_jump"
             self._unalign()
+            self._last_ts = ts
         elif ts - prev_ts > self.gap:
             out += self._close()
             self._pending_reason = "gap"
             self._unalign()
-        self._last_ts = ts
+            self._last_ts = ts
+        elif ts > prev_ts:
+            self._last_ts = ts  # a stamp slightly behind the newest (merged channels) is not a jump
         if fid == self._ref_id:
             self._note_period(ts)
         if self._open:
