@@ -115,3 +115,20 @@ def test_panda_log_tool_round_trip_with_current_effort(tmp_path: Path, panda_run
         panda_run.samples, panda_collision_scenario().robot(), obs, backend="reference"
     ).tau_ext["FTO"]
     np.testing.assert_allclose(from_log, in_memory, atol=1e-6)
+
+
+def test_joint_torque_profiles_on_the_panda() -> None:
+    """The n-DOF scenario takes the joint-torque profiles too; the plant responds to them."""
+    from dataclasses import replace
+
+    from fto_fmi.sim import Step
+
+    base = panda_collision_scenario()
+    quiet = replace(base, duration=0.3, disturbances=())
+    pushed = replace(quiet, disturbances=(lambda r: Step(joint=5, amplitude=2.0, start=0.1),))
+    a, b = quiet.run(seed=1), pushed.run(seed=1)
+    t = b.samples.t
+    assert np.all(b.tau_d[t >= 0.1, 5] == 2.0) and np.all(b.tau_d[t < 0.1] == 0.0)
+    assert np.all(a.tau_d == 0.0)
+    np.testing.assert_array_equal(a.q[t <= 0.1], b.q[t <= 0.1])  # same noise, same motion until the push
+    assert np.abs(a.q[-1, 5] - b.q[-1, 5]) > 1e-4  # the push moves joint 6 off its track
