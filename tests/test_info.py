@@ -56,10 +56,15 @@ def test_can_log_counts_frames_by_id_and_unknown_ids(tmp_path) -> None:
     frames = list(can.LogReader(str(SHIPPED / "collision.log")))[:3000]
     stray = [can.Message(timestamp=frames[-1].timestamp + k * 1e-3, arbitration_id=0x7AB, data=b"\x01\x02",
                          is_extended_id=False) for k in range(7)]
+    t_end = frames[-1].timestamp
+    odd = [can.Message(timestamp=t_end + 0.01, arbitration_id=0x101, is_error_frame=True, data=b"\x00" * 8),
+           can.Message(timestamp=t_end + 0.02, arbitration_id=0x102, is_remote_frame=True, dlc=8)]
     extra = tmp_path / "extra.log"
-    write_can_log(frames + stray, extra)
+    write_can_log(frames + stray + odd, extra)
     info = describe_log(extra)
-    assert info["format"] == "can" and info["frames_total"] == len(frames) + 7
+    assert info["error_frames"] == 1 and info["remote_frames"] == 1
+    frames = frames + odd[1:]  # the remote frame is counted under its ID, the error frame apart
+    assert info["format"] == "can" and info["frames_total"] == len(frames) + 7 + 1
     assert info["unknown_frames"] == 7 and info["unknown_ids"] == ["0x7AB"]
     by_id = {f["id"]: f for f in info["ids"]}
     assert by_id["0x7AB"]["message"] is None and by_id["0x7AB"]["dlc"] == [2]
@@ -69,13 +74,14 @@ def test_can_log_counts_frames_by_id_and_unknown_ids(tmp_path) -> None:
     assert info["joint_states"]["counters"]["unknown_ids"] == 7
 
 
-def test_csv_table_columns_rows_and_joints(tmp_path, run_samples) -> None:
-    path = tmp_path / "run.csv"
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_table_columns_rows_and_joints(tmp_path, run_samples, suffix: str) -> None:
+    path = tmp_path / f"run{suffix}"
     write_table(run_samples, path)
     info = describe_log(path)
-    assert info["format"] == "csv" and info["rows"] == len(run_samples)
-    assert info["columns"][0].startswith("t")
-    assert info["joint_states"]["samples"] == len(run_samples)
+    assert info["format"] == suffix[1:] and info["rows"] == len(run_samples)
+    assert info["columns"][0].startswith("t") and any(c.startswith("tau_ext_joint2") for c in info["columns"])
+    assert info["joint_states"]["samples"] == len(run_samples) and info["joint_states"]["reference"]
 
 
 def test_cli_text_and_json(mcap_log, capsys) -> None:
