@@ -122,8 +122,9 @@ def format_log_table(summary: dict[str, object]) -> str:
     joints: list[str] = list(summary["joints"])  # type: ignore[call-overload]
     has_ref = bool(summary.get("reference"))
     span = summary["time_span"]
+    rate = summary.get("rate_hz")
     lines = [f"{summary.get('name')}: {summary['samples']} samples, {span[1] - span[0]:.3f} s"  # type: ignore[index]
-             f" at {summary.get('rate_hz') or 0:.0f} Hz, joints {', '.join(joints)}; "
+             + (f" at {rate:.0f} Hz" if rate else "") + f", joints {', '.join(joints)}; "
              + ("reference torque: yes" if has_ref else "no reference torque (no RMSE, no delays)")]
     sub = ["RMSE [N·m]", "contact delay", "collision delay"] if has_ref else ["contact events",
                                                                               "collision events"]
