@@ -14,8 +14,9 @@ from typing import Literal
 import numpy as np
 
 from .errors import ParameterError, SampleError
-from .observers import Observer, ObserverTerms, ReferenceStream, compute_terms, make_observer
+from .observers import Observer, ReferenceStream, compute_terms, make_observer
 from .observers.discrete import check_max_step
+from .observers.terms import terms_from_arrays
 from .robots.base import RobotModel
 from .samples import JointSamples
 
@@ -116,6 +117,10 @@ class StreamingEstimator:
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
         """τ̂_ext (N·m) of each observer at time t (s) for joint state q (rad), q̇ (rad/s), τ (N·m)."""
-        one = JointSamples(np.array([t]), q[None, :], qd[None, :], tau[None, :], self.robot.joint_names)
-        row: ObserverTerms = compute_terms(self.robot, one, self.families).row(0)
+        x = np.stack([np.asarray(q, dtype=float), np.asarray(qd, dtype=float), np.asarray(tau, dtype=float)])
+        if x.shape != (3, self.robot.n) or not np.isfinite(x).all() or not np.isfinite(t):
+            raise SampleError(
+                f"sample at t={t} s: need finite q, qd, tau of {self.robot.n} joints each, got {x.tolist()}"
+            )
+        row = terms_from_arrays(self.robot, np.array([float(t)]), x[0:1], x[1:2], x[2:3], self.families).row(0)
         return {obs.name: stream.step(row) for obs, stream in zip(self.observers, self.streams, strict=True)}

@@ -66,8 +66,14 @@ class ObserverTerms:
 def compute_terms(robot: RobotModel, samples: JointSamples,
                   families: Iterable[Family] = FAMILIES) -> ObserverTerms:
     """The terms of ``families`` for every sample of ``samples`` (joints in the robot's order)."""
+    return terms_from_arrays(robot, samples.t, samples.q, samples.qd, samples.tau, families)
+
+
+def terms_from_arrays(robot: RobotModel, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                      families: Iterable[Family] = FAMILIES) -> ObserverTerms:
+    """The terms of ``families`` from already validated arrays: t [N] s, q [N, n] rad, q̇ [N, n] rad/s,
+    τ [N, n] N·m (the per-sample path of the live listener uses this without building JointSamples)."""
     fams = set(families)
-    q, qd, tau = samples.q, samples.qd, samples.tau
     fields: dict[str, np.ndarray] = {}
     if "momentum" in fams:
         fields["p"] = robot.momentum(q, qd)
@@ -75,4 +81,4 @@ def compute_terms(robot: RobotModel, samples: JointSamples,
     if "velocity" in fams:
         m = robot.mass_matrix(q)
         fields.update(q=q, qd=qd, tau_a=robot.tau_a(q, qd, tau), M=m, Minv=np.linalg.inv(m))
-    return ObserverTerms(samples.t, **fields)
+    return ObserverTerms(t, **fields)
