@@ -19,7 +19,7 @@ Times in s, torques in N·m.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
 import math
 import os
@@ -55,8 +55,12 @@ Progress = Callable[[int], None]
 
 
 def default_backend() -> Backend:
-    """``core`` when the compiled core is installed, else the NumPy ``reference``."""
-    return "core" if importlib.util.find_spec("fto_fmi.core") is not None else "reference"
+    """``core`` when the compiled core loads, else the NumPy ``reference`` (slower, same estimates)."""
+    try:
+        importlib.import_module("fto_fmi.core")
+    except (ImportError, OSError):
+        return "reference"
+    return "core"
 
 
 @dataclass(frozen=True)
