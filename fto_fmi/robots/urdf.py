@@ -36,6 +36,8 @@ Backend = Literal["auto", "vectorised", "pinocchio"]
 
 #: Below this many samples the per-sample pinocchio path is faster than the vectorised one (Panda: ~110).
 SMALL_BLOCK = 96
+#: The terms one momentum-family tree pass gives together.
+MOMENTUM_KEYS = frozenset({"p", "ctqd", "g"})
 #: Samples per internal block of the vectorised path (keeps the working set in cache, bounds memory).
 BLOCK = 4096
 
@@ -179,9 +181,9 @@ class _BodyPass:
     Each joint frame is rotated (constant Q_i) so that the joint axis is z: the transform from the parent
     frame is then ``x_i = Rz(q_i)ᵀ K_i x_λ`` with one constant matrix K_i, the body's inertia and centre of
     mass are constants, and ``S_i = [0; z]`` (revolute) or ``[z; 0]`` (prismatic). Forward: body velocity
-    v_i (and the acceleration a_i at q̈ = 0, and the gravity vector) per frame. Backward: subtree wrenches
-    (momentum H, gravity W, RNEA force F = Σ I a + v ×* I v) carried to the parent. Then
-    ``p_i = S·H_i``, ``(Cᵀq̇)_i = (v_i × S)·H_i``, ``G_i = −S·W_i``, ``(Cq̇)_i = S·F_i``.
+    v_i (the gravity vector, and the acceleration a_i at q̈ = 0 with the base at −g) per frame. Backward:
+    subtree wrenches (momentum H, gravity W, Newton–Euler force F = Σ I a + v ×* I v) carried to the
+    parent. Then ``p_i = S·H_i``, ``(Cᵀq̇)_i = (v_i × S)·H_i``, ``G_i = −S·W_i``, ``(Cq̇ + G)_i = S·F_i``.
     """
 
     def __init__(self, joints: list[_Joint], gravity: np.ndarray) -> None:
@@ -209,25 +211,32 @@ class _BodyPass:
             return r
         return r + self.d[i].reshape((3,) + (1,) * trailing) * q[i]
 
-    def run(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool) -> dict[str, np.ndarray]:
-        """Terms for q, q̇ given as [n, N] (joint-major); results [N, n]."""
+    def run(self, q: np.ndarray, qd: np.ndarray, momentum: bool, nle: bool) -> dict[str, np.ndarray]:
+        """Terms for q, q̇ given as [n, N] (joint-major); results [N, n]: ``p``, ``ctqd``, ``g`` (momentum)
+        and/or ``nle`` = Cq̇ + G (RNEA at q̈ = 0 with the base accelerating at −g)."""
         joints, n, N = self.joints, len(self.joints), q.shape[1]
-        nb = 5 if want_cqd else 3  # forward batch: v, ω, g (+ a_lin, α)
+        # forward batch: 0 v, 1 ω, [ig] gravity vector, [ia, ia + 1] acceleration (linear, angular)
+        ig = 2
+        ia = 2 + int(momentum)
+        nb = ia + 2 * int(nle)
         fwd: list[np.ndarray] = []
         trig: list[tuple[np.ndarray, np.ndarray] | None] = []
         for i, j in enumerate(joints):
             X = np.empty((3, nb, N))
             if j.parent < 0:
                 X[:] = 0.0
-                X[:, 2] = self.gravity[:, None]
+                if momentum:
+                    X[:, ig] = self.gravity[:, None]
+                if nle:
+                    X[:, ia] = -self.gravity[:, None]
             else:
                 P = fwd[j.parent]
                 r = self._offset(i, q, 1)
                 X[:, 0] = P[:, 0] + _cross(P[:, 1], r)
-                X[:, 1:3] = P[:, 1:3]
-                if want_cqd:
-                    X[:, 3] = P[:, 3] + _cross(P[:, 4], r)
-                    X[:, 4] = P[:, 4]
+                X[:, 1:ia] = P[:, 1:ia]
+                if nle:
+                    X[:, ia] = P[:, ia] + _cross(P[:, ia + 1], r)
+                    X[:, ia + 1] = P[:, ia + 1]
             Y = _const_mul(self.K[i], X)
             if j.kind == "P":
                 trig.append(None)
@@ -237,57 +246,57 @@ class _BodyPass:
                 Y = _rot_z(cs[0], cs[1], Y, transpose=True)
             lin_or_ang = 0 if j.kind == "P" else 1  # where S = z sits: linear (P) or angular (R) part
             qdi = qd[i]
-            if want_cqd:
+            if nle:
                 # a_i += (v_i × S) q̇_i (v before or after adding S q̇: the same, S × S = 0)
                 v, w = Y[:, 0], Y[:, 1]
                 if j.kind == "P":  # v × [z; 0] = [ω × z; 0]
-                    Y[0, 3] += w[1] * qdi
-                    Y[1, 3] -= w[0] * qdi
+                    Y[0, ia] += w[1] * qdi
+                    Y[1, ia] -= w[0] * qdi
                 else:  # v × [0; z] = [v × z; ω × z]
-                    Y[0, 3] += v[1] * qdi
-                    Y[1, 3] -= v[0] * qdi
-                    Y[0, 4] += w[1] * qdi
-                    Y[1, 4] -= w[0] * qdi
+                    Y[0, ia] += v[1] * qdi
+                    Y[1, ia] -= v[0] * qdi
+                    Y[0, ia + 1] += w[1] * qdi
+                    Y[1, ia + 1] -= w[0] * qdi
             Y[2, lin_or_ang] += qdi
             fwd.append(Y)
-        # body wrenches at O_i, own frame: 0 momentum I v, 1 gravity [m g; c × m g], 2 I a + v ×* I v
-        nw = 3 if want_cqd else 2
+        # body wrenches at O_i, own frame: [0] momentum h = I v, [1] gravity [m g; c × m g],
+        # [jf] Newton–Euler force I a + v ×* h
+        jf = 2 * int(momentum)
+        nw = jf + int(nle)
         wl: list[np.ndarray] = []
         wa: list[np.ndarray] = []
         for i, j in enumerate(joints):
             Y, c = fwd[i], self.c[i][:, None]
+            hl = j.mass * (Y[:, 0] + _cross(Y[:, 1], c))
+            ha = self.inertia[i] @ Y[:, 1] + _cross(c, hl)
             fl = np.empty((3, nw, N))
-            fl[:, 0] = j.mass * (Y[:, 0] + _cross(Y[:, 1], c))
-            fl[:, 1] = j.mass * Y[:, 2]
-            if want_cqd:
-                fl[:, 2] = j.mass * (Y[:, 3] + _cross(Y[:, 4], c))
-            fa = _cross(c[:, :, None], fl)
-            fa[:, 0] += self.inertia[i] @ Y[:, 1]
-            if want_cqd:
-                fa[:, 2] += self.inertia[i] @ Y[:, 4]
+            fa = np.empty((3, nw, N))
+            if momentum:
+                fl[:, 0], fa[:, 0] = hl, ha
+                fl[:, 1] = j.mass * Y[:, ig]
+                fa[:, 1] = _cross(c, fl[:, 1])
+            if nle:
                 w, v = Y[:, 1], Y[:, 0]
-                hl, ha = fl[:, 0], fa[:, 0]
-                fl[:, 2] += _cross(w, hl)
-                fa[:, 2] += _cross(w, ha) + _cross(v, hl)
+                il = j.mass * (Y[:, ia] + _cross(Y[:, ia + 1], c))
+                fl[:, jf] = il + _cross(w, hl)
+                fa[:, jf] = self.inertia[i] @ Y[:, ia + 1] + _cross(c, il) + _cross(w, ha) + _cross(v, hl)
             wl.append(fl)
             wa.append(fa)
-        keys = ("p", "ctqd", "g", "cqd") if want_cqd else ("p", "ctqd", "g")
+        keys = (("p", "ctqd", "g") if momentum else ()) + (("nle",) if nle else ())
         rows = {k: np.empty((n, N)) for k in keys}
         for i in range(n - 1, -1, -1):
             j, Y, fl, fa = joints[i], fwd[i], wl[i], wa[i]
             v, w = Y[:, 0], Y[:, 1]
-            if j.kind == "P":
-                rows["p"][i] = fl[2, 0]
-                rows["g"][i] = -fl[2, 1]
-                rows["ctqd"][i] = w[1] * fl[0, 0] - w[0] * fl[1, 0]
-                if want_cqd:
-                    rows["cqd"][i] = fl[2, 2]
-            else:
-                rows["p"][i] = fa[2, 0]
-                rows["g"][i] = -fa[2, 1]
-                rows["ctqd"][i] = v[1] * fl[0, 0] - v[0] * fl[1, 0] + w[1] * fa[0, 0] - w[0] * fa[1, 0]
-                if want_cqd:
-                    rows["cqd"][i] = fa[2, 2]
+            on_axis = fl if j.kind == "P" else fa  # S·f picks the z component of this part
+            if momentum:
+                rows["p"][i] = on_axis[2, 0]
+                rows["g"][i] = -on_axis[2, 1]
+                if j.kind == "P":
+                    rows["ctqd"][i] = w[1] * fl[0, 0] - w[0] * fl[1, 0]
+                else:
+                    rows["ctqd"][i] = v[1] * fl[0, 0] - v[0] * fl[1, 0] + w[1] * fa[0, 0] - w[0] * fa[1, 0]
+            if nle:
+                rows["nle"][i] = on_axis[2, jf]
             if j.parent < 0:
                 continue
             # to the parent frame: x_λ = K_iᵀ Rz(q_i) x_i; moments about O_λ gain r × f
@@ -459,7 +468,7 @@ class URDFRobot(RigidBodyModel):
         self.effort_gain = (
             np.ones(self.n) if self.params.effort == "torque" else self.params.torque_per_amp(self.joint_names)
         )
-        self._cache: tuple[np.ndarray, np.ndarray | None, bool, bool, dict[str, np.ndarray]] | None = None
+        self._cache: tuple[np.ndarray, np.ndarray | None, dict[str, np.ndarray]] | None = None
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -547,68 +556,75 @@ class URDFRobot(RigidBodyModel):
             )
         return shape[:-1], [np.ascontiguousarray(np.broadcast_to(a, shape).reshape(-1, self.n)) for a in arrs]
 
-    def _terms(self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
-        """p, Cᵀq̇, G (and Cq̇, M) for flat [N, n] inputs; the last result is kept for the next call (callers
-        return copies, so nobody can alter the cache). ``qd`` None: M only."""
+    def _terms(self, q: np.ndarray, qd: np.ndarray | None, keys: frozenset[str]) -> dict[str, np.ndarray]:
+        """The terms ``keys`` ⊆ {p, ctqd, g, nle, M} for flat [N, n] inputs (``qd`` None: M only).
+
+        The last samples' terms are kept: a call on the same samples computes only what is missing (so
+        ``momentum`` then ``tau_p`` is one tree pass). Callers return copies, so nobody alters the cache."""
         c = self._cache
-        if (
+        same = (
             c is not None
             and c[0].shape == q.shape
-            and (c[2] or not want_cqd)
-            and (c[3] or not want_m)
             and (c[1] is None) == (qd is None)
             and np.array_equal(c[0], q)
             and (qd is None or (c[1] is not None and np.array_equal(c[1], qd)))
-        ):
-            return c[4]
-        if self._use_vectorised(q.shape[0]):
-            out = self._terms_vectorised(q, qd, want_cqd, want_m)
-        else:
-            out = self._terms_pinocchio(q, np.zeros_like(q) if qd is None else qd, want_cqd, want_m)
-        self._cache = (q.copy(), None if qd is None else qd.copy(), want_cqd, want_m, out)
-        return out
+        )
+        have = c[2] if same and c is not None else {}
+        missing = frozenset(keys) - set(have)
+        if missing:
+            if self._use_vectorised(q.shape[0]):
+                new = self._terms_vectorised(q, qd, missing)
+            else:
+                new = self._terms_pinocchio(q, np.zeros_like(q) if qd is None else qd, missing)
+            have = {**have, **new}
+            self._cache = (q.copy(), None if qd is None else qd.copy(), have)
+        return have
 
-    def _terms_vectorised(
-        self, q: np.ndarray, qd: np.ndarray | None, want_cqd: bool, want_m: bool
-    ) -> dict[str, np.ndarray]:
+    def _terms_vectorised(self, q: np.ndarray, qd: np.ndarray | None, keys: frozenset[str]) -> dict[str, np.ndarray]:
         assert self._body is not None and self._mass is not None
+        momentum = bool(keys & MOMENTUM_KEYS)
+        nle = "nle" in keys
         parts: list[dict[str, np.ndarray]] = []
         for s in range(0, q.shape[0], BLOCK):
             qb = np.ascontiguousarray(q[s : s + BLOCK].T)
-            part = {} if qd is None else self._body.run(qb, np.ascontiguousarray(qd[s : s + BLOCK].T), want_cqd)
-            if want_m:
+            part: dict[str, np.ndarray] = {}
+            if qd is not None and (momentum or nle):
+                part = self._body.run(qb, np.ascontiguousarray(qd[s : s + BLOCK].T), momentum, nle)
+            if "M" in keys:
                 part["M"] = self._mass.run(qb)
             parts.append(part)
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if len(parts) > 1 else parts[0]
 
-    def _terms_pinocchio(self, q: np.ndarray, qd: np.ndarray, want_cqd: bool, want_m: bool) -> dict[str, np.ndarray]:
+    def _terms_pinocchio(self, q: np.ndarray, qd: np.ndarray, keys: frozenset[str]) -> dict[str, np.ndarray]:
+        """The same terms by pinocchio's crba, computeCoriolisMatrix, computeGeneralizedGravity per sample."""
         pin, model, data = _pin(), self.model, self.data
         N, n = q.shape
-        p, ctqd, g = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
-        cqd = np.empty((N, n)) if want_cqd else None
-        m_all = np.empty((N, n, n)) if want_m else None
+        out = {k: np.empty((N, n, n) if k == "M" else (N, n)) for k in keys | ({"g"} if "nle" in keys else set())}
+        need_m = bool(keys & {"M", "p"})
+        need_c = bool(keys & {"ctqd", "nle"})
         for k in range(N):
             cfg, v = self._config(q[k]), qd[k]
-            M = pin.crba(model, data, cfg)
-            C = pin.computeCoriolisMatrix(model, data, cfg, v)
-            g[k] = pin.computeGeneralizedGravity(model, data, cfg)
-            p[k] = M @ v
-            ctqd[k] = v @ C
-            if cqd is not None:
-                cqd[k] = C @ v
-            if m_all is not None:
-                m_all[k] = M
-        out: dict[str, np.ndarray] = {"p": p, "ctqd": ctqd, "g": g}
-        if cqd is not None:
-            out["cqd"] = cqd
-        if m_all is not None:
-            out["M"] = m_all
+            g = pin.computeGeneralizedGravity(model, data, cfg)
+            if need_m:
+                M = pin.crba(model, data, cfg)
+                if "M" in out:
+                    out["M"][k] = M
+                if "p" in out:
+                    out["p"][k] = M @ v
+            if need_c:
+                C = pin.computeCoriolisMatrix(model, data, cfg, v)
+                if "ctqd" in out:
+                    out["ctqd"][k] = v @ C
+                if "nle" in out:
+                    out["nle"][k] = C @ v + g
+            if "g" in out:
+                out["g"][k] = g
         return out
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q), kg·m², shape [..., n, n]."""
         lead, (qf,) = self._flat(q)
-        return self._terms(qf, None, False, True)["M"].reshape(lead + (self.n, self.n)).copy()
+        return self._terms(qf, None, frozenset({"M"}))["M"].reshape(lead + (self.n, self.n)).copy()
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, q̇) as pinocchio computes it (Ṁ = C + Cᵀ), kg·m²/s, shape [..., n, n]."""
@@ -622,22 +638,23 @@ class URDFRobot(RigidBodyModel):
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """G(q), N·m, shape [..., n]."""
         lead, (qf,) = self._flat(q)
-        return self._terms(qf, np.zeros_like(qf), False, False)["g"].reshape(lead + (self.n,)).copy()
+        return self._terms(qf, np.zeros_like(qf), frozenset({"g"}))["g"].reshape(lead + (self.n,)).copy()
 
     def momentum(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """p = M(q) q̇, N·m·s, shape [..., n]."""
         lead, (qf, qdf) = self._flat(q, qd)
-        return self._terms(qf, qdf, False, False)["p"].reshape(lead + (self.n,)).copy()
+        return self._terms(qf, qdf, MOMENTUM_KEYS)["p"].reshape(lead + (self.n,)).copy()
 
     def coriolis_t_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Cᵀ(q, q̇) q̇, N·m, shape [..., n]."""
         lead, (qf, qdf) = self._flat(q, qd)
-        return self._terms(qf, qdf, False, False)["ctqd"].reshape(lead + (self.n,)).copy()
+        return self._terms(qf, qdf, MOMENTUM_KEYS)["ctqd"].reshape(lead + (self.n,)).copy()
 
     def coriolis_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, q̇) q̇, N·m, shape [..., n]."""
         lead, (qf, qdf) = self._flat(q, qd)
-        return self._terms(qf, qdf, True, False)["cqd"].reshape(lead + (self.n,)).copy()
+        t = self._terms(qf, qdf, frozenset({"nle", "g"}))
+        return (t["nle"] - t["g"]).reshape(lead + (self.n,))
 
     def joint_torque(self, effort: np.ndarray) -> np.ndarray:
         """The log's effort as joint torque, N·m: unchanged, or ``k_t·N·i`` for motor current i (A) when
@@ -648,14 +665,14 @@ class URDFRobot(RigidBodyModel):
         """τ_p = τ + Cᵀq̇ − G − τ_f, N·m (one tree pass with :meth:`momentum` on the same samples).
         ``tau`` is the log's effort (see :meth:`joint_torque`)."""
         lead, (qf, qdf) = self._flat(q, qd)
-        t = self._terms(qf, qdf, False, False)
+        t = self._terms(qf, qdf, MOMENTUM_KEYS)
         return self.joint_torque(tau) + (t["ctqd"] - t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
 
     def tau_a(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """τ_a = τ − Cq̇ − G − τ_f, N·m; ``tau`` is the log's effort (see :meth:`joint_torque`)."""
         lead, (qf, qdf) = self._flat(q, qd)
-        t = self._terms(qf, qdf, True, False)
-        return self.joint_torque(tau) - (t["cqd"] + t["g"]).reshape(lead + (self.n,)) - self.friction_torque(qd)
+        t = self._terms(qf, qdf, frozenset({"nle"}))
+        return self.joint_torque(tau) - t["nle"].reshape(lead + (self.n,)) - self.friction_torque(qd)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ by pinocchio's ABA for total joint torque τ (N·m, include τ_d), friction subtracted; rad/s²."""
