@@ -492,10 +492,15 @@ def _umask() -> int:
 
 
 def analyze_log(path: str | Path, out_root: str | Path, name: str, options: AnalyzeOptions,
-                progress: Progress | None = None) -> dict[str, object]:
-    """Read, analyse and write one log into ``out_root/name``; return its summary."""
+                progress: Progress | None = None, on_read: Progress | None = None) -> dict[str, object]:
+    """Read, analyse and write one log into ``out_root/name``; return its summary.
+
+    ``on_read(n)`` hears the number of samples once read; ``progress(k)`` the samples estimated, per chunk.
+    """
     source = Path(path)
     samples = read_samples(source, options)
+    if on_read is not None:
+        on_read(len(samples))
     analysis = run_analysis(samples, options, progress)
     analysis.summary = {"log": str(source), "name": name, **analysis.summary}
     return write_outputs(analysis, source, Path(out_root) / name, source.name, options)
@@ -565,13 +570,14 @@ def _pool_context(mp: Any) -> Any:
 
 def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: AnalyzeOptions, jobs: int = 1,
                  on_done: Callable[[LogOutcome], None] | None = None,
-                 progress: Progress | None = None, raise_errors: bool = False) -> dict[str, object]:
+                 progress: Progress | None = None, on_read: Progress | None = None,
+                 raise_errors: bool = False) -> dict[str, object]:
     """Analyse every log (``jobs`` worker processes when > 1), write ``out_root/summary.json``, return it.
 
-    ``on_done`` hears each finished log (in completion order); ``progress`` hears samples done (only
-    with ``jobs == 1``). The combined summary lists the logs in the order given, whatever ``jobs`` is.
-    A log that fails is listed under ``failed`` with its one-line error (``raise_errors``: raise it
-    instead, in this process, for a traceback).
+    ``on_done`` hears each finished log (in completion order); ``on_read`` and ``progress`` hear each
+    log's samples read and estimated (only with ``jobs == 1``). The combined summary lists the logs in the
+    order given, whatever ``jobs`` is. A log that fails is listed under ``failed`` with its one-line
+    error (``raise_errors``: raise it instead, in this process, for a traceback).
     """
     if not isinstance(jobs, int) or jobs < 1:
         raise ParameterError(f"--jobs must be a positive integer, got {jobs!r}")
@@ -582,7 +588,7 @@ def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: Ana
     if jobs == 1 or len(tasks) == 1 or raise_errors:
         for path, root, nm, opts in tasks:
             try:
-                res = LogOutcome(path, nm, analyze_log(path, root, nm, opts, progress))
+                res = LogOutcome(path, nm, analyze_log(path, root, nm, opts, progress, on_read))
             except FtoError as exc:
                 if raise_errors:
                     raise

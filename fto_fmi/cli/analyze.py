@@ -172,9 +172,13 @@ def run(args: argparse.Namespace) -> int:
     tty = sys.stdout.isatty()
     started = time.perf_counter()
     bar = progress_bar(len(paths), "logs", unit="log", enabled=tty and len(paths) > 1)
-    sample_bar = progress_bar(None, "samples", unit="sample",
+    sample_bar = progress_bar(None, "reading", unit=" samples",
                               enabled=tty and (args.jobs == 1 or len(paths) == 1))
     failures: list[LogOutcome] = []
+
+    def started_estimating(n: int) -> None:
+        sample_bar.set_description("estimating", refresh=False)
+        sample_bar.reset(total=n)
 
     def done(res: LogOutcome) -> None:
         bar.update(1)
@@ -183,7 +187,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         combined = analyze_logs(paths, out, options, jobs=args.jobs, on_done=done,  # type: ignore[arg-type]
-                                progress=sample_bar.update, raise_errors=args.debug)
+                                progress=sample_bar.update, on_read=started_estimating,
+                                raise_errors=args.debug)
     finally:
         bar.close()
         sample_bar.close()
