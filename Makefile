@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test fmu bench clean
+.PHONY: demo reproduce test fmu clean
 
 # the C core is compiled into the package at install: re-install when its sources change
 CORE_SRC := $(wildcard fmu/src/fto_core.[ch] fmu/src/fto_arm.[ch])
@@ -18,6 +18,10 @@ $(STAMP): $(PY) pyproject.toml setup.py $(CORE_SRC)
 	touch $(STAMP)
 
 demo: $(STAMP)
+	$(VENV)/bin/fto-fmi analyze logs/paper.mcap --out out/analyze
+
+# the paper's Table 1 and Figures 3-4
+reproduce: $(STAMP)
 	$(VENV)/bin/fto-fmi reproduce --seeds 5 --out out/reproduce
 
 test: $(STAMP) fmu
