@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import LogError
 from ..samples import JointSamples
 from .assemble import T0_KEY, finish_samples, relative_seconds
-from .atomic import atomic_path
+from ..atomic import atomic_path
 from .joint_map import JointMap
 from .report import ReadReport
 

@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import LogError
 from ..samples import JointSamples
 from .assemble import finish_samples
-from .atomic import atomic_path
+from ..atomic import atomic_path
 from .report import ReadReport
 
 SUFFIXES = (".csv", ".parquet", ".pq")
