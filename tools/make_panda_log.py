@@ -61,7 +61,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="noise seed")
     parser.add_argument("--effort", choices=("torque", "current"), default="torque",
                         help="record effort as joint torque (N·m) or motor current (A)")
-    parser.add_argument("--t0", type=int, default=0, help="absolute start time, Unix s (default 0)")
+    parser.add_argument("--t0", type=int, default=1_767_225_600,
+                        help="absolute start time, Unix s (default 2026-01-01T00:00Z, as make_sample_logs.py)")
     args = parser.parse_args()
     for path in write_panda_log(args.out, seed=args.seed, effort=args.effort, t0_ns=args.t0 * 1_000_000_000):
         print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB)")
