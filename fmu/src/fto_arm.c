@@ -7,24 +7,12 @@
 #include "fto_arm.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
 #endif
-
-static int fail(char *msg, size_t msg_len, int code, const char *fmt, ...)
-{
-    if (msg != NULL && msg_len > 0) {
-        va_list ap;
-        va_start(ap, fmt);
-        vsnprintf(msg, msg_len, fmt, ap);
-        va_end(ap);
-    }
-    return code;
-}
 
 static double sgn(double x) { return (x > 0.0) ? 1.0 : ((x < 0.0) ? -1.0 : 0.0); }
 
@@ -45,23 +33,23 @@ void fto_arm_params_default(fto_arm_params *a)
 int fto_arm_check(const fto_arm_params *a, char *msg, size_t msg_len)
 {
     int j;
-    if (a == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_arm: parameters are NULL");
+    if (a == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_arm: parameters are NULL");
     if (!(isfinite(a->l1) && a->l1 > 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: l1 must be finite and > 0 m, got %g", a->l1);
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: l1 must be finite and > 0 m, got %g", a->l1);
     if (!(isfinite(a->l2) && a->l2 > 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: l2 must be finite and > 0 m, got %g", a->l2);
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: l2 must be finite and > 0 m, got %g", a->l2);
     if (!(isfinite(a->m1) && a->m1 > 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: m1 must be finite and > 0 kg, got %g", a->m1);
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: m1 must be finite and > 0 kg, got %g", a->m1);
     if (!(isfinite(a->m2) && a->m2 > 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: m2 must be finite and > 0 kg, got %g", a->m2);
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: m2 must be finite and > 0 kg, got %g", a->m2);
     if (!(isfinite(a->g0) && a->g0 >= 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: g0 must be finite and >= 0 m/s^2, got %g", a->g0);
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: g0 must be finite and >= 0 m/s^2, got %g", a->g0);
     for (j = 0; j < FTO_ARM_N; ++j) {
         if (!(isfinite(a->Fc[j]) && a->Fc[j] >= 0.0))
-            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: Fc of joint %d must be finite and >= 0 N.m, got %g",
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_arm: Fc of joint %d must be finite and >= 0 N.m, got %g",
                         j + 1, a->Fc[j]);
         if (!(isfinite(a->Fv[j]) && a->Fv[j] >= 0.0))
-            return fail(msg, msg_len, FTO_ERR_PARAM,
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                         "fto_arm: Fv of joint %d must be finite and >= 0 N.m.s/rad, got %g", j + 1, a->Fv[j]);
     }
     return FTO_OK;
@@ -174,10 +162,10 @@ int fto_arm_terms(const fto_arm_params *a, const double q[2], const double qd[2]
     double th[5], C[4], G[2], tf[2], e[2], col[2];
     int j;
     if (a == NULL || q == NULL || qd == NULL || tau == NULL || out == NULL)
-        return fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_terms: a pointer argument is NULL");
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_terms: a pointer argument is NULL");
     for (j = 0; j < FTO_ARM_N; ++j)
         if (!(isfinite(q[j]) && isfinite(qd[j]) && isfinite(tau[j])))
-            return fail(msg, msg_len, FTO_ERR_INPUT,
+            return fto_fail(msg, msg_len, FTO_ERR_INPUT,
                         "fto_arm: joint %d input is not finite (q = %g, qd = %g, tau = %g)", j + 1, q[j], qd[j],
                         tau[j]);
     fto_arm_theta(a, th);
@@ -253,42 +241,42 @@ void fto_plant_params_paper(fto_plant_params *p)
 int fto_plant_check(const fto_plant_params *p, char *msg, size_t msg_len)
 {
     int rc, j, i;
-    if (p == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_plant: parameters are NULL");
+    if (p == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_plant: parameters are NULL");
     if ((rc = fto_arm_check(&p->arm, msg, msg_len)) != FTO_OK) return rc;
     if (!(isfinite(p->dt) && p->dt > 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: dt must be finite and > 0 s, got %g", p->dt);
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: dt must be finite and > 0 s, got %g", p->dt);
     if (p->substeps < 1)
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: substeps must be >= 1, got %d", p->substeps);
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: substeps must be >= 1, got %d", p->substeps);
     if (!(isfinite(p->move_time) && p->move_time > 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: move_time must be finite and > 0 s, got %g",
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: move_time must be finite and > 0 s, got %g",
                     p->move_time);
     for (j = 0; j < FTO_ARM_N; ++j)
         if (!(isfinite(p->q_start[j]) && isfinite(p->q_end[j]) && isfinite(p->kp[j]) && isfinite(p->kd[j]) &&
               isfinite(p->ki[j])))
-            return fail(msg, msg_len, FTO_ERR_PARAM,
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                         "fto_plant: joint %d: q_start, q_end and the PID gains must be finite", j + 1);
     if (!(isfinite(p->q_var) && p->q_var >= 0.0 && isfinite(p->qd_var) && p->qd_var >= 0.0 &&
           isfinite(p->tau_var) && p->tau_var >= 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM,
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                     "fto_plant: noise variances must be finite and >= 0 (q_var %g, qd_var %g, tau_var %g)",
                     p->q_var, p->qd_var, p->tau_var);
     if (p->n_profiles < 0 || p->n_profiles > FTO_ARM_MAX_PROFILES)
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: n_profiles must be 0..%d, got %d",
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: n_profiles must be 0..%d, got %d",
                     FTO_ARM_MAX_PROFILES, p->n_profiles);
     for (i = 0; i < p->n_profiles; ++i) {
         const fto_profile *pr = &p->profiles[i];
         if (pr->kind < FTO_PROFILE_NONE || pr->kind > FTO_PROFILE_IMPULSE)
-            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: profile %d has unknown kind %d", i, pr->kind);
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: profile %d has unknown kind %d", i, pr->kind);
         if (pr->joint < 0 || pr->joint >= FTO_ARM_N)
-            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: profile %d acts on joint %d, the arm has 2",
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: profile %d acts on joint %d, the arm has 2",
                         i, pr->joint);
         if (!isfinite(pr->amplitude) || isnan(pr->start) || isnan(pr->end) || !isfinite(pr->freq))
-            return fail(msg, msg_len, FTO_ERR_PARAM,
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                         "fto_plant: profile %d: amplitude and freq must be finite, start/end not NaN", i);
         if (pr->kind == FTO_PROFILE_RAMP && !(isfinite(pr->start) && isfinite(pr->end) && pr->end > pr->start))
-            return fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: ramp profile %d needs finite start < end", i);
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_plant: ramp profile %d needs finite start < end", i);
         if (pr->kind == FTO_PROFILE_IMPULSE && !(pr->freq > 0.0 && isfinite(pr->start)))
-            return fail(msg, msg_len, FTO_ERR_PARAM,
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                         "fto_plant: impulse profile %d needs a width (freq field) > 0 s and a finite onset", i);
     }
     return FTO_OK;
@@ -424,7 +412,7 @@ int fto_plant_init(fto_plant *s, const fto_plant_params *p, char *msg, size_t ms
 {
     unsigned long long seed;
     int rc, j;
-    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_plant_init: state is NULL");
+    if (s == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_plant_init: state is NULL");
     if ((rc = fto_plant_check(p, msg, msg_len)) != FTO_OK) return rc;
     memset(s, 0, sizeof *s);
     s->par = *p;
@@ -470,13 +458,13 @@ int fto_plant_advance(fto_plant *s, char *msg, size_t msg_len)
 {
     double t, hs;
     int j;
-    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_plant_advance: state is NULL");
+    if (s == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_plant_advance: state is NULL");
     t = (double)s->k * s->par.dt;
     hs = s->par.dt / s->par.substeps;
     for (j = 0; j < s->par.substeps; ++j) rk4(&s->par, t + j * hs, s->x, hs, s->out.tau);
     for (j = 0; j < 4; ++j)
         if (!isfinite(s->x[j]))
-            return fail(msg, msg_len, FTO_ERR_DIVERGED,
+            return fto_fail(msg, msg_len, FTO_ERR_DIVERGED,
                         "fto_plant: the plant diverged at t=%.4f s; lower dt or the gains", t);
     s->k++;
     sample(s);

@@ -39,7 +39,7 @@ static const kind_info KINDS[FTO_N_KINDS] = {
 
 #define FTO_ALPHA_DEFAULT 0.9
 
-static int fail(char *msg, size_t msg_len, int code, const char *fmt, ...)
+int fto_fail(char *msg, size_t msg_len, int code, const char *fmt, ...)
 {
     if (msg != NULL && msg_len > 0) {
         va_list ap;
@@ -154,12 +154,12 @@ static void matvec(int n, const double *A, const double *x, double *y)
 int fto_params_default(fto_params *par, int kind, int n, char *msg, size_t msg_len)
 {
     int g, j;
-    if (par == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_params_default: par is NULL");
+    if (par == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_params_default: par is NULL");
     if (!kind_ok(kind))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: unknown observer kind %d; use 0..%d", kind,
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: unknown observer kind %d; use 0..%d", kind,
                     FTO_N_KINDS - 1);
     if (n < 1 || n > FTO_MAX_JOINTS)
-        return fail(msg, msg_len, FTO_ERR_PARAM,
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                     "fto_core: %s: number of joints must be 1..%d, got %d", KINDS[kind].name,
                     FTO_MAX_JOINTS, n);
     memset(par, 0, sizeof *par);
@@ -176,26 +176,26 @@ int fto_params_check(const fto_params *par, char *msg, size_t msg_len)
 {
     const kind_info *ki;
     int g, j;
-    if (par == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: parameters are NULL");
+    if (par == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_core: parameters are NULL");
     if (!kind_ok(par->kind))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: unknown observer kind %d; use 0..%d (GMO..STA)",
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: unknown observer kind %d; use 0..%d (GMO..STA)",
                     par->kind, FTO_N_KINDS - 1);
     ki = &KINDS[par->kind];
     if (par->n < 1 || par->n > FTO_MAX_JOINTS)
-        return fail(msg, msg_len, FTO_ERR_PARAM,
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                     "fto_core: %s: number of joints must be 1..%d, got %d", ki->name, FTO_MAX_JOINTS,
                     par->n);
     if (ki->has_alpha && !(isfinite(par->alpha) && ki->alpha_low < par->alpha && par->alpha <= 1.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: %s: alpha must satisfy %.4g < alpha <= 1, got %g",
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM, "fto_core: %s: alpha must satisfy %.4g < alpha <= 1, got %g",
                     ki->name, ki->alpha_low, par->alpha);
     for (g = 0; g < ki->n_gains; ++g)
         for (j = 0; j < par->n; ++j)
             if (!(isfinite(par->gain[g][j]) && par->gain[g][j] > 0.0))
-                return fail(msg, msg_len, FTO_ERR_PARAM,
+                return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                             "fto_core: %s: gain %s of joint %d must be finite and > 0, got %g", ki->name,
                             ki->gain_names[g], j + 1, par->gain[g][j]);
     if (!(isfinite(par->max_step) && par->max_step >= 0.0))
-        return fail(msg, msg_len, FTO_ERR_PARAM,
+        return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                     "fto_core: %s: max_step must be finite and >= 0 s (0 for none), got %g", ki->name,
                     par->max_step);
     return FTO_OK;
@@ -205,7 +205,7 @@ int fto_init(fto_state *s, const fto_params *par, char *msg, size_t msg_len)
 {
     int rc;
     double a;
-    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_init: state is NULL");
+    if (s == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_init: state is NULL");
     rc = fto_params_check(par, msg, msg_len);
     if (rc != FTO_OK) return rc;
     memset(s, 0, sizeof *s);
@@ -237,11 +237,11 @@ static int check_vec(const fto_state *s, const char *what, const double *v, int 
 {
     int i;
     if (v == NULL)
-        return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: %s needs the term %s, got NULL",
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_core: %s needs the term %s, got NULL",
                     KINDS[s->par.kind].name, what);
     for (i = 0; i < len; ++i)
         if (!isfinite(v[i]))
-            return fail(msg, msg_len, FTO_ERR_INPUT,
+            return fto_fail(msg, msg_len, FTO_ERR_INPUT,
                         "fto_core: %s: sample %llu: %s[%d] is not finite (%g); clean or crop the record",
                         KINDS[s->par.kind].name, s->n_samples, what, i, v[i]);
     return FTO_OK;
@@ -250,7 +250,7 @@ static int check_vec(const fto_state *s, const char *what, const double *v, int 
 static int check_terms(const fto_state *s, const fto_terms *x, char *msg, size_t msg_len)
 {
     int n = s->par.n, rc;
-    if (x == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: terms are NULL");
+    if (x == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_core: terms are NULL");
     if (KINDS[s->par.kind].family == FTO_FAMILY_MOMENTUM) {
         if ((rc = check_vec(s, "p", x->p, n, msg, msg_len)) != FTO_OK) return rc;
         return check_vec(s, "tau_p", x->tau_p, n, msg, msg_len);
@@ -384,7 +384,7 @@ static void derivative(const fto_state *s, const double z[FTO_MAX_STATES][FTO_MA
 int fto_start(fto_state *s, const fto_terms *x, char *msg, size_t msg_len)
 {
     int rc;
-    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_start: state is NULL");
+    if (s == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_start: state is NULL");
     if ((rc = check_terms(s, x, msg, msg_len)) != FTO_OK) return rc;
     initial_state(s, x);
     return FTO_OK;
@@ -401,14 +401,14 @@ static int advance_checked(fto_state *s, const fto_terms *x, double h, char *msg
     long r, steps;
     int i, j;
     if (!(isfinite(h) && h > 0.0))
-        return fail(msg, msg_len, FTO_ERR_TIME,
+        return fto_fail(msg, msg_len, FTO_ERR_TIME,
                     "fto_core: %s: sample %llu: time step h = %g s must be finite and > 0 (time must increase)",
                     KINDS[s->par.kind].name, s->n_samples, h);
     if (max_step > 0.0 && h > max_step) {
         m = ceil(h / max_step - FTO_SUBSTEP_SLACK);
         if (m < 1.0) m = 1.0;
         if (m > FTO_MAX_SUBSTEPS)
-            return fail(msg, msg_len, FTO_ERR_PARAM,
+            return fto_fail(msg, msg_len, FTO_ERR_PARAM,
                         "fto_core: %s: max_step = %g s needs %.3g sub-steps for h = %g s (limit %.0f); "
                         "raise max_step", KINDS[s->par.kind].name, max_step, m, h, FTO_MAX_SUBSTEPS);
     }
@@ -423,7 +423,7 @@ static int advance_checked(fto_state *s, const fto_terms *x, double h, char *msg
     for (i = 0; i < ns; ++i)
         for (j = 0; j < n; ++j)
             if (!isfinite(s->z[i][j]))
-                return fail(msg, msg_len, FTO_ERR_DIVERGED,
+                return fto_fail(msg, msg_len, FTO_ERR_DIVERGED,
                             "fto_core: %s: sample %llu: the observer state diverged (z%d[%d] = %g); "
                             "lower the gains or set max_step", KINDS[s->par.kind].name, s->n_samples, i + 1,
                             j, s->z[i][j]);
@@ -433,9 +433,9 @@ static int advance_checked(fto_state *s, const fto_terms *x, double h, char *msg
 int fto_advance(fto_state *s, const fto_terms *x, double h, char *msg, size_t msg_len)
 {
     int rc;
-    if (s == NULL) return fail(msg, msg_len, FTO_ERR_NULL, "fto_advance: state is NULL");
+    if (s == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_advance: state is NULL");
     if (!s->started)
-        return fail(msg, msg_len, FTO_ERR_STATE, "fto_core: %s: advance before start; call fto_start first",
+        return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_core: %s: advance before start; call fto_start first",
                     KINDS[s->par.kind].name);
     if ((rc = check_terms(s, x, msg, msg_len)) != FTO_OK) return rc;
     return advance_checked(s, x, h, msg, msg_len);
@@ -472,24 +472,24 @@ static void estimate_checked(const fto_state *s, const fto_terms *x, double *out
 int fto_estimate(const fto_state *s, const fto_terms *x, double *out, char *msg, size_t msg_len)
 {
     if (s == NULL || out == NULL)
-        return fail(msg, msg_len, FTO_ERR_NULL, "fto_estimate: state or output is NULL");
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_estimate: state or output is NULL");
     if (!s->started)
-        return fail(msg, msg_len, FTO_ERR_STATE, "fto_core: %s: estimate before start; call fto_start first",
+        return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_core: %s: estimate before start; call fto_start first",
                     KINDS[s->par.kind].name);
     switch (s->par.kind) { /* the terms each output reads */
     case FTO_GMO:
         if (x == NULL || x->p == NULL)
-            return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: GMO's estimate needs the term p, got NULL");
+            return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_core: GMO's estimate needs the term p, got NULL");
         break;
     case FTO_FTO_REDUCED:
     case FTO_FTO_BASIC:
         if (x == NULL || x->M == NULL)
-            return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: %s's estimate needs the term M, got NULL",
+            return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_core: %s's estimate needs the term M, got NULL",
                         KINDS[s->par.kind].name);
         break;
     case FTO_NDOB:
         if (x == NULL || x->qd == NULL)
-            return fail(msg, msg_len, FTO_ERR_NULL, "fto_core: NDOB's estimate needs the term qd, got NULL");
+            return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_core: NDOB's estimate needs the term qd, got NULL");
         break;
     default:
         break;
@@ -503,9 +503,9 @@ int fto_stream_step(fto_state *s, double t, const fto_terms *x, double *out, cha
     int rc;
     fto_terms held;
     if (s == NULL || out == NULL)
-        return fail(msg, msg_len, FTO_ERR_NULL, "fto_stream_step: state or output is NULL");
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_stream_step: state or output is NULL");
     if (!isfinite(t))
-        return fail(msg, msg_len, FTO_ERR_INPUT, "fto_core: %s: sample %llu: time t = %g is not finite",
+        return fto_fail(msg, msg_len, FTO_ERR_INPUT, "fto_core: %s: sample %llu: time t = %g is not finite",
                     KINDS[s->par.kind].name, s->n_samples, t);
     if ((rc = check_terms(s, x, msg, msg_len)) != FTO_OK) return rc;
     if (!s->has_held) {
@@ -544,7 +544,7 @@ int fto_run(fto_state *s, size_t N, const double *t, const fto_series *series, d
     int rc = FTO_OK, have_prev, n;
     if (n_done != NULL) *n_done = 0;
     if (s == NULL || series == NULL || (N > 0 && (t == NULL || out == NULL)))
-        return fail(msg, msg_len, FTO_ERR_NULL, "fto_run: state, time, series or output is NULL");
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_run: state, time, series or output is NULL");
     n = s->par.n;
     have_prev = s->has_held;
     fto_terms_view(&s->held, &prev);
@@ -552,7 +552,7 @@ int fto_run(fto_state *s, size_t N, const double *t, const fto_series *series, d
     for (k = 0; k < N; ++k) {
         series_row(series, k, n, &cur);
         if (!isfinite(t[k])) {
-            rc = fail(msg, msg_len, FTO_ERR_INPUT, "fto_core: %s: sample %llu: time t = %g is not finite",
+            rc = fto_fail(msg, msg_len, FTO_ERR_INPUT, "fto_core: %s: sample %llu: time t = %g is not finite",
                       KINDS[s->par.kind].name, s->n_samples, t[k]);
             break;
         }

@@ -146,6 +146,13 @@ int fto_kind_has_alpha(int kind);                /* 1 for FTO, FTO_reduced, FTO_
 double fto_alpha_low(int kind);                  /* open lower bound (NaN if no alpha) */
 double fto_alpha_default(int kind);              /* 0.9, or 1 for kinds without alpha */
 size_t fto_state_size(void);                     /* sizeof(fto_state), bytes */
+
+/* Format an error message into msg (msg_len bytes, may be NULL/0) and return code: the one error path of
+ * fto_core.c and fto_arm.c. */
+#if defined(__GNUC__)
+__attribute__((format(printf, 4, 5)))
+#endif
+int fto_fail(char *msg, size_t msg_len, int code, const char *fmt, ...);
 int fto_api_version(void);                       /* FTO_CORE_API_VERSION */
 
 /* Fill `par` with kind's defaults for n joints (alpha default, gains default, max_step 0). */
