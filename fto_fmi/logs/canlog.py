@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import LogError
 from ..samples import JointSamples
 from .assemble import T0_KEY, finish_samples, relative_seconds
-from ..atomic import atomic_path
 from .joint_map import JointMap
 from .report import ReadReport
 

@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import LogError
 from ..samples import JointSamples
 from .assemble import finish_samples
-from ..atomic import atomic_path
 from .report import ReadReport
 
 SUFFIXES = (".csv", ".parquet", ".pq")
