@@ -160,3 +160,24 @@ def test_time_must_increase_in_a_stream() -> None:
     stream.step(row)
     with pytest.raises(ParameterError, match="time must increase"):
         stream.step(row)
+
+
+def test_singular_mass_matrix_is_a_clear_error() -> None:
+    """A joint that moves no mass makes M singular: the velocity family says so instead of a LinAlgError."""
+    from fto_fmi.observers.terms import terms_from_arrays
+
+    class Massless:
+        n = 2
+        joint_names = ("a", "b")
+
+        def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+            m = np.zeros(q.shape[:-1] + (2, 2))
+            m[..., 0, 0] = 1.0
+            return m
+
+        def tau_a(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+            return tau
+
+    z = np.zeros((3, 2))
+    with pytest.raises(ParameterError, match=r"mass matrix is singular \(first at t=0.001000 s\)"):
+        terms_from_arrays(Massless(), np.arange(1, 4) * 1e-3, z, z, z, {"velocity"})  # type: ignore[arg-type]

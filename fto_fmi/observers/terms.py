@@ -13,6 +13,7 @@ from typing import Literal
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..robots.base import RobotModel
 from ..samples import JointSamples
 
@@ -63,6 +64,18 @@ class ObserverTerms:
                              pick(self.tau_a), pick(self.M), pick(self.Minv))
 
 
+def _inverse(m: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """M⁻¹ per sample; a singular M (a joint that moves no mass) is an error naming the first sample."""
+    try:
+        return np.linalg.inv(m)
+    except np.linalg.LinAlgError:
+        bad = int(np.argmax(np.abs(np.linalg.det(m)) <= np.finfo(float).tiny))
+        raise ParameterError(
+            f"the robot's mass matrix is singular (first at t={float(t[bad]):.6f} s): a joint moves no mass; "
+            "drop it from the model (--joints) or use a momentum-family observer (GMO, ESO, FTO, STA)"
+        ) from None
+
+
 def compute_terms(robot: RobotModel, samples: JointSamples,
                   families: Iterable[Family] = FAMILIES) -> ObserverTerms:
     """The terms of ``families`` for every sample of ``samples`` (joints in the robot's order)."""
@@ -80,5 +93,5 @@ def terms_from_arrays(robot: RobotModel, t: np.ndarray, q: np.ndarray, qd: np.nd
         fields["tau_p"] = robot.tau_p(q, qd, tau)
     if "velocity" in fams:
         m = robot.mass_matrix(q)
-        fields.update(q=q, qd=qd, tau_a=robot.tau_a(q, qd, tau), M=m, Minv=np.linalg.inv(m))
+        fields.update(q=q, qd=qd, tau_a=robot.tau_a(q, qd, tau), M=m, Minv=_inverse(m, t))
     return ObserverTerms(t, **fields)
