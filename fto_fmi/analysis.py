@@ -55,11 +55,8 @@ Progress = Callable[[int], None]
 
 
 def default_backend() -> Backend:
-    """``core`` when the compiled core loads, else the NumPy ``reference`` (slower, same estimates)."""
-    try:
-        importlib.import_module("fto_fmi.core")
-    except (ImportError, OSError):
-        return "reference"
+    """The compiled ``core``: it is built at install, and a missing or stale build is a clear CoreError
+    (never a silent switch to the 100× slower NumPy reference; ask for that with ``--backend reference``)."""
     return "core"
 
 
@@ -556,7 +553,6 @@ WORKER_PRELOAD: tuple[str, ...] = ("fto_fmi.analysis", "fto_fmi.logs", "fto_fmi.
 def _pool_context(mp: Any) -> Any:
     """``fork`` while this process has a single thread (instant workers that share the imports), else a
     ``forkserver`` with the job's modules preloaded (forking a threaded process is unsafe)."""
-    import importlib
     import threading
 
     if threading.active_count() == 1 and "fork" in mp.get_all_start_methods():

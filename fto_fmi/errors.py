@@ -20,7 +20,8 @@ class LogError(FtoError):
 
 
 class CoreError(FtoError):
-    """The compiled observer core or an FMU reported an error."""
+    """An observer run failed: the compiled core or an FMU reported an error, or an observer's state
+    diverged (core and NumPy reference alike)."""
 
 
 class BusError(FtoError):

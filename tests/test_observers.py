@@ -181,3 +181,25 @@ def test_singular_mass_matrix_is_a_clear_error() -> None:
     z = np.zeros((3, 2))
     with pytest.raises(ParameterError, match=r"mass matrix is singular \(first at t=0.001000 s\)"):
         terms_from_arrays(Massless(), np.arange(1, 4) * 1e-3, z, z, z, {"velocity"})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("backend", ["reference", "core"])
+def test_divergence_is_an_error_and_leaves_the_state_usable(backend: str, paper_run: SimRun) -> None:
+    """GMO with K = 5000 at 1 ms (hK = 5) blows up: both backends say so, and after a reset the same stream
+    estimates again like a fresh one."""
+    import warnings
+
+    from fto_fmi.errors import CoreError
+    from fto_fmi.pipeline import make_stream
+
+    terms = compute_terms(paper_scenario().robot(), paper_run.samples, {"momentum"})
+    stream = make_stream(make_observer("GMO", 2, K=5000.0), None, backend)  # type: ignore[arg-type]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        with pytest.raises(CoreError, match="diverged"):
+            stream.run(terms)
+    stream.reset()
+    fresh = make_stream(make_observer("GMO", 2, K=5000.0), None, backend)  # type: ignore[arg-type]
+    part = terms.slice(slice(0, 50))
+    again = stream.run(part)
+    assert np.isfinite(again).all() and np.array_equal(again, fresh.run(part))

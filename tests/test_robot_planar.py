@@ -98,3 +98,18 @@ def test_bad_arm_parameters_are_rejected(bad: dict[str, float]) -> None:
 def test_bad_friction_is_rejected() -> None:
     with pytest.raises(ParameterError, match="friction"):
         Friction.of(2, fc=[-0.1, 0.0])
+
+
+def test_record_with_the_arm_joints_in_another_order_is_mapped_by_name(paper_run) -> None:
+    """A log listing joint2 before joint1 gives the same estimates as the robot-ordered log."""
+    from fto_fmi.observers import make_observer
+    from fto_fmi.pipeline import estimate
+    from fto_fmi.robots.select import robot_from_args
+
+    swapped = paper_run.samples.reorder(("joint2", "joint1"))
+    robot = robot_from_args(samples=swapped)
+    assert robot.joint_names == ("joint1", "joint2")
+    a = estimate(swapped, robot, [make_observer("FTO", 2)])
+    b = estimate(paper_run.samples, Planar2Link(), [make_observer("FTO", 2)])
+    assert np.array_equal(a.tau_ext["FTO"], b.tau_ext["FTO"])
+    assert a.samples.joint_names == ("joint1", "joint2")

@@ -395,7 +395,7 @@ static int advance_checked(fto_state *s, const fto_terms *x, double h, char *msg
 {
     const int n = s->par.n, ns = s->n_states;
     const double max_step = s->par.max_step;
-    double d[FTO_MAX_STATES][FTO_MAX_JOINTS];
+    double z[FTO_MAX_STATES][FTO_MAX_JOINTS], d[FTO_MAX_STATES][FTO_MAX_JOINTS];
     double minv_tau_a[FTO_MAX_JOINTS];
     double m = 1.0, hs;
     long r, steps;
@@ -415,18 +415,21 @@ static int advance_checked(fto_state *s, const fto_terms *x, double h, char *msg
     steps = (long)m;
     hs = h / m;
     if (KINDS[s->par.kind].family == FTO_FAMILY_VELOCITY) matvec(n, x->Minv, x->tau_a, minv_tau_a);
+    /* integrate a copy: a diverged step leaves the state as it was (the caller may reset or go on) */
+    memcpy(z, s->z, sizeof z);
     for (r = 0; r < steps; ++r) {
-        derivative(s, (const double(*)[FTO_MAX_JOINTS])s->z, x, minv_tau_a, d);
+        derivative(s, (const double(*)[FTO_MAX_JOINTS])z, x, minv_tau_a, d);
         for (i = 0; i < ns; ++i)
-            for (j = 0; j < n; ++j) s->z[i][j] = s->z[i][j] + hs * d[i][j];
+            for (j = 0; j < n; ++j) z[i][j] = z[i][j] + hs * d[i][j];
     }
     for (i = 0; i < ns; ++i)
         for (j = 0; j < n; ++j)
-            if (!isfinite(s->z[i][j]))
+            if (!isfinite(z[i][j]))
                 return fto_fail(msg, msg_len, FTO_ERR_DIVERGED,
                             "fto_core: %s: sample %llu: the observer state diverged (z%d[%d] = %g); "
                             "lower the gains or set max_step", KINDS[s->par.kind].name, s->n_samples, i + 1,
-                            j, s->z[i][j]);
+                            j, z[i][j]);
+    memcpy(s->z, z, sizeof z);
     return FTO_OK;
 }
 

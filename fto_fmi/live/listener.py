@@ -22,7 +22,7 @@ import can
 import numpy as np
 
 from ..detect import Detector, DetectorConfig, Episode, Event, Thresholds, score_detection
-from ..errors import FtoError, SampleError
+from ..errors import CoreError, FtoError, SampleError
 from ..pipeline import StreamingEstimator
 from .assembler import Cycle, CycleAssembler
 from .protocol import alarm_frame, estimate_frames
@@ -87,6 +87,7 @@ class LiveCounters:
 
     estimates: int = 0
     resets: int = 0
+    divergences: int = 0  #: samples on which an observer diverged (re-initialised at the next one)
     bus_errors: int = 0
     reconnects: int = 0
     processing_errors: int = 0
@@ -196,7 +197,15 @@ class LiveEstimator(can.Listener):
         else:
             qd = (q - self._prev_q) / (t - self._prev_t)
         self._prev_q, self._prev_t = q, t
-        est = self.estimator.step(t, q, qd, tau)
+        try:
+            est = self.estimator.step(t, q, qd, tau)
+        except CoreError as exc:  # the observer diverged on this sample: start afresh from the next one
+            self.counters.divergences += 1
+            self.last_error = str(exc)
+            self._note(t, {"kind": "observer_reset", "reason": "diverged"})
+            self.estimator.reset()
+            self._prev_q = None
+            return
         primary = est[self.primary]
         changed = self.detector.feed(t, primary)
         self.latency.add(time.perf_counter() - arrival)

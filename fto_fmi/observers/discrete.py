@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import CoreError, ParameterError
 from .base import Observer
 from .terms import ObserverTerms
 
@@ -77,7 +77,14 @@ class ReferenceStream:
             h = float(x.t - self._last.t)
             if not h > 0:
                 raise ParameterError(f"time must increase: t={float(x.t)} s after {float(self._last.t)} s")
-            self._z = advance(self.observer, self._z, self._last, h, self.max_step)
+            z = advance(self.observer, self._z, self._last, h, self.max_step)
+            if not np.isfinite(z).all():
+                i, j = (int(v) for v in np.argwhere(~np.isfinite(z))[0])
+                raise CoreError(
+                    f"reference: {self.observer.name}: sample at t={float(x.t)} s: the observer state diverged "
+                    f"(z{i + 1}[{j}] = {z[i, j]}); lower the gains or set max_step"
+                )
+            self._z = z
         self._last = x
         return self.observer.estimate(self._z, x)
 
