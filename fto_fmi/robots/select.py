@@ -4,7 +4,8 @@
 preset nor a URDF, a record carrying a URDF (``samples.meta["robot_description"]``, from a bag's
 ``/robot_description``) supplies it, else the paper's planar arm is used. For the planar arm joint names
 come from ``joint_names`` if given, else from the samples (their count must match the robot, and a record
-naming the preset's own joints in another order is mapped by name), else the preset's defaults. For URDF robots (``panda``, ``ur5``, ``--urdf``, the bag's) ``joint_names`` selects the
+naming the preset's own joints in another order is mapped by name), else the preset's defaults.
+For URDF robots (``panda``, ``ur5``, ``--urdf``, the bag's) ``joint_names`` selects the
 joints to model; without it a URDF file or description models the joints the record has (the rest locked)
 and a preset its own joints; the record's joints are then checked by name (a mismatch names both lists).
 ``params``: a robot parameter file (TOML, :mod:`fto_fmi.robots.params`; URDF robots only).
