@@ -67,8 +67,9 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
              backend: Backend = "core", max_step: float | None = None, chunk: int = CHUNK,
              score_window: tuple[float, float] | None = None,
              progress: Callable[[int], None] | None = None) -> Estimates:
-    """Run every observer over ``samples`` (joints mapped to the robot by name); score against the
-    reference torque when the samples carry one. ``progress(k)`` is told the samples done, per chunk."""
+    """Run every observer over ``samples`` (joints mapped to the robot by name), re-initialised at the
+    source's resets (``samples.meta["resets"]``); score against the reference torque when there is one.
+    ``progress(k)`` is told the samples done, per chunk."""
     from .metrics import peak_error, residual_noise_std, rmse, window_mask
 
     samples = check_joints(robot, samples)
@@ -80,11 +81,16 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
     families = {obs.family for obs in observers}
     streams = [make_stream(obs, max_step, backend) for obs in observers]
     out = {obs.name: np.empty((len(samples), robot.n)) for obs in observers}
-    for start in range(0, len(samples), chunk):
-        block = samples.take(slice(start, start + chunk))
+    resets = set(samples.reset_indices().tolist())
+    bounds = sorted(set(range(0, len(samples), chunk)) | resets | {len(samples)})
+    for start, stop in zip(bounds[:-1], bounds[1:], strict=True):
+        if start in resets:  # the source saw a restart or a gap here: start afresh, as the listener does
+            for stream in streams:
+                stream.reset()
+        block = samples.take(slice(start, stop))
         terms = compute_terms(robot, block, families)
         for obs, stream in zip(observers, streams, strict=True):
-            out[obs.name][start:start + len(block)] = stream.run(terms)
+            out[obs.name][start:stop] = stream.run(terms)
         if progress is not None:
             progress(len(block))
     result = Estimates(samples, out, {obs.name: obs.describe() for obs in observers})

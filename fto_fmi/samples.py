@@ -20,6 +20,11 @@ from .errors import SampleError
 
 FloatArray = np.ndarray
 
+#: ``meta`` key of the observer re-initialisations a source asks for: a list of (t in s, reason), e.g. the
+#: arm restarts and gaps the CAN cycle assembler found. :func:`fto_fmi.pipeline.estimate` honours them, as
+#: the live listener does.
+RESETS_KEY = "resets"
+
 
 def _as_matrix(name: str, value: object, n_rows: int, source: str) -> FloatArray:
     arr = np.asarray(value, dtype=np.float64)
@@ -120,6 +125,15 @@ class JointSamples:
                 f"{self.t[0]:.6f} .. {self.t[-1]:.6f} s)"
             )
         return self.take(np.flatnonzero(mask))
+
+    def reset_indices(self) -> np.ndarray:
+        """Sample indices (> 0) at which the observers must start afresh (from ``meta[RESETS_KEY]``)."""
+        resets = self.meta.get(RESETS_KEY) or []
+        times = np.array([float(r[0]) for r in resets], dtype=float)  # type: ignore[index, union-attr]
+        idx = np.searchsorted(self.t, times)
+        keep = (idx > 0) & (idx < len(self))
+        keep[keep] &= self.t[idx[keep]] == times[keep]
+        return np.unique(idx[keep])
 
     def take(self, index: np.ndarray | slice) -> JointSamples:
         """Samples at ``index`` (a slice or integer array along time)."""

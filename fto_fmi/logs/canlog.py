@@ -21,7 +21,7 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import LogError
-from ..samples import JointSamples
+from ..samples import RESETS_KEY, JointSamples
 from .assemble import T0_KEY, finish_samples, relative_seconds
 from .joint_map import JointMap
 from .report import ReadReport
@@ -199,7 +199,8 @@ def read_can_log(path: str | Path, *, joint_map: JointMap | str | Path | None = 
     ref = None
     if jm.has_truth:
         ref = _reference(t, arr[:, 3], report)
-    meta: dict[str, object] = {T0_KEY: t0, "format": "can", "joint_map": jm.source, "resets": resets}
+    meta: dict[str, object] = {T0_KEY: t0, "format": "can", "joint_map": jm.source,
+                               RESETS_KEY: [(float(t[i]), reason) for i, reason in resets]}
     return finish_samples(t, arr[:, 0], arr[:, 1] if jm.has_velocity else None, arr[:, 2], jm.joint_names,
                           source=str(path), report=report, ref=ref, meta=meta, record="cycle",
                           cutoff_hz=cutoff_hz)
