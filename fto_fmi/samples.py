@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 
@@ -128,8 +129,8 @@ class JointSamples:
 
     def reset_indices(self) -> np.ndarray:
         """Sample indices (> 0) at which the observers must start afresh (from ``meta[RESETS_KEY]``)."""
-        resets = self.meta.get(RESETS_KEY) or []
-        times = np.array([float(r[0]) for r in resets], dtype=float)  # type: ignore[index, union-attr]
+        resets = cast(Sequence[tuple[float, str]], self.meta.get(RESETS_KEY) or [])
+        times = np.array([float(r[0]) for r in resets], dtype=np.float64)
         idx = np.searchsorted(self.t, times)
         keep = (idx > 0) & (idx < len(self))
         keep[keep] &= self.t[idx[keep]] == times[keep]
