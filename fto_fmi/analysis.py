@@ -429,7 +429,12 @@ def _replace_dir(tmp: Path, final: Path) -> None:
     if final.exists():
         old = final.with_name(f".{final.name}.old-{os.getpid()}")
         os.replace(final, old)
-    os.replace(tmp, final)
+    try:
+        os.replace(tmp, final)
+    except OSError:
+        if old is not None:
+            os.replace(old, final)  # put the previous results back: old or new, never neither
+        raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
 
@@ -519,11 +524,15 @@ def log_names(paths: Sequence[str | Path]) -> list[str]:
     files = [Path(p) for p in paths]
     stems = [p.stem for p in files]
     names = [p.stem if stems.count(p.stem) == 1 else p.name for p in files]
-    seen: dict[str, int] = {}
+    taken: set[str] = set()
     out = []
     for nm in names:
-        seen[nm] = seen.get(nm, 0) + 1
-        out.append(nm if seen[nm] == 1 else f"{nm}-{seen[nm]}")
+        candidate, k = nm, 1
+        while candidate in taken:  # also steps over a file whose own name looks like "<stem>-2"
+            k += 1
+            candidate = f"{nm}-{k}"
+        taken.add(candidate)
+        out.append(candidate)
     return out
 
 

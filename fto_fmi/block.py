@@ -25,6 +25,7 @@ import copy
 import ctypes
 import hashlib
 import math
+import tomllib
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -33,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from . import core as core_types
 from .errors import CoreError, ParameterError

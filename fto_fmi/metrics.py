@@ -41,8 +41,8 @@ def quiet_mask(reference: np.ndarray, t: np.ndarray, settle: float = 0.1) -> np.
 
 def residual_noise_std(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray,
                        start: float = 0.1) -> np.ndarray:
-    """Std of the estimate on the disturbance-free samples after ``start`` s, per joint, N·m."""
-    mask = quiet_mask(reference, t) & (t >= start)
+    """Std of the estimate on the disturbance-free samples ``start`` s after the first sample, per joint, N·m."""
+    mask = quiet_mask(reference, t) & (t >= t[0] + start)
     if not mask.any():
         return np.full(estimate.shape[1], np.nan)
     return np.std(estimate[mask] - reference[mask], axis=0)

@@ -1,6 +1,6 @@
 """Figures 3 and 4 of the paper: estimates vs truth and estimation errors, joint 1 (step) and joint 2 (ramp).
 
-Matplotlib with the non-interactive Agg backend; PNGs are written atomically (temp file, then rename).
+Matplotlib figures on their own Agg canvas (no pyplot state); PNGs are written atomically (temp file, then rename).
 """
 
 from __future__ import annotations
@@ -28,13 +28,13 @@ ZOOM: tuple[tuple[float, float], ...] = ((0.98, 1.10), (0.78, 0.95))
 def _figure(t: np.ndarray, curves: Mapping[str, np.ndarray], truth: np.ndarray | None,
             titles: Sequence[str], ylabel: str, path: Path,
             zoom: Sequence[tuple[float, float]] = ZOOM) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     n = len(titles)
-    fig, axes = plt.subplots(n, 2, figsize=(11, 2.9 * n), constrained_layout=True,
-                             gridspec_kw={"width_ratios": [2.2, 1]}, squeeze=False)
+    fig = Figure(figsize=(11, 2.9 * n), constrained_layout=True)  # no pyplot: no global backend, no leak
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n, 2, gridspec_kw={"width_ratios": [2.2, 1]}, squeeze=False)
     for j in range(n):
         window = zoom[j] if j < len(zoom) else (t[0], t[-1])
         for col, ax in enumerate(axes[j]):
@@ -54,7 +54,6 @@ def _figure(t: np.ndarray, curves: Mapping[str, np.ndarray], truth: np.ndarray |
                 ax.set_title(f"zoom {window[0]:g}–{window[1]:g} s", fontsize=10)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
     return path
 
 

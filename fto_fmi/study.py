@@ -15,6 +15,7 @@ from typing import cast
 
 import numpy as np
 
+from .errors import ParameterError
 from .observers import Observer, ObserverTerms, compute_terms, make_observer, run_reference
 from .pipeline import Backend, estimate, make_stream
 from .sim.arm import SimRun
@@ -128,7 +129,8 @@ def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *,
             first_run, first_est = run, est.tau_ext
         if progress is not None:
             progress(1)
-    assert first_run is not None, "run_study needs at least one seed"
+    if first_run is None:
+        raise ParameterError("run_study needs at least one seed")
     rows = []
     for obs in observers:
         terms = compute_terms(robot, first_run.samples, {obs.family})

@@ -190,6 +190,8 @@ def test_log_names_are_distinct() -> None:
     assert log_names(["a/x.mcap", "b/y.csv"]) == ["x", "y"]
     assert log_names(["a/x.mcap", "b/x.csv"]) == ["x.mcap", "x.csv"]
     assert log_names(["a/x.mcap", "b/x.mcap"]) == ["x.mcap", "x.mcap-2"]
+    names = log_names(["x/a.csv", "y/a.csv", "a.csv-2.mcap"])
+    assert len(set(names)) == 3
 
 
 def test_cli_prints_the_table_and_where_the_plots_went(tmp_path, collision_mcap, capsys) -> None:

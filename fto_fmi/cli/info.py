@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from collections import Counter
+from datetime import UTC
 from pathlib import Path
 from typing import Any
 
@@ -209,9 +210,9 @@ def describe_log(path: str | Path, topic: str | None = None, joint_map: str | No
 def _clock(t: float) -> str:
     """A log time (s): as UTC date and time when it is an absolute (epoch) clock, else in s."""
     if t > 1e8:  # after 1973: an epoch clock, not time since boot or since the first sample
-        from datetime import datetime, timezone
+        from datetime import datetime
 
-        return datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec="milliseconds")
+        return datetime.fromtimestamp(t, tz=UTC).isoformat(timespec="milliseconds")
     return f"{t:.6f} s"
 
 

@@ -95,43 +95,50 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
     open_bus = bus_opener(args)
     first = open_bus()  # a bus that cannot be opened at all is an error, not a reconnect loop
+    pending = [first]  # handed to listen() on its first connect
     recorder = None
-    if args.record:
-        from ..live.recorder import McapRecorder
-        recorder = McapRecorder(args.record, tuple(robot.joint_names), [o.name for o in observers],
-                                {o.name: o.describe() for o in observers})
-    period = None if args.rate is None else 1.0 / args.rate
-    listener = LiveEstimator(CycleAssembler(jm, db, period=period), estimator, detector=config,
-                             joint_timeout=args.joint_timeout, send=args.send, recorder=recorder)
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
-    tty = sys.stdout.isatty() and not args.quiet
-    print(f"listen: {', '.join(o.name for o in observers)} on {first.channel_info}, joints "
-          f"{', '.join(robot.joint_names)}", flush=True)
-    pending = [first]
-
-    def opener():  # noqa: ANN202 - first call hands over the bus opened above
-        return pending.pop() if pending else open_bus()
-
-    last_line = [0.0]
-
-    def status(st: dict[str, object]) -> None:
-        if tty:
-            print("\r" + _status_line(st), end="", flush=True)
-        elif not args.quiet and float(st["elapsed"]) - last_line[0] >= LOG_EVERY:  # type: ignore[arg-type]
-            last_line[0] = float(st["elapsed"])  # type: ignore[arg-type]
-            print(_status_line(st), flush=True)  # not a terminal (a log): one line every LOG_EVERY s
-
+    finished = False
     try:
+        if args.record:
+            from ..live.recorder import McapRecorder
+            recorder = McapRecorder(args.record, tuple(robot.joint_names), [o.name for o in observers],
+                                    {o.name: o.describe() for o in observers})
+        period = None if args.rate is None else 1.0 / args.rate
+        listener = LiveEstimator(CycleAssembler(jm, db, period=period), estimator, detector=config,
+                                 joint_timeout=args.joint_timeout, send=args.send, recorder=recorder)
+        stop = threading.Event()
+
+        def on_signal(signum: int, frame: FrameType | None) -> None:
+            stop.set()
+
+        signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+        tty = sys.stdout.isatty() and not args.quiet
+        print(f"listen: {', '.join(o.name for o in observers)} on {first.channel_info}, joints "
+              f"{', '.join(robot.joint_names)}", flush=True)
+
+        def opener():  # noqa: ANN202 - first call hands over the bus opened above
+            return pending.pop() if pending else open_bus()
+
+        last_line = [0.0]
+
+        def status(st: dict[str, object]) -> None:
+            if tty:
+                print("\r" + _status_line(st), end="", flush=True)
+            elif not args.quiet and float(st["elapsed"]) - last_line[0] >= LOG_EVERY:  # type: ignore[arg-type]
+                last_line[0] = float(st["elapsed"])  # type: ignore[arg-type]
+                print(_status_line(st), flush=True)  # not a terminal (a log): one line every LOG_EVERY s
+
         listen(opener, listener, duration=args.duration, stop=stop, on_status=status)
-    finally:
+        finished = True
+    finally:  # on any error: no leaked bus, no half-written recording
+        if pending:
+            pending.pop().shutdown()
         if recorder is not None:
-            recorder.close()
+            if finished:
+                recorder.close()
+            else:
+                recorder.abort()
     if tty:
         print()
     summary = listener.summary()

@@ -69,6 +69,12 @@ class McapRecorder:
             raise self._error
         self._writer.close()
 
+    def abort(self) -> None:
+        """Stop writing and leave no file (the run failed)."""
+        self._queue.put(None)
+        self._thread.join()
+        self._writer.abort()
+
     # ---------------------------------------------------------------- internal
     def _put(self, item: tuple[str, object]) -> None:
         try:

@@ -19,7 +19,7 @@ needs ``torque_constant`` (N·m/A, at the motor) and ``gear_ratio`` (output/moto
 
 from __future__ import annotations
 
-import sys
+import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -27,11 +27,6 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import LogError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 #: Fields of a joint entry that name a signal; ``truth`` and ``velocity`` are optional.
 FIELDS: tuple[str, ...] = ("position", "velocity", "effort", "truth")
