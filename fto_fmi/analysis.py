@@ -390,7 +390,8 @@ def write_overlay(analysis: Analysis, source: Path | None, target: Path,
     with McapWriter(target, compression=OVERLAY_COMPRESSION) as writer:
         if source is not None and source.suffix.lower() == ".mcap":
             try:
-                copied = writer.copy_from(source)
+                # an input that is itself an overlay (or a live recording): its old estimates are replaced
+                copied = writer.copy_from(source, skip_prefix="/fto/", skip_metadata=("fto_observers",))
             except LogError:
                 # the scanner yields every complete record before it reports the cut: keep those
                 if not (allow_truncated and _was_truncated(s)):
@@ -436,7 +437,10 @@ def _replace_dir(tmp: Path, final: Path) -> None:
             os.replace(old, final)  # put the previous results back: old or new, never neither
         raise
     if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        if old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink(missing_ok=True)  # a file of the folder's name was in the way
 
 
 def write_outputs(analysis: Analysis, source: Path | None, final: Path, label: str,

@@ -24,6 +24,8 @@ import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from fto_fmi.atomic import atomic_path
+
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "fmu" / "src"
 DIST = ROOT / "fmu" / "dist"
@@ -124,21 +126,13 @@ def _source_files(model: str, version: int, gen_dir: Path) -> list[Path]:
 def package(model: str, version: int, gen_dir: Path, binary: Path, out: Path) -> Path:
     """Zip one FMU into ``out`` (temporary name, then rename)."""
     target = out / fmu_name(model, version)
-    out.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=target.name, suffix=".tmp", dir=out)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-            zf.write(gen_dir / model / f"fmi{version}" / "modelDescription.xml", "modelDescription.xml")
-            zf.write(binary, f"binaries/{PLATFORM[version]}/{model}.so")
-            for path in _source_files(model, version, gen_dir):
-                zf.write(path, f"sources/{path.name}")
-            if version == 3:
-                zf.write(gen_dir / model / "fmi3" / "buildDescription.xml", "sources/buildDescription.xml")
-        tmp.replace(target)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(gen_dir / model / f"fmi{version}" / "modelDescription.xml", "modelDescription.xml")
+        zf.write(binary, f"binaries/{PLATFORM[version]}/{model}.so")
+        for path in _source_files(model, version, gen_dir):
+            zf.write(path, f"sources/{path.name}")
+        if version == 3:
+            zf.write(gen_dir / model / "fmi3" / "buildDescription.xml", "sources/buildDescription.xml")
     return target
 
 

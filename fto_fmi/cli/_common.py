@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -99,6 +100,29 @@ def output_dir(path: str | Path) -> Path:
     except OSError as exc:
         raise ParameterError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
     return out
+
+
+def output_file(path: str | Path | None, option: str) -> Path | None:
+    """An output file named by ``option``, checked before the work starts: not a folder, its folder
+    created if missing and writable (None passes through)."""
+    if path is None:
+        return None
+    out = Path(path)
+    if out.is_dir():
+        raise ParameterError(f"{option} {out}: is a folder; give a file name")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"{option} {out}: cannot create its folder ({exc.strerror})") from None
+    if not os.access(out.parent, os.W_OK):
+        raise ParameterError(f"{option} {out}: folder {out.parent} is not writable")
+    return out
+
+
+def positive(value: float | None, option: str, unit: str = "s") -> None:
+    """``option`` must be > 0 (None passes)."""
+    if value is not None and not value > 0:
+        raise ParameterError(f"{option} must be > 0 {unit}, got {value}")
 
 
 def existing_files(paths: Sequence[str], what: str = "log") -> list[Path]:

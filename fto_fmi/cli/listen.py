@@ -10,7 +10,7 @@ import threading
 from types import FrameType
 
 from ._bus import add_bus_arguments, bus_opener
-from ._common import add_robot_arguments, parse_floats, parse_observers
+from ._common import add_robot_arguments, output_file, parse_floats, parse_observers, positive
 
 #: Seconds between status lines when stdout is not a terminal.
 LOG_EVERY = 5.0
@@ -93,6 +93,9 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--rate must be in (0, 100000) Hz, got {args.rate}")
     if args.duration is not None and not args.duration > 0:
         raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    positive(args.joint_timeout, "--joint-timeout")
+    output_file(args.summary, "--summary")
+    output_file(args.record, "--record")
     open_bus = bus_opener(args)
     first = open_bus()  # a bus that cannot be opened at all is an error, not a reconnect loop
     pending = [first]  # handed to listen() on its first connect

@@ -11,6 +11,7 @@ from ..observers import PAPER_OBSERVERS, canonical_name
 from ..plots_paper import paper_figures
 from ..sim.scenarios import get_scenario
 from ..study import format_table, run_study
+from ._common import output_dir
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -23,7 +24,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--scenario", default="paper", help="scenario name, default %(default)s")
     p.add_argument("--backend", choices=("core", "reference"), default="core",
                    help="observer implementation: compiled core (default) or the NumPy reference")
-    p.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder")
+    p.add_argument("--out", type=Path, default=Path("out/reproduce"),
+                   help="output folder (default: out/reproduce in the current folder)")
     p.set_defaults(func=run)
 
 
@@ -34,7 +36,10 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise ParameterError(f"--seeds must be >= 1, got {args.seeds}")
     names = [canonical_name(s) for s in args.observers.split(",") if s.strip()]
+    if not names:
+        raise ParameterError(f"--observers {args.observers!r}: name at least one observer, e.g. FTO,GMO")
     scenario = get_scenario(args.scenario)
+    out: Path = output_dir(args.out)  # checked before minutes of simulation, not after
     import sys
 
     from tqdm import tqdm
@@ -42,7 +47,6 @@ def run(args: argparse.Namespace) -> int:
     with tqdm(total=args.seeds, desc="seeds", unit="seed", disable=not sys.stderr.isatty()) as bar:
         study = run_study(scenario, range(args.seeds), names, backend=args.backend,
                           time_core=args.backend == "core", progress=bar.update)
-    out: Path = args.out
     table = format_table(study)
     write_text_atomic(out / "table.json", json.dumps(study.to_dict(), indent=2) + "\n")
     write_text_atomic(out / "table.md", f"# Table 1 — scenario `{scenario.name}`, {args.seeds} seed(s)\n\n"

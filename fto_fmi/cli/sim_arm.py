@@ -10,6 +10,7 @@ import time
 from types import FrameType
 
 from ._bus import add_bus_arguments, bus_opener
+from ._common import output_file, positive
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -40,10 +41,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 def run(args: argparse.Namespace) -> int:
     """Simulate, encode, open the bus, send paced against a monotonic clock, report the counts."""
     from ..atomic import write_text_atomic
-    from ..errors import BusError
+    from ..errors import BusError, ParameterError
     from ..live.protocol import load_dbc
     from ..live.transmitter import Transmitter, scenario_for, scenario_frames, wait_for_frame
 
+    if args.seed < 0:
+        raise ParameterError(f"--seed must be >= 0, got {args.seed}")
+    positive(args.wait_for_listener, "--wait-for-listener")
+    output_file(args.summary, "--summary")
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

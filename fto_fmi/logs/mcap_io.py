@@ -217,15 +217,18 @@ class McapWriter:
         self._metadata_index.append(MetadataIndex(offset=offset, length=length, name=name))
 
     def copy_from(self, path: str | Path, *, topics: Iterable[str] | None = None,
-                  report: ReadReport | None = None, allow_truncated: bool = False) -> dict[str, int]:
+                  report: ReadReport | None = None, allow_truncated: bool = False,
+                  skip_prefix: str | None = None, skip_metadata: Iterable[str] = ()) -> dict[str, int]:
         """Copy the raw messages (with their schemas and channels) of another MCAP file, optionally only
-        ``topics``; metadata records are copied too. Returns topic → messages copied. A cut-off input is
+        ``topics`` and never topics starting with ``skip_prefix``; metadata records are copied too, but
+        those named in ``skip_metadata``. Returns topic → messages copied. A cut-off input is
         a :class:`LogError`, or with ``allow_truncated`` copied up to its last complete record (counted
         in ``report``).
 
         Fast when called first on a fresh writer: chunks whose channel and schema ids come out unchanged
         are copied still compressed, with their message indexes; others are decompressed and re-chunked."""
         wanted = None if topics is None else set(topics)
+        skip = set(skip_metadata)
         schemas: dict[int, Schema] = {}
         schema_map: dict[int, int] = {}
         id_map: dict[int, int] = {}
@@ -244,6 +247,8 @@ class McapWriter:
             elif isinstance(item, Channel):
                 if wanted is not None and item.topic not in wanted:
                     return
+                if skip_prefix is not None and item.topic.startswith(skip_prefix):
+                    return
                 schema = schemas.get(item.schema_id)
                 sid = 0 if schema is None else self.register_schema(schema.name, schema.encoding, schema.data)
                 if schema is not None:
@@ -251,7 +256,8 @@ class McapWriter:
                 source_schema[item.id] = item.schema_id
                 id_map[item.id] = self.register_channel(item.topic, item.message_encoding, sid, item.metadata)
             elif isinstance(item, Metadata):
-                self.add_metadata(item.name, item.metadata)
+                if item.name not in skip:
+                    self.add_metadata(item.name, item.metadata)
             elif isinstance(item, RawChunk):
                 counts = item.channel_counts()
                 verbatim = all(id_map.get(c) == c and schema_map.get(source_schema[c], 0) == source_schema[c]

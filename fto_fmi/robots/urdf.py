@@ -479,6 +479,9 @@ class URDFRobot(RigidBodyModel):
             text = p.read_text(encoding="utf-8")
         except OSError as exc:
             raise ParameterError(f"{p}: cannot read URDF ({exc.strerror}); check the path") from exc
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"{p}: not a URDF (not UTF-8 text at byte {exc.start}); give a .urdf XML file") \
+                from None
         kwargs.setdefault("name", p.stem)
         kwargs.setdefault("source", str(p))
         return cls.from_xml(text, **kwargs)

@@ -1,0 +1,77 @@
+"""The ``fto-fmi`` command as a whole: bad input gives one line and exit 2, never a traceback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fto_fmi.cli import build_parser, main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    rc = main(argv)
+    return rc, capsys.readouterr().err
+
+
+def test_help_texts_have_no_rest_markup() -> None:
+    parser = build_parser()
+    assert "``" not in parser.format_help()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name, command in sub.choices.items():  # type: ignore[union-attr]
+        assert "``" not in command.format_help(), name
+        assert "--debug" in command.format_help(), name
+
+
+def test_debug_after_the_subcommand_shows_the_traceback(tmp_path: Path) -> None:
+    from fto_fmi.errors import FtoError
+
+    with pytest.raises(FtoError, match="no such file"):
+        main(["analyze", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "o"), "--debug"])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce", "--observers", ""], "name at least one observer"),
+    (["sim-arm", "-i", "virtual", "-c", "t", "--duration", "0.1", "--seed", "-5"], "--seed must be >= 0"),
+    (["listen", "-i", "virtual", "-c", "t", "--duration", "0.1", "--joint-timeout", "-1"],
+     "--joint-timeout must be > 0"),
+])
+def test_bad_options_are_one_line(argv: list[str], message: str, tmp_path: Path,
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    rc, err = run([*argv, *(["--out", str(tmp_path / "o")] if argv[0] == "reproduce" else [])], capsys)
+    assert rc == 2 and message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_outputs_in_the_way_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    rc, err = run(["reproduce", "--seeds", "1", "--out", str(blocker / "sub")], capsys)
+    assert rc == 2 and "--out" in err and "Traceback" not in err
+    rc, err = run(["listen", "-i", "virtual", "-c", "t", "--duration", "0.1", "--record", str(tmp_path)], capsys)
+    assert rc == 2 and "is a folder" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_a_urdf_that_is_not_text(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "robot.urdf"
+    bad.write_bytes(bytes(range(256)) * 4)
+    rc, err = run(["analyze", str(ROOT / "logs" / "paper.csv"), "--urdf", str(bad), "--out", str(tmp_path / "o")],
+                  capsys)
+    assert rc == 2 and "not a URDF" in err
+
+
+def test_reanalysing_an_overlay_replaces_its_estimates(tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    assert main(["analyze", str(ROOT / "logs" / "collision.mcap"), "--no-plots", "--out", str(tmp_path / "a")]) == 0
+    first = tmp_path / "a" / "collision" / "overlay.mcap"
+    assert main(["analyze", str(first), "--no-plots", "--out", str(tmp_path / "b")]) == 0
+    with open(tmp_path / "b" / "overlay" / "overlay.mcap", "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts["/fto/FTO/tau_ext"] == counts["/joint_states"] == 4001
+    names = [m.name for m in summary.metadata_indexes]
+    assert names.count("fto_observers") == 1
