@@ -34,7 +34,15 @@ import numpy as np
 
 from . import __version__
 from .atomic import write_text_atomic
-from .detect import Detection, DetectorConfig, Episode, detect, reference_episodes, score_detection
+from .detect import (
+    Detection,
+    DetectorConfig,
+    Episode,
+    detect,
+    lead_in_disturbance,
+    reference_episodes,
+    score_detection,
+)
 from .errors import FtoError, LogError, ParameterError
 from .metrics import settling_time
 from .pipeline import Backend, Estimates, build_observers, estimate
@@ -176,8 +184,15 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions,
     episodes = reference_episodes(s.t, ref, options.ref_level) if ref is not None else []
     detections: dict[str, Detection] = {}
     per_observer: dict[str, object] = {}
+    loud = lead_in_disturbance(s.t, ref, options.detection) if ref is not None else 0.0
     for name, tau in est.tau_ext.items():
         det = detect(s.t, tau, names, options.detection)
+        if loud > options.ref_level:
+            det.warnings.append(
+                f"the {options.detection.lead_in:g} s lead-in is not quiet (reference torque up to {loud:.3g} N·m): "
+                "thresholds measured on it are too high; start the analysis on a quiet span (--start, --lead-in) "
+                "or give --contact and --collision"
+            )
         detections[name] = det
         scores = score_detection(det.events, episodes, names, options.grace) if ref is not None else None
         joints: dict[str, object] = {}

@@ -233,6 +233,15 @@ def _lead_mask(t: np.ndarray, config: DetectorConfig) -> np.ndarray:
     return (t >= t[0] + config.skip) & (t < t[0] + config.lead_in)
 
 
+def lead_in_disturbance(t: np.ndarray, reference: np.ndarray, config: DetectorConfig) -> float:
+    """Largest |reference torque| (N·m) inside the lead-in the noise thresholds are measured on (0 when
+    explicit thresholds are used): a lead-in that is not quiet makes those thresholds meaningless."""
+    if config.thresholds is not None:
+        return 0.0
+    lead = np.abs(np.asarray(reference, dtype=float)[_lead_mask(np.asarray(t, dtype=float), config)])
+    return float(lead.max()) if lead.size else 0.0
+
+
 def _check(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     t = np.asarray(t, dtype=float)
     x = np.asarray(tau_ext, dtype=float)

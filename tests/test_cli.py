@@ -75,3 +75,10 @@ def test_reanalysing_an_overlay_replaces_its_estimates(tmp_path: Path) -> None:
     assert counts["/fto/FTO/tau_ext"] == counts["/joint_states"] == 4001
     names = [m.name for m in summary.metadata_indexes]
     assert names.count("fto_observers") == 1
+
+
+def test_a_lead_in_that_is_not_quiet_is_warned_about(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["analyze", str(ROOT / "logs" / "paper.mcap"), "--start", "1", "--end", "3", "--no-plots",
+               "--no-overlay", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "lead-in is not quiet" in out
