@@ -37,10 +37,13 @@ def test_debug_after_the_subcommand_shows_the_traceback(tmp_path: Path) -> None:
     (["sim-arm", "-i", "virtual", "-c", "t", "--duration", "0.1", "--seed", "-5"], "--seed must be >= 0"),
     (["listen", "-i", "virtual", "-c", "t", "--duration", "0.1", "--joint-timeout", "-1"],
      "--joint-timeout must be > 0"),
+    (["analyze", str(ROOT / "logs" / "paper.mcap"), "--start", "nan"], "--start must be a finite time"),
+    (["analyze", str(ROOT / "logs"), "--observer", "fto"], "is a folder, not a file"),
+    (["analyze", str(ROOT / "logs" / "paper.mcap"), "--observer", "fto,,gmo"], "an empty name"),
 ])
 def test_bad_options_are_one_line(argv: list[str], message: str, tmp_path: Path,
                                   capsys: pytest.CaptureFixture[str]) -> None:
-    rc, err = run([*argv, *(["--out", str(tmp_path / "o")] if argv[0] == "reproduce" else [])], capsys)
+    rc, err = run([*argv, *(["--out", str(tmp_path / "o")] if argv[0] in ("reproduce", "analyze") else [])], capsys)
     assert rc == 2 and message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 

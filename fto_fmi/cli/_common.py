@@ -29,12 +29,12 @@ def progress_bar(total: int | None, desc: str, unit: str = "it", stream: Any = N
 
 def parse_observers(text: str | None, default: Sequence[str] = DEFAULT_OBSERVERS) -> tuple[str, ...]:
     """``"fto,eso,gmo"`` → canonical names, in the given order, duplicates dropped."""
-    if text is None or not text.strip():
+    if text is None:
         return tuple(default)
     names: list[str] = []
     for part in text.split(","):
         if not part.strip():
-            continue
+            raise ParameterError(f"--observer {text!r}: an empty name; give names separated by commas")
         canon = canonical_name(part)
         if canon not in names:
             names.append(canon)
@@ -130,6 +130,8 @@ def existing_files(paths: Sequence[str], what: str = "log") -> list[Path]:
     out: list[Path] = []
     for p in paths:
         path = Path(p)
+        if path.is_dir():
+            raise ParameterError(f"{what} {p}: is a folder, not a file")
         if not path.is_file():
             raise ParameterError(f"{what} {p}: no such file")
         out.append(path)

@@ -8,6 +8,7 @@ detection delays per observer and joint.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -82,6 +83,9 @@ def options_from_args(args: argparse.Namespace) -> object:
     """The :class:`~fto_fmi.analysis.AnalyzeOptions` of the command line."""
     from ..analysis import AnalyzeOptions
 
+    for option, value in (("--start", args.start), ("--end", args.end)):
+        if value is not None and not math.isfinite(value):
+            raise ParameterError(f"{option} must be a finite time in s, got {value}")
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise ParameterError(f"--end {args.end} s must be after --start {args.start} s")
     observers = parse_observers(args.observer)
