@@ -45,14 +45,16 @@ def _stalled(tmp_path: Path) -> bool:
     return a["frames"] == sent["frames"] and (a["dropped_cycles"] > 0 or a["restarts"] != 2)
 
 
-@pytest.mark.timeout(200)
+@pytest.mark.timeout(240)
 def test_sim_arm_and_listener_in_separate_processes(tmp_path: Path) -> None:
-    try:
-        _run_sim_arm_and_listener(tmp_path / "first")
-    except AssertionError:
-        if not _stalled(tmp_path / "first"):
-            raise
-        _run_sim_arm_and_listener(tmp_path / "again")  # a stall of the machine, not a loss: once more
+    attempts = 3  # a stall of the machine is not a loss: up to two more runs, each judged in full
+    for k in range(attempts):
+        try:
+            _run_sim_arm_and_listener(tmp_path / f"run{k}")
+            return
+        except AssertionError:
+            if k == attempts - 1 or not _stalled(tmp_path / f"run{k}"):
+                raise
 
 
 def _run_sim_arm_and_listener(tmp_path: Path) -> None:

@@ -26,7 +26,7 @@ from ..logs.mcap_io import GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, McapWriter
 
 #: Topic of the listener's own notes (resets, joint timeouts).
 LISTENER_TOPIC = "/fto/listener"
-_BATCH = 500
+_BATCH = 50  # cycles per write: small, so encoding never holds the listener's GIL for long
 
 
 class McapRecorder:
