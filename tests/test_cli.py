@@ -85,3 +85,9 @@ def test_a_lead_in_that_is_not_quiet_is_warned_about(tmp_path: Path, capsys: pyt
                "--no-overlay", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert rc == 0 and "lead-in is not quiet" in out
+
+
+def test_info_goes_on_after_a_bad_log(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["info", "/no/such.mcap", str(ROOT / "logs" / "paper.csv")])
+    captured = capsys.readouterr()
+    assert rc == 2 and "no such file" in captured.err and "paper.csv" in captured.out

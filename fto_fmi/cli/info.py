@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections import Counter
 from datetime import UTC
 from pathlib import Path
@@ -263,13 +264,23 @@ def format_info(info: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Describe every log given."""
-    for k, path in enumerate(existing_files(args.logs)):
-        info = describe_log(path, args.topic, args.joint_map, args.allow_truncated)
+    """Describe every log given; a log that cannot be read is one error line, the others still shown
+    (exit 2 if any failed, like ``analyze``)."""
+    failed = 0
+    for k, name in enumerate(args.logs):
+        try:
+            (path,) = existing_files([name])
+            info = describe_log(path, args.topic, args.joint_map, args.allow_truncated)
+        except FtoError as exc:
+            if len(args.logs) == 1 or args.debug:
+                raise
+            failed += 1
+            print(f"fto-fmi info: error: {exc}", file=sys.stderr)
+            continue
         if args.json:
             print(json.dumps(info, allow_nan=False, ensure_ascii=False))
         else:
             if k:
                 print()
             print(format_info(info))
-    return 0
+    return 2 if failed else 0
