@@ -16,8 +16,8 @@ from typing import cast
 import numpy as np
 
 from .errors import ParameterError
-from .observers import Observer, ObserverTerms, compute_terms, make_observer, run_reference
-from .pipeline import Backend, estimate, make_stream
+from .observers import Observer, compute_terms, make_observer, run_reference
+from .pipeline import Backend, estimate
 from .sim.arm import SimRun
 from .sim.scenarios import PAPER_TABLE1, PAPER_TE_US, Scenario
 
@@ -105,10 +105,6 @@ def time_per_step(fn: Callable[[], object], n_samples: int, repeat: int = 3) -> 
     return best / n_samples * 1e6
 
 
-def _run_fresh_core(observer: Observer, terms: ObserverTerms, max_step: float | None) -> np.ndarray:
-    return make_stream(observer, max_step, "core").run(terms)
-
-
 def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *, backend: Backend = "core",
               time_core: bool = True, progress: Callable[[int], None] | None = None) -> Study:
     """Simulate ``seeds`` and score the observers ``names``; times measured on the first seed."""
@@ -138,7 +134,9 @@ def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *,
         us_ref = time_per_step(partial(run_reference, obs, terms, scenario.max_step), n_samples, repeat=2)
         us_core = None
         if time_core:
-            us_core = time_per_step(partial(_run_fresh_core, obs, terms, scenario.max_step), n_samples, repeat=20)
+            from . import core  # compiled core, imported on use
+
+            us_core = core.per_step_us(obs, terms, scenario.max_step, repeat=20)
         rows.append(StudyRow(obs.name, np.array(rmse[obs.name]), np.array(noise[obs.name]), us_ref, us_core,
                              obs.describe()))
     return Study(scenario, list(seeds), rows, first_run, first_est)
