@@ -113,9 +113,11 @@ def time_per_step(fn: Callable[[], object], n_samples: int, repeat: int = 3) -> 
 
 def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *, backend: Backend = "core",
               time_core: bool = True, progress: Callable[[int], None] | None = None,
-              params: Mapping[str, Mapping[str, object]] | None = None) -> Study:
+              params: Mapping[str, Mapping[str, object]] | None = None,
+              on_stage: Callable[[str, int], None] | None = None) -> Study:
     """Simulate ``seeds`` and score the observers ``names`` (``params`` over the scenario's); times measured
-    on the first seed."""
+    on the first seed. ``progress(1)`` after each seed, then (after ``on_stage("timing", observers)``)
+    after each observer timed."""
     robot = scenario.robot()
     observers = scenario_observers(scenario, names, robot.n, params)
     rmse: dict[str, list[np.ndarray]] = {o.name: [] for o in observers}
@@ -136,6 +138,8 @@ def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *,
     if first_run is None:
         raise ParameterError("run_study needs at least one seed")
     rows = []
+    if on_stage is not None:
+        on_stage("timing", len(observers))
     for obs in observers:
         terms = compute_terms(robot, first_run.samples, {obs.family})
         n_samples = len(terms)
@@ -151,6 +155,8 @@ def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *,
             us_core = core.per_step_us(obs, terms, scenario.max_step, repeat=20)
         rows.append(StudyRow(obs.name, np.array(rmse[obs.name]), np.array(noise[obs.name]), us_ref, us_core,
                              obs.describe()))
+        if progress is not None:
+            progress(1)
     return Study(scenario, list(seeds), rows, first_run, first_est)
 
 

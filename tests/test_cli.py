@@ -113,8 +113,6 @@ def test_misspelt_commands_and_options_get_the_subcommands_usage_and_a_guess(
      "unknown observer 'ft' (did you mean 'FTO'?)"),
     (["analyze", "logs/paper.csv", "--robot", "pand", "--out", "{tmp}"],
      "unknown robot 'pand' (did you mean 'panda'?)"),
-    (["reproduce", "--scenario", "colision", "--out", "{tmp}"],
-     "unknown scenario 'colision' (did you mean 'collision'?)"),
 ])
 def test_misspelt_names_get_a_guess(argv: list[str], message: str, tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
@@ -122,6 +120,15 @@ def test_misspelt_names_get_a_guess(argv: list[str], message: str, tmp_path: Pat
     argv = [str(root / a) if a.startswith("logs/") else a.replace("{tmp}", str(tmp_path / "out")) for a in argv]
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_misspelt_scenario_gets_a_guess_from_the_library_too() -> None:
+    # the CLI's --scenario lists its choices (argparse's guess, tested in test_cli_options); the library says it
+    from fto_fmi.errors import ParameterError
+    from fto_fmi.sim.scenarios import get_scenario
+
+    with pytest.raises(ParameterError, match=r"unknown scenario 'colision' \(did you mean 'collision'\?\)"):
+        get_scenario("colision")
 
 
 def test_json_and_quiet_results(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -53,9 +53,11 @@ def read_samples(path: str | Path, options: AnalyzeOptions) -> JointSamples:
     [start, end] s."""
     from ..logs import open_log  # imported on use: the readers pull in mcap / can / cantools
 
-    samples = open_log(str(path), topic=options.topic, joint_map=options.joint_map,
+    can_options = {} if options.rate is None else {"period": 1.0 / options.rate}
+    samples = open_log(str(path), topic=options.topic, joint_map=options.joint_map, dbc=options.dbc,
                        allow_truncated=options.allow_truncated, joints=options.joints,
-                       clock=None if options.clock == "auto" else options.clock, max_gap=options.max_gap)
+                       clock=None if options.clock == "auto" else options.clock, max_gap=options.max_gap,
+                       **can_options)
     if options.start is not None or options.end is not None:
         samples = samples.crop(options.start, options.end)
     return check_record(samples)

@@ -44,6 +44,10 @@ class AnalyzeOptions:
     robot_params: str | None = None
     joints: tuple[str, ...] | None = None
     joint_map: str | None = None
+    #: CAN logs: the DBC decoding the frames (default: the joint map's, else the packaged arm DBC)
+    dbc: str | None = None
+    #: Hz; CAN logs: the arm's nominal cycle rate, sample times on its grid as ``listen --rate`` puts them
+    rate: float | None = None
     topic: str | None = None
     allow_truncated: bool = False
     #: ROS 2 records: "auto" (header stamps, checked against the log time), "stamp" or "log"

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import FtoError
-from .dbc import show_id
+from .dbc import load_dbc, show_id
 from .joint_map import JointMap
 from .logfile import CanLogFile
 
@@ -41,12 +41,14 @@ def _uses(jm: JointMap, db: Any) -> tuple[dict[tuple[int, bool], list[str]], str
     return uses, None
 
 
-def describe_can_log(path: str | Path, joint_map: str | Path | JointMap | None = None) -> dict[str, Any]:
-    """Frames per ID with counts, rates, DBC message and joint-map use; error/remote/FD counts; the span."""
+def describe_can_log(path: str | Path, joint_map: str | Path | JointMap | None = None,
+                     dbc: str | Path | None = None) -> dict[str, Any]:
+    """Frames per ID with counts, rates, DBC message and joint-map use; error/remote/FD counts; the span.
+    ``dbc``: the DBC file decoding the frames (default: the joint map's, else the packaged arm DBC)."""
     path = Path(path)
     jm = joint_map if isinstance(joint_map, JointMap) else (
         JointMap.load(joint_map) if joint_map else JointMap.default())
-    db = jm.load_dbc()
+    db = load_dbc(dbc) if dbc is not None else jm.load_dbc()
     counts: Counter[tuple[int, bool]] = Counter()
     first: dict[tuple[int, bool], float] = {}
     last: dict[tuple[int, bool], float] = {}
@@ -94,7 +96,8 @@ def describe_can_log(path: str | Path, joint_map: str | Path | JointMap | None =
         "fd_frames": fd_frames, "unknown_frames": unknown,
         "unknown_ids": [i["id"] for i in ids if i["message"] is None], "unused_frames": unused,
         "skipped_records": log.skipped, "ids": ids, "joint_map": jm.source,
-        "dbc": [str(p) for p in ([jm.dbc_path] if jm.dbc_path else []) + list(jm.extra_dbc)] or None,
+        "dbc": [str(dbc)] if dbc is not None else (
+            [str(p) for p in ([jm.dbc_path] if jm.dbc_path else []) + list(jm.extra_dbc)] or None),
         "sampling": jm.sampling.describe(), "joint_map_error": map_error}
     if t_first is not None and t_last is not None:
         out.update(_span(t_first, t_last, total))

@@ -17,8 +17,9 @@ from ..observers import canonical_name
 
 
 def progress_bar(total: int | None, desc: str, unit: str = "it", stream: Any = None,
-                 enabled: bool | None = None) -> Any:
-    """A tqdm bar on ``stream`` (stderr by default), disabled unless stdout is a terminal."""
+                 enabled: bool | None = None, scale: bool = True) -> Any:
+    """A tqdm bar on ``stream`` (stderr by default), disabled unless stdout is a terminal; ``scale``: counts
+    with SI prefixes (1.2M samples), else as integers (3/5 seeds)."""
     from tqdm import tqdm  # imported on use: keeps ``--help`` fast
 
     if enabled is None:
@@ -26,7 +27,7 @@ def progress_bar(total: int | None, desc: str, unit: str = "it", stream: Any = N
     # no monitor thread (it starts even for a disabled bar): a single-threaded CLI may fork its writers
     tqdm.monitor_interval = 0
     return tqdm(total=total, desc=desc, unit=unit, file=stream or sys.stderr, disable=not enabled,
-                dynamic_ncols=True, leave=False, unit_scale=True)
+                dynamic_ncols=True, leave=False, unit_scale=scale)
 
 
 def parse_observers(text: str | None, default: Sequence[str] = DEFAULT_OBSERVERS) -> tuple[str, ...]:
@@ -176,6 +177,9 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--joint-map", metavar="FILE",
                         help="joint map (TOML): for CAN logs which frame/signal gives q, q̇, τ per joint; "
                              "for tables with other headers its [table] section names the columns")
+    parser.add_argument("--dbc", metavar="FILE",
+                        help="CAN logs: the DBC that decodes the frames (default: the joint map's, else the "
+                             "packaged arm.dbc)")
     parser.add_argument("--allow-truncated", action="store_true",
                         help="read a cut-off MCAP up to its last complete record (counted as a warning)")
     parser.add_argument("--clock", choices=("auto", "stamp", "log"), default="auto",
@@ -189,7 +193,12 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     """``--robot`` / ``--urdf``: the robot model."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--robot", help="robot preset (default: planar2, the paper's 2-link arm)")
+    from ..robots.select import DEFAULT_ROBOT, PRESETS, URDF_PRESETS
+
+    names = ", ".join([*sorted(PRESETS), *URDF_PRESETS])
+    group.add_argument("--robot", metavar="NAME",
+                       help=f"robot preset: {names} (default: the URDF a ROS 2 bag carries on "
+                            f"/robot_description, else {DEFAULT_ROBOT}, the paper's 2-link arm)")
     group.add_argument("--urdf", metavar="FILE", help="robot model from a URDF file (needs the urdf extra)")
     parser.add_argument("--joints", metavar="LIST",
                         help="comma-separated log joints the robot models, in the robot's order "

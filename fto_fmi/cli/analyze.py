@@ -18,7 +18,9 @@ from ..errors import FtoError, ParameterError
 from ..plots import FORMATS
 from ._common import (
     add_log_arguments,
+    add_result_options,
     add_robot_arguments,
+    emit,
     format_table,
     parse_floats,
     parse_names,
@@ -28,7 +30,8 @@ from ._common import (
 )
 
 if TYPE_CHECKING:
-    from ..analysis import AnalyzeOptions, LogSummary
+    from ..analysis import AnalyzeOptions, BatchSummary, LogSummary
+    from ..analysis.store import OutputRoot
     from ..analysis.summary import LevelScore
     from ..detect import DetectorConfig
 
@@ -53,6 +56,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
                         "tables of observers not run are ignored, --param overrides it")
     add_robot_arguments(p)
     add_log_arguments(p)
+    p.add_argument("--rate", type=float, metavar="HZ",
+                   help="CAN logs: the arm's nominal cycle rate; sample times follow its grid instead of the "
+                        "frame timestamps, as `listen --rate` does live (so a capture analyses as it was heard)")
     p.add_argument("--start", type=float, metavar="S", help="analyse from this time on (s, the log's t)")
     p.add_argument("--end", type=float, metavar="S", help="analyse up to this time (s)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="logs analysed in parallel (processes)")
@@ -80,6 +86,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--no-report", action="store_true",
                    help="skip report.html (per log) and index.html (the run)")
     p.add_argument("--no-overlay", action="store_true", help="skip overlay.mcap (input + estimates + events)")
+    add_result_options(p, "the combined summary (as OUT/summary.json has it, with the output folder)")
     p.set_defaults(func=run)
 
 
@@ -117,6 +124,8 @@ def options_from_args(args: argparse.Namespace) -> AnalyzeOptions:
     for option, value in (("--start", args.start), ("--end", args.end)):
         if value is not None and not math.isfinite(value):
             raise ParameterError(f"{option} must be a finite time in s, got {value}")
+    if args.rate is not None and not (math.isfinite(args.rate) and 0 < args.rate < 1e5):
+        raise ParameterError(f"--rate must be in (0, 100000) Hz, got {args.rate}")
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise ParameterError(f"--end {args.end} s must be after --start {args.start} s")
     observers = parse_observers(args.observer)
@@ -124,7 +133,7 @@ def options_from_args(args: argparse.Namespace) -> AnalyzeOptions:
         observers=observers, params=observer_params(args, observers), robot=args.robot, urdf=args.urdf,
         robot_params=args.robot_params, joints=parse_names(args.joints, "--joints"),
         allow_truncated=args.allow_truncated, clock=args.clock, max_gap=check_max_gap(args.max_gap),
-        joint_map=args.joint_map, topic=args.topic, start=args.start, end=args.end,
+        joint_map=args.joint_map, dbc=args.dbc, rate=args.rate, topic=args.topic, start=args.start, end=args.end,
         backend=args.backend, detection=_detection(args),
         plots=not args.no_plots, overlay=not args.no_overlay, plot_format=args.plot_format,
         report=not args.no_report,
@@ -195,16 +204,39 @@ def format_log_table(summary: LogSummary) -> str:
     return "\n".join(lines)
 
 
+def _result_text(combined: BatchSummary, out: OutputRoot, logs: int, elapsed: float) -> str:
+    """What ``analyze`` prints: each log's table and outputs, then the batch line."""
+    lines: list[str] = []
+    for summary in combined.logs:
+        lines.append(format_log_table(summary))
+        folder = out.display(summary.name)
+        figures = [f for f in summary.outputs if f.rsplit(".", 1)[-1] in FORMATS]
+        others = [f for f in summary.outputs if f not in figures]
+        lines.append(f"  outputs: {folder}/ ({', '.join(others)})")
+        if 0 < len(figures) <= 3:
+            lines.append(f"  plots:   {', '.join(f'{folder}/{p}' for p in figures)}")
+        elif figures:
+            lines.append(f"  plots:   {folder}/ ({', '.join(figures)})")
+        lines.append("")
+    resumed = f" ({len(combined.resumed)} complete from an earlier run, not redone)" if combined.resumed else ""
+    lines.append(f"analysed {len(combined.logs)} of {logs} log(s) in {elapsed:.1f} s{resumed}; "
+                 f"combined summary: {out.display('summary.json')}")
+    if combined.fleet_outputs:
+        lines.append(f"fleet: {', '.join(out.display(f) for f in combined.fleet_outputs)}")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     """Analyse every log; print the tables and where the outputs went; non-zero exit if any failed."""
     from ..analysis import LogOutcome, analyze_logs
     from ..analysis.store import OutputRoot, expand_inputs
+    from ..analysis.summary import to_json_data
 
     paths = expand_inputs(args.logs)
     out = OutputRoot(args.out)
     out.prepare()
     options = options_from_args(args)
-    tty = sys.stdout.isatty()
+    tty = sys.stdout.isatty() and not (args.json or args.quiet)
     started = time.perf_counter()
     here = args.scheduler is None and args.workers is None and (args.jobs == 1 or len(paths) == 1)
     bar = progress_bar(len(paths), "logs", unit="log", enabled=tty and len(paths) > 1)
@@ -233,20 +265,6 @@ def run(args: argparse.Namespace) -> int:
         raise FtoError(failures[0].error or "analysis failed")
     for res in failures:
         print(f"fto-fmi analyze: error: {res.error}", file=sys.stderr)
-    for summary in combined.logs:
-        print(format_log_table(summary))
-        folder = out.display(summary.name)
-        pngs = [f for f in summary.outputs if f.endswith(".png")]
-        others = [f for f in summary.outputs if not f.endswith(".png")]
-        print(f"  outputs: {folder}/ ({', '.join(others)})")
-        if 0 < len(pngs) <= 3:
-            print(f"  plots:   {', '.join(f'{folder}/{p}' for p in pngs)}")
-        elif pngs:
-            print(f"  plots:   {folder}/ ({', '.join(pngs)})")
-        print()
-    resumed = f" ({len(combined.resumed)} complete from an earlier run, not redone)" if combined.resumed else ""
-    print(f"analysed {len(combined.logs)} of {len(paths)} log(s) in {elapsed:.1f} s{resumed}; "
-          f"combined summary: {out.display('summary.json')}")
-    if combined.fleet_outputs:
-        print(f"fleet: {', '.join(out.display(f) for f in combined.fleet_outputs)}")
+    emit(args, _result_text(combined, out, len(paths), elapsed),
+         {"out": out.url, "elapsed_s": round(elapsed, 3), **to_json_data(combined)})
     return 2 if failures else 0

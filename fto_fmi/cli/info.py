@@ -36,14 +36,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 
 def describe_joints(path: Path, topic: str | None, joint_map: str | None,
                     allow_truncated: bool = False, clock: str = "auto",
-                    max_gap: float | None = None) -> dict[str, Any]:
+                    max_gap: float | None = None, dbc: str | None = None) -> dict[str, Any]:
     """The joint states as ``analyze`` reads them (or the reason they cannot be read)."""
     from ..analysis import read_report_dict
     from ..logs import open_log
     from ..plausibility import check_record
 
     try:
-        s = check_record(open_log(str(path), topic=topic, joint_map=joint_map, allow_truncated=allow_truncated,
+        s = check_record(open_log(str(path), topic=topic, joint_map=joint_map, dbc=dbc,
+                                  allow_truncated=allow_truncated,
                                   clock=None if clock == "auto" else clock, max_gap=max_gap))
     except FtoError as exc:
         return {"error": str(exc)}
@@ -57,17 +58,18 @@ def describe_joints(path: Path, topic: str | None, joint_map: str | None,
 
 
 def describe_log(path: str | Path, topic: str | None = None, joint_map: str | None = None,
-                 allow_truncated: bool = False, clock: str = "auto", max_gap: float | None = None) -> dict[str, Any]:
+                 allow_truncated: bool = False, clock: str = "auto", max_gap: float | None = None,
+                 dbc: str | None = None) -> dict[str, Any]:
     """Everything ``info`` shows about one log, as JSON-ready data."""
     from ..logs.registry import ReadOptions, check_not_lfs_pointer, format_for
 
     p = Path(path)
     check_not_lfs_pointer(p)
     fmt = format_for(p)
-    out = fmt.describer(p, ReadOptions(topic=topic, joint_map=joint_map, allow_truncated=allow_truncated))
+    out = fmt.describer(p, ReadOptions(topic=topic, joint_map=joint_map, dbc=dbc, allow_truncated=allow_truncated))
     size = sum(f.stat().st_size for f in p.rglob("*") if f.is_file()) if p.is_dir() else p.stat().st_size
     return {"file": str(p), "bytes": size, **out,
-            "joint_states": describe_joints(p, topic, joint_map, allow_truncated, clock, max_gap)}
+            "joint_states": describe_joints(p, topic, joint_map, allow_truncated, clock, max_gap, dbc)}
 
 
 def _clock(t: float) -> str:
@@ -133,14 +135,15 @@ def format_info(info: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Describe every log given; a log that cannot be read is one error line, the others still shown
-    (exit 2 if any failed, like ``analyze``)."""
+    """Describe every log given; a log that cannot be read is one error line, the others still shown;
+    a log described but whose joint states cannot be read also counts as failed (exit 2 if any failed,
+    like ``analyze``)."""
     failed = 0
     for k, name in enumerate(args.logs):
         try:
             (path,) = existing_files([name])
             info = describe_log(path, args.topic, args.joint_map, args.allow_truncated, args.clock,
-                                getattr(args, "max_gap", None))
+                                getattr(args, "max_gap", None), args.dbc)
         except FtoError as exc:
             if len(args.logs) == 1 or args.debug:
                 raise
@@ -148,4 +151,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"fto-fmi info: error: {exc}", file=sys.stderr)
             continue
         emit(args, ("\n" if k and not args.json else "") + format_info(info), info)
+        unreadable = info["joint_states"].get("error")
+        if unreadable:  # described, but not what analyze needs: a failure, as analyze would fail on it
+            failed += 1
+            print(f"fto-fmi info: error: {name}: joint states not readable: {unreadable}", file=sys.stderr)
     return 2 if failed else 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from ..atomic import write_text_atomic
@@ -11,7 +12,7 @@ from ..observers import DEFAULT_SCHEME, PAPER_OBSERVERS, SCHEMES, canonical_name
 from ..plots_paper import FORMATS, paper_figures
 from ..sim.scenarios import get_scenario
 from ..study import format_table, run_study
-from ._common import add_result_options, emit, output_dir
+from ._common import add_result_options, emit, output_dir, progress_bar
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -21,7 +22,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--seeds", type=int, default=5, help="number of noise seeds (0 .. N-1), default 5")
     p.add_argument("--observers", default=",".join(PAPER_OBSERVERS),
                    help="comma-separated observers, default %(default)s (also FTO_reduced, FTO_basic, STA)")
-    p.add_argument("--scenario", default="paper", help="scenario name, default %(default)s")
+    from ..sim.scenarios import SCENARIOS
+
+    p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS), help="scenario, default %(default)s")
     p.add_argument("--param", action="append", metavar="OBS.NAME=V",
                    help="an observer parameter over the scenario's, repeatable: FTO.alpha=0.8, GMO.K=50,80")
     p.add_argument("--params-file", metavar="TOML",
@@ -62,21 +65,29 @@ def run(args: argparse.Namespace) -> int:
     scenario = get_scenario(args.scenario)
     params = study_params(args, names)
     out: Path = output_dir(args.out)  # checked before minutes of simulation, not after
-    import sys
+    bar = progress_bar(args.seeds, "simulating", unit=" seed", scale=False,
+                       enabled=sys.stdout.isatty() and not (args.quiet or args.json))
 
-    from tqdm import tqdm
+    def stage(name: str, total: int, unit: str = " observer") -> None:
+        bar.set_description(name, refresh=False)
+        bar.unit = unit
+        bar.reset(total=total)
 
-    with tqdm(total=args.seeds, desc="seeds", unit="seed",
-              disable=not sys.stdout.isatty() or args.quiet or args.json) as bar:
+    try:
         study = run_study(scenario, range(args.seeds), names, backend=args.backend,
-                          time_core=args.backend == "core", progress=bar.update, params=params)
-    table = format_table(study)
-    write_text_atomic(out / "table.json", json.dumps(study.to_dict(), indent=2) + "\n")
-    write_text_atomic(out / "table.md", f"# Table 1 — scenario `{scenario.name}`, {args.seeds} seed(s)\n\n"
-                      + table)
-    run0 = study.first_run
-    fig3, fig4 = paper_figures(run0.samples.t, run0.tau_d, study.first_estimates, out, seed=study.seeds[0],
-                               fmt=args.plot_format)
+                          time_core=args.backend == "core", progress=bar.update, params=params, on_stage=stage)
+        stage("writing table, figures", 2, " file")
+        table = format_table(study)
+        write_text_atomic(out / "table.json", json.dumps(study.to_dict(), indent=2) + "\n")
+        write_text_atomic(out / "table.md", f"# Table 1 — scenario `{scenario.name}`, {args.seeds} seed(s)\n\n"
+                          + table)
+        bar.update(1)
+        run0 = study.first_run
+        fig3, fig4 = paper_figures(run0.samples.t, run0.tau_d, study.first_estimates, out, seed=study.seeds[0],
+                                   fmt=args.plot_format)
+        bar.update(1)
+    finally:
+        bar.close()
     files = [out / "table.json", out / "table.md", fig3, fig4]
     emit(args, f"{table}\nwrote {', '.join(map(str, files))}", {**study.to_dict(), "files": files})
     return 0

@@ -39,7 +39,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p = sub.add_parser("tune", help="tune every observer to the same residual noise and score it there",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--scenario", default=None, help="simulated scenario (default: paper)")
+    from ..sim.scenarios import SCENARIOS
+
+    src.add_argument("--scenario", default=None, choices=sorted(SCENARIOS),
+                     help="simulated scenario (default: paper)")
     src.add_argument("--log", metavar="LOG", help="a log with a reference torque instead of a scenario")
     p.add_argument("--seeds", type=int, default=3, help="noise seeds of the scenario (0 .. N-1), default 3")
     p.add_argument("--observers", default=",".join(PAPER_OBSERVERS),
@@ -70,12 +73,14 @@ def _records(args: argparse.Namespace) -> tuple[list[JointSamples], RobotModel, 
         return (runs, sc.robot(), {k: dict(v) for k, v in sc.observers.items()},
                 f"scenario `{sc.name}`, {args.seeds} seed(s)", sc.score_window)
     from ..analysis import AnalyzeOptions, read_samples
+    from ..logs.gaps import check_max_gap
     from ..robots.select import robot_from_args
     from ._common import parse_names
 
     opts = AnalyzeOptions(robot=args.robot, urdf=args.urdf, robot_params=args.robot_params,
-                          joints=parse_names(args.joints, "--joints"), joint_map=args.joint_map, topic=args.topic,
-                          allow_truncated=args.allow_truncated)
+                          joints=parse_names(args.joints, "--joints"), joint_map=args.joint_map, dbc=args.dbc,
+                          topic=args.topic, allow_truncated=args.allow_truncated, clock=args.clock,
+                          max_gap=check_max_gap(args.max_gap))
     samples = read_samples(args.log, opts)
     robot = robot_from_args(args.robot, args.urdf, joint_names=opts.joints, samples=samples,
                             params=args.robot_params)

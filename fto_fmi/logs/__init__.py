@@ -58,7 +58,8 @@ def open_log(path: str | Path, *, topic: str | None = None, joint_map: JointMap 
         raise LogError(f"{path}: file not found")
     check_not_lfs_pointer(path)
     fmt = format_for(path)
-    given = [name for name, value in (("topic", topic), ("dbc", dbc), ("clock", clock)) if value is not None]
+    given = [name for name, value in (("topic", topic), ("dbc", dbc), ("clock", clock),
+                                      ("can_options", can_options or None)) if value is not None]
     check_options(fmt, path, given)
     options = ReadOptions(topic=topic, ground_truth_topic=ground_truth_topic, allow_truncated=allow_truncated,
                           joints=None if joints is None else tuple(joints), clock=clock or "auto",

@@ -106,7 +106,7 @@ def describe_can_log(path: Path, o: ReadOptions) -> dict[str, Any]:
     """The CAN describer: the one place the registry calls the CAN description code."""
     from ..can.describe import describe_can_log as describe
 
-    return describe(path, o.joint_map)
+    return describe(path, o.joint_map, o.dbc)
 
 
 def _describe_table(path: Path, o: ReadOptions) -> dict[str, Any]:
@@ -183,8 +183,10 @@ def format_for(path: str | Path) -> LogFormat:
 
 
 def check_options(fmt: LogFormat, path: Path, given: Sequence[str]) -> None:
-    """An option given (``topic``, ``dbc``) that the format does not use → LogError naming it."""
-    flags = {"topic": "topic= (--topic)", "dbc": "dbc= (--dbc)", "clock": "clock= (--clock)"}
+    """An option given (``topic``, ``dbc``, ``clock``, ``can_options``) that the format does not use →
+    LogError naming it."""
+    flags = {"topic": "topic= (--topic)", "dbc": "dbc= (--dbc)", "clock": "clock= (--clock)",
+             "can_options": "the sample former's gap/jump/period (--rate)"}
     for name in given:
         if name not in fmt.options:
             shown = {"mcap": "MCAP", "can": "CAN"}
