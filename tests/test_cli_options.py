@@ -193,3 +193,14 @@ def test_reproduce_shows_its_stages_on_a_terminal_and_nothing_through_a_pipe(tmp
     piped = subprocess.run([*cmd, "-o", str(tmp_path / "pipe")], capture_output=True, text=True, timeout=600)
     assert piped.returncode == 0 and piped.stderr == ""
     assert "Table 1" in piped.stdout or "RMSE" in piped.stdout
+
+
+@pytest.mark.parametrize("argv", [["analyze", str(SHIPPED / "paper.csv")], ["reproduce"], ["tune"],
+                                  ["fmu", "build"]])
+def test_out_dash_is_not_a_folder(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main([*argv, "--out", "-"]) == 2
+    err = capsys.readouterr().err
+    assert "--out -: the outputs are several files and need a folder" in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []

@@ -97,8 +97,17 @@ def parse_names(text: str | None, option: str) -> tuple[str, ...] | None:
     return names
 
 
+def not_stdout(path: str | Path, option: str = "--out") -> None:
+    """``-`` (stdout, by the shell's convention) cannot take a folder of files: an error pointing to
+    ``--json``."""
+    if str(path).strip() == "-":
+        raise ParameterError(f"{option} -: the outputs are several files and need a folder; give a folder "
+                             "name (for the result on stdout use --json)")
+
+
 def output_dir(path: str | Path) -> Path:
-    """The output folder, created if missing; an existing file of that name is an error."""
+    """The output folder, created if missing; an existing file of that name (or ``-``) is an error."""
+    not_stdout(path)
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out}: exists and is not a folder; choose another path")

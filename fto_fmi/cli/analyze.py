@@ -22,6 +22,7 @@ from ._common import (
     add_robot_arguments,
     emit,
     format_table,
+    not_stdout,
     parse_floats,
     parse_names,
     parse_observers,
@@ -232,6 +233,7 @@ def run(args: argparse.Namespace) -> int:
     from ..analysis.store import OutputRoot, expand_inputs
     from ..analysis.summary import to_json_data
 
+    not_stdout(args.out)
     paths = expand_inputs(args.logs)
     out = OutputRoot(args.out)
     out.prepare()

@@ -56,6 +56,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 
 def run_build(args: argparse.Namespace) -> int:
     """Build into ``args.out``; print the FMU paths."""
+    from ._common import not_stdout
+
+    not_stdout(args.out)
     build = _tool("build_fmu")
     if args.robot is not None or args.urdf is not None:
         return _build_robot(args, build)
