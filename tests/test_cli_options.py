@@ -204,3 +204,13 @@ def test_out_dash_is_not_a_folder(argv: list[str], tmp_path: Path, monkeypatch: 
     err = capsys.readouterr().err
     assert "--out -: the outputs are several files and need a folder" in err and len(err.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_fmu_build_json_lists_the_fmus(capsys: pytest.CaptureFixture[str]) -> None:
+    dist = SHIPPED.parent / "fmu" / "dist"   # built by `make`; up to date, so nothing is compiled here
+    assert main(["fmu", "build", "-o", str(dist), "--json"]) == 0
+    paths = json.loads(capsys.readouterr().out)["fmus"]
+    assert sorted(Path(p).name for p in paths) == ["FtoObserver-fmi2.fmu", "FtoObserver-fmi3.fmu",
+                                                  "TwoLinkArm-fmi2.fmu", "TwoLinkArm-fmi3.fmu"]
+    assert all(Path(p).is_file() for p in paths)
+    assert main(["fmu", "build", "-o", str(dist), "--quiet"]) == 0 and capsys.readouterr().out == ""

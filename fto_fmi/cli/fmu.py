@@ -18,6 +18,7 @@ from pathlib import Path
 from types import ModuleType
 
 from ..errors import CoreError, ParameterError
+from ._common import add_result_options, emit, not_stdout
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -44,11 +45,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     actions = p.add_subparsers(dest="fmu_action", metavar="ACTION", required=True)
     b = actions.add_parser("build", help="compile the four FMUs")
-    b.add_argument("--out", type=Path, default=ROOT / "fmu" / "dist", help="output directory (default fmu/dist)")
+    b.add_argument("-o", "--out", type=Path, default=ROOT / "fmu" / "dist",
+                   help="output directory (default fmu/dist)")
     b.add_argument("--force", action="store_true", help="rebuild even if the FMUs are up to date")
-    b.add_argument("--robot", help="build the observer and plant FMUs of this robot preset (panda, ur5)")
+    b.add_argument("--robot", metavar="NAME",
+                   help="build the observer and plant FMUs of this robot preset (panda, ur5)")
     b.add_argument("--urdf", help="build the observer and plant FMUs of the robot in this URDF file")
     b.add_argument("--robot-params", help="robot parameter file (TOML: friction, motor data) for --robot/--urdf")
+    add_result_options(b, "the paths of the FMUs built")
     b.set_defaults(func=run_build)
     v = actions.add_parser("variables", help="print the FMU variables table (Markdown)")
     v.set_defaults(func=run_variables)
@@ -56,8 +60,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 
 def run_build(args: argparse.Namespace) -> int:
     """Build into ``args.out``; print the FMU paths."""
-    from ._common import not_stdout
-
     not_stdout(args.out)
     build = _tool("build_fmu")
     if args.robot is not None or args.urdf is not None:
@@ -68,9 +70,12 @@ def run_build(args: argparse.Namespace) -> int:
         paths = build.build(Path(args.out), force=bool(args.force))
     except build.BuildError as exc:
         raise CoreError(str(exc)) from None
-    for path in paths:
-        print(path)
+    _print_paths(args, paths)
     return 0
+
+
+def _print_paths(args: argparse.Namespace, paths: list[Path]) -> None:
+    emit(args, "\n".join(map(str, paths)), {"fmus": [str(p) for p in paths]})
 
 
 def _build_robot(args: argparse.Namespace, build: ModuleType) -> int:
@@ -90,8 +95,7 @@ def _build_robot(args: argparse.Namespace, build: ModuleType) -> int:
                                                      source=str(getattr(robot, "source", "")))
     except build.BuildError as exc:
         raise CoreError(str(exc)) from None
-    for path in paths:
-        print(path)
+    _print_paths(args, paths)
     return 0
 
 
