@@ -80,9 +80,9 @@ int main(void) {
     F("m.plant.x", m.plant.x, "f64", 8);
     F("m.plant.integral", m.plant.integral, "f64", 8);
     F("m.plant.q_m_prev", m.plant.q_m_prev, "f64", 8);
-    F("m.plant.rng", m.plant.rng, "u64", 8);
-    F("m.plant.spare_valid", m.plant.spare_valid, "i32", 4);
-    F("m.plant.spare", m.plant.spare, "f64", 8);
+    F("m.plant.rng", m.plant.rng.s, "u64", 8);
+    F("m.plant.spare_valid", m.plant.rng.spare_valid, "i32", 4);
+    F("m.plant.spare", m.plant.rng.spare, "f64", 8);
     F("m.plant.out", m.plant.out, "f64", 8);
     F("m.plant.reflex", m.plant.reflex, "i32", 4);
     F("m.plant.k_reflex", m.plant.k_reflex, "u64", 8);

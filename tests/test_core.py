@@ -418,7 +418,7 @@ int main(void) {
 
 
 def test_c_sources_under_sanitizers(tmp_path) -> None:  # noqa: ANN001
-    """Build fto_core.c + fto_arm.c with the strict warning set and ASan/UBSan, drive every kind at the
+    """Build fto_core.c + fto_arm.c (+ fto_rng.c) with the strict warning set and ASan/UBSan, drive every kind at the
     largest n (batch == stream bit for bit, in C), the error paths and message truncation."""
     import shutil
     import subprocess
@@ -434,7 +434,8 @@ def test_c_sources_under_sanitizers(tmp_path) -> None:  # noqa: ANN001
     flags = ["-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-ffp-contract=off",
              "-fsanitize=address,undefined", "-fno-sanitize-recover=all", f"-I{src}"]
     build = subprocess.run([cc, *flags, "-o", str(exe), str(driver), str(src / "fto_core.c"),
-                            str(src / "fto_arm.c"), "-lm"], capture_output=True, text=True, timeout=120)
+                            str(src / "fto_arm.c"), str(src / "fto_rng.c"), "-lm"],
+                           capture_output=True, text=True, timeout=120)
     if build.returncode != 0 and "sanitize" in build.stderr and "cannot find" in build.stderr:
         pytest.skip("sanitizer runtime not installed")
     assert build.returncode == 0, build.stderr

@@ -424,7 +424,7 @@ static void a_joint0(mc_saved *s) { s->d.m.plant.par.profiles[0].joint = 0x7ffff
 static void a_joint1(mc_saved *s) { s->d.m.plant.par.profiles[1].joint = 0x7fffffff; }
 static void a_substeps(mc_saved *s) { s->d.m.plant.par.substeps = 0x7fffffff; }
 static void a_dt(mc_saved *s) { s->d.m.plant.par.dt = 1e-9; }
-static void a_rng(mc_saved *s) { memset(s->d.m.plant.rng, 0, sizeof s->d.m.plant.rng); }
+static void a_rng(mc_saved *s) { memset(s->d.m.plant.rng.s, 0, sizeof s->d.m.plant.rng.s); }
 static void a_integral(mc_saved *s) { s->d.m.plant.integral[0] = NAN; }
 static void a_q_m_prev(mc_saved *s) { s->d.m.plant.q_m_prev[1] = NAN; }
 static void a_k(mc_saved *s) { s->d.m.plant.k = 1ULL << 60; }

@@ -408,49 +408,9 @@ static void reference(const fto_plant *s, double t, double q_ref[2], double qd_r
     }
 }
 
-/* xoshiro256** seeded by splitmix64 (public-domain algorithms by Blackman & Vigna). */
-static unsigned long long splitmix64(unsigned long long *x)
-{
-    unsigned long long z = (*x += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-static unsigned long long rotl(unsigned long long x, int k) { return (x << k) | (x >> (64 - k)); }
-
-static unsigned long long xoshiro_next(unsigned long long s[4])
-{
-    const unsigned long long result = rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
-    s[2] ^= s[0];
-    s[3] ^= s[1];
-    s[1] ^= s[2];
-    s[0] ^= s[3];
-    s[2] ^= t;
-    s[3] = rotl(s[3], 45);
-    return result;
-}
-
 double fto_plant_gauss(fto_plant *s)
 {
-    double u, v, r, f;
-    if (s == NULL) return NAN;
-    if (s->spare_valid) {
-        s->spare_valid = 0;
-        return s->spare;
-    }
-    int tries = 0;
-    do { /* Marsaglia's polar method (a working generator is accepted within 1000 tries but with
-          * probability (1 - pi/4)^1000; an all-zero state never is) */
-        if (++tries > 1000) return NAN;
-        u = 2.0 * ((double)(xoshiro_next(s->rng) >> 11) * 0x1.0p-53) - 1.0;
-        v = 2.0 * ((double)(xoshiro_next(s->rng) >> 11) * 0x1.0p-53) - 1.0;
-        r = u * u + v * v;
-    } while (r >= 1.0 || r == 0.0);
-    f = sqrt(-2.0 * log(r) / r);
-    s->spare = v * f;
-    s->spare_valid = 1;
-    return u * f;
+    return s == NULL ? NAN : fto_rng_gauss(&s->rng);
 }
 
 /* The next noise deviate: from the caller's row (advancing *dev) or from the generator. */
@@ -506,14 +466,12 @@ int fto_plant_init(fto_plant *s, const fto_plant_params *p, char *msg, size_t ms
 
 int fto_plant_init_dev(fto_plant *s, const fto_plant_params *p, const double *dev, char *msg, size_t msg_len)
 {
-    unsigned long long seed;
     int rc, j;
     if (s == NULL) return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_plant_init: state is NULL");
     if ((rc = fto_plant_check(p, msg, msg_len)) != FTO_OK) return rc;
     memset(s, 0, sizeof *s);
     s->par = *p;
-    seed = p->seed;
-    for (j = 0; j < 4; ++j) s->rng[j] = splitmix64(&seed);
+    fto_rng_seed(&s->rng, p->seed);
     for (j = 0; j < FTO_ARM_N; ++j) {
         s->x[j] = p->q_start[j];
         s->x[2 + j] = 0.0;
@@ -637,12 +595,11 @@ int fto_plant_check_state(const fto_plant *s, char *msg, size_t msg_len)
                         "with reflex %d at sample %llu", s->k_reflex, s->reflex, s->k);
     if ((double)s->k >= 9007199254740992.0)
         return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_plant: sample counter k = %llu is beyond 2^53", s->k);
-    if (!(finite_n(s->x, 4) && finite_n(s->integral, 2) && finite_n(s->q_m_prev, 2) && isfinite(s->spare)))
-        return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_plant: state, integral or noise values not finite");
-    if (s->spare_valid != 0 && s->spare_valid != 1)
-        return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_plant: spare_valid = %d is not 0 or 1", s->spare_valid);
-    if ((s->rng[0] | s->rng[1] | s->rng[2] | s->rng[3]) == 0)
-        return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_plant: the noise generator state is all zero");
+    if (!(finite_n(s->x, 4) && finite_n(s->integral, 2) && finite_n(s->q_m_prev, 2)))
+        return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_plant: state or integral values not finite");
+    if (!fto_rng_usable(&s->rng))
+        return fto_fail(msg, msg_len, FTO_ERR_STATE, "fto_plant: the noise generator state is unusable (all zero, "
+                        "spare_valid %d not 0 or 1, or a spare deviate not finite)", s->rng.spare_valid);
     if (!out_finite(&s->out) || s->out.t != (double)s->k * s->par.dt)
         return fto_fail(msg, msg_len, FTO_ERR_STATE,
                     "fto_plant: outputs of sample %llu not finite or not at t = k*dt (t = %g s)", s->k, s->out.t);

@@ -33,6 +33,7 @@
 #include <stddef.h>
 
 #include "fto_core.h"
+#include "fto_rng.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -129,9 +130,7 @@ typedef struct {
     double x[4];               /* q1 q2 qd1 qd2 (true) */
     double integral[2];        /* PID ∫e dt, rad·s */
     double q_m_prev[2];
-    unsigned long long rng[4]; /* xoshiro256** state */
-    int spare_valid;           /* polar method's second deviate */
-    double spare;
+    fto_rng rng;               /* the measurement noise generator (fto_rng.h) */
     fto_plant_out out;         /* outputs of sample k */
     /* v2: the reflex (fto_plant_reflex); all zero while the arm follows its path */
     int reflex;                   /* fto_reflex */
