@@ -144,14 +144,10 @@ int model_outputs(mc_instance *inst) {
  * hold the bytes of those the parameter slots configure; its dynamic state finite and in range, and its
  * sample counter at the FMU's time. */
 int model_check_state(const mc_instance *inst, mc_data *d, char *msg, size_t msg_len) {
-    mc_instance scratch; /* the candidate's slots, configured afresh (emit NULL: model_configure logs nothing) */
+    mc_instance scratch; /* the candidate's slots, configured afresh */
     const fto_plant_n *p = &d->m.plant;
     const char *field;
-    memset(&scratch, 0, sizeof scratch);
-    scratch.magic = MC_MAGIC;
-    scratch.fmi_version = inst != NULL ? inst->fmi_version : 3;
-    scratch.d = *d;
-    if (model_configure(&scratch) != MC_OK) {
+    if (mc_configure_scratch(inst, d, &scratch) != MC_OK) {
         snprintf(msg, msg_len, "the parameter slots do not configure the plant");
         return MC_ERROR;
     }
@@ -160,10 +156,5 @@ int model_check_state(const mc_instance *inst, mc_data *d, char *msg, size_t msg
         return MC_ERROR;
     }
     if (fto_plant_n_check_state(p, msg, msg_len) != FTO_OK) return MC_ERROR;
-    if (floor((d->t_now - d->t_start) / p->par.dt + 0.5) != (double)p->k) {
-        snprintf(msg, msg_len, "plant sample %llu is not the FMU's time t = %.17g s (t_start %.17g s, dt %g s)",
-                 p->k, d->t_now, d->t_start, p->par.dt);
-        return MC_ERROR;
-    }
-    return MC_OK;
+    return mc_check_sample_time(d, p->par.dt, p->k, msg, msg_len);
 }

@@ -625,3 +625,18 @@ int mc_restore(mc_instance *inst, const mc_saved *saved) {
     inst->d = tmp;
     return MC_OK;
 }
+
+int mc_configure_scratch(const mc_instance *inst, const mc_data *d, mc_instance *scratch) {
+    memset(scratch, 0, sizeof *scratch);
+    scratch->magic = MC_MAGIC;
+    scratch->fmi_version = inst != NULL ? inst->fmi_version : 3;
+    scratch->d = *d;
+    return model_configure(scratch);
+}
+
+int mc_check_sample_time(const mc_data *d, double dt, unsigned long long k, char *msg, size_t msg_len) {
+    if (floor((d->t_now - d->t_start) / dt + 0.5) == (double)k) return MC_OK;
+    snprintf(msg, msg_len, "plant sample %llu is not the FMU's time t = %.17g s (t_start %.17g s, dt %g s)", k,
+             d->t_now, d->t_start, dt);
+    return MC_ERROR;
+}

@@ -208,4 +208,12 @@ int model_outputs(mc_instance *inst);              /* outputs from the state and
  * rebuild it), so it is not checked there. */
 int model_check_state(const mc_instance *inst, mc_data *d, char *msg, size_t msg_len);
 
+/* For model_check_state: the candidate state d's parameter slots configured afresh into *scratch
+ * (model_configure of a scratch instance with no logger, so it logs nothing). MC_OK or MC_ERROR. */
+int mc_configure_scratch(const mc_instance *inst, const mc_data *d, mc_instance *scratch);
+
+/* For the plants' model_check_state: MC_OK if sample k of period dt (s) is the one nearest the state's FMU
+ * time (a master's drift keeps it well inside half a sample), else MC_ERROR with the reason in msg. */
+int mc_check_sample_time(const mc_data *d, double dt, unsigned long long k, char *msg, size_t msg_len);
+
 #endif /* MODEL_COMMON_H */

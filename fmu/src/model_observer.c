@@ -17,12 +17,6 @@
 
 #define N MODEL_N_JOINTS
 
-static int report(mc_instance *inst, int status, const char *where, const char *msg) {
-    if (status == FTO_OK) return MC_OK;
-    mc_log(inst, MC_ERROR, "%s: %s", where, msg);
-    return MC_ERROR;
-}
-
 int model_configure(mc_instance *inst) {
     mc_data *d = &inst->d;
     ModelState *m = &d->m;
@@ -40,47 +34,21 @@ int model_configure(mc_instance *inst) {
         m->arm.Fc[j] = d->r[S_Fc + j];
         m->arm.Fv[j] = d->r[S_Fv + j];
     }
-    return report(inst, fto_arm_check(&m->arm, msg, sizeof msg), "arm parameters", msg);
+    return mo_report(inst, fto_arm_check(&m->arm, msg, sizeof msg), "arm parameters", msg);
 }
 
 /* Robot terms of the current inputs into m->x (recomputed only when a value was set since). */
-static int terms(mc_instance *inst, fto_terms *view) {
+int mo_terms(mc_instance *inst, fto_terms *view) {
     mc_data *d = &inst->d;
     char msg[FTO_MSG_LEN];
     if (!d->m.x_valid || d->m.x_sets != d->n_sets) {
         int st = fto_arm_terms(&d->m.arm, &d->r[S_q], &d->r[S_qd], &d->r[S_tau], &d->m.x, msg, sizeof msg);
-        if (st != FTO_OK) return report(inst, st, "inputs", msg);
+        if (st != FTO_OK) return mo_report(inst, st, "inputs", msg);
         d->m.x_valid = 1;
         d->m.x_sets = d->n_sets;
     }
     fto_terms_view(&d->m.x, view);
     return MC_OK;
-}
-
-int model_start(mc_instance *inst) {
-    fto_terms x;
-    char msg[FTO_MSG_LEN];
-    if (terms(inst, &x) != MC_OK) return MC_ERROR;
-    return report(inst, fto_start(&inst->d.m.obs, &x, msg, sizeof msg), mc_fn_name(inst, MC_FN_EXIT_INIT), msg);
-}
-
-int model_step(mc_instance *inst, double t, double h) {
-    fto_terms x;
-    char msg[FTO_MSG_LEN];
-    int st;
-    if (terms(inst, &x) != MC_OK) return MC_ERROR;
-    st = fto_advance(&inst->d.m.obs, &x, h, msg, sizeof msg);
-    if (st != FTO_OK) {
-        mc_log(inst, MC_ERROR, "%s(t = %.9g s, h = %g s): %s", mc_fn_name(inst, MC_FN_DO_STEP), t, h, msg);
-        return MC_ERROR;
-    }
-    return MC_OK;
-}
-
-int model_outputs(mc_instance *inst) {
-    fto_terms x;
-    if (terms(inst, &x) != MC_OK) return MC_ERROR;
-    return mo_outputs(inst, &inst->d.m.obs, &x);
 }
 
 /* ---- validation of a restored state (model_common.h) ----
@@ -91,14 +59,10 @@ int model_outputs(mc_instance *inst) {
 #define FAIL(...) (snprintf(msg, msg_len, __VA_ARGS__), MC_ERROR)
 
 int model_check_state(const mc_instance *inst, mc_data *d, char *msg, size_t msg_len) {
-    mc_instance scratch; /* the candidate's slots, configured afresh (emit NULL: model_configure logs nothing) */
+    mc_instance scratch; /* the candidate's slots, configured afresh */
     const fto_arm_params *a, *b;
     int j;
-    memset(&scratch, 0, sizeof scratch);
-    scratch.magic = MC_MAGIC;
-    scratch.fmi_version = inst != NULL ? inst->fmi_version : 3;
-    scratch.d = *d;
-    if (model_configure(&scratch) != MC_OK)
+    if (mc_configure_scratch(inst, d, &scratch) != MC_OK)
         return FAIL("the parameter slots do not configure observer %d", (int)d->i[S_observer]);
     if (fto_adopt_restored(&d->m.obs, &scratch.d.m.obs, msg, msg_len) != FTO_OK) return MC_ERROR;
     a = &d->m.arm;

@@ -1,5 +1,6 @@
 /*
- * model_observer_common.c — the observer half of the observer FMUs (model_observer_common.h).
+ * model_observer_common.c — the observer half of the observer FMUs (model_observer_common.h): parameters,
+ * outputs, and model_start / model_step / model_outputs over the model's mo_terms.
  */
 #include "model_observer_common.h"
 
@@ -8,6 +9,12 @@
 #include "model_common.h"
 
 #define N MODEL_N_JOINTS
+
+int mo_report(struct mc_instance *inst, int status, const char *where, const char *msg) {
+    if (status == FTO_OK) return MC_OK;
+    mc_log(inst, MC_ERROR, "%s: %s", where, msg);
+    return MC_ERROR;
+}
 
 int mo_configure(mc_instance *inst, fto_state *obs) {
     mc_data *d = &inst->d;
@@ -68,4 +75,29 @@ int mo_outputs(mc_instance *inst, const fto_state *s, const fto_terms *x) {
         d->b[S_collision + i] = fabs(est[i]) > d->r[S_threshold + i];
     }
     return MC_OK;
+}
+
+int model_start(mc_instance *inst) {
+    fto_terms x;
+    char msg[FTO_MSG_LEN];
+    if (mo_terms(inst, &x) != MC_OK) return MC_ERROR;
+    return mo_report(inst, fto_start(&inst->d.m.obs, &x, msg, sizeof msg), mc_fn_name(inst, MC_FN_EXIT_INIT),
+                     msg);
+}
+
+int model_step(mc_instance *inst, double t, double h) {
+    fto_terms x;
+    char msg[FTO_MSG_LEN];
+    if (mo_terms(inst, &x) != MC_OK) return MC_ERROR;
+    if (fto_advance(&inst->d.m.obs, &x, h, msg, sizeof msg) != FTO_OK) {
+        mc_log(inst, MC_ERROR, "%s(t = %.9g s, h = %g s): %s", mc_fn_name(inst, MC_FN_DO_STEP), t, h, msg);
+        return MC_ERROR;
+    }
+    return MC_OK;
+}
+
+int model_outputs(mc_instance *inst) {
+    fto_terms x;
+    if (mo_terms(inst, &x) != MC_OK) return MC_ERROR;
+    return mo_outputs(inst, &inst->d.m.obs, &x);
 }

@@ -10,6 +10,14 @@
 
 struct mc_instance;
 
+/* MC_OK for status FTO_OK, else MC_ERROR after logging "where: msg". */
+int mo_report(struct mc_instance *inst, int status, const char *where, const char *msg);
+
+/* The robot terms of the current inputs into *view (recomputed only when a value was set since); defined by
+ * each observer model (the planar arm's closed form, or fto_rbd.c over the robot's tables). MC_OK, or
+ * MC_ERROR after logging. model_start, model_step and model_outputs (model_observer_common.c) use it. */
+int mo_terms(struct mc_instance *inst, fto_terms *view);
+
 /* fto_init(obs) with the parameters of the slots observer, alpha, the gains, max_step and scheme.
  * MC_OK, or MC_ERROR after logging. */
 int mo_configure(struct mc_instance *inst, fto_state *obs);

@@ -18,23 +18,17 @@
 
 #define N MODEL_N_JOINTS
 
-static int report(mc_instance *inst, int status, const char *where, const char *msg) {
-    if (status == FTO_OK) return MC_OK;
-    mc_log(inst, MC_ERROR, "%s: %s", where, msg);
-    return MC_ERROR;
-}
-
 int model_configure(mc_instance *inst) {
     ModelState *m = &inst->d.m;
     char msg[FTO_MSG_LEN];
     m->x_valid = 0;
     if (mo_configure(inst, &m->obs) != MC_OK) return MC_ERROR;
     model_robot_tables(&m->robot);
-    return report(inst, fto_robot_prepare(&m->robot, msg, sizeof msg), "robot tables", msg);
+    return mo_report(inst, fto_robot_prepare(&m->robot, msg, sizeof msg), "robot tables", msg);
 }
 
 /* Robot terms of the current inputs into m->x (recomputed only when a value was set since). */
-static int terms(mc_instance *inst, fto_terms *view) {
+int mo_terms(mc_instance *inst, fto_terms *view) {
     mc_data *d = &inst->d;
     char msg[FTO_MSG_LEN];
     if (!d->m.x_valid || d->m.x_sets != d->n_sets) {
@@ -43,7 +37,7 @@ static int terms(mc_instance *inst, fto_terms *view) {
                                                                                      : FTO_RBD_VELOCITY;
         int st = fto_rbd_terms(&d->m.robot, &d->r[S_q], &d->r[S_qd], &d->r[S_tau], family, &d->m.x, msg,
                                sizeof msg);
-        if (st != FTO_OK) return report(inst, st, "inputs", msg);
+        if (st != FTO_OK) return mo_report(inst, st, "inputs", msg);
         d->m.x_valid = 1;
         d->m.x_sets = d->n_sets;
     }
@@ -51,41 +45,11 @@ static int terms(mc_instance *inst, fto_terms *view) {
     return MC_OK;
 }
 
-int model_start(mc_instance *inst) {
-    fto_terms x;
-    char msg[FTO_MSG_LEN];
-    if (terms(inst, &x) != MC_OK) return MC_ERROR;
-    return report(inst, fto_start(&inst->d.m.obs, &x, msg, sizeof msg), "exitInitializationMode", msg);
-}
-
-int model_step(mc_instance *inst, double t, double h) {
-    fto_terms x;
-    char msg[FTO_MSG_LEN];
-    int st;
-    if (terms(inst, &x) != MC_OK) return MC_ERROR;
-    st = fto_advance(&inst->d.m.obs, &x, h, msg, sizeof msg);
-    if (st != FTO_OK) {
-        mc_log(inst, MC_ERROR, "doStep(t = %.9g s, h = %g s): %s", t, h, msg);
-        return MC_ERROR;
-    }
-    return MC_OK;
-}
-
-int model_outputs(mc_instance *inst) {
-    fto_terms x;
-    if (terms(inst, &x) != MC_OK) return MC_ERROR;
-    return mo_outputs(inst, &inst->d.m.obs, &x);
-}
-
 /* ---- validation of a restored state (model_common.h): the core's parameter part must be what the state's
  * parameter slots configure (fto_adopt_restored), the robot's tables are this build's, rebuilt afresh. */
 int model_check_state(const mc_instance *inst, mc_data *d, char *msg, size_t msg_len) {
-    mc_instance scratch; /* the candidate's slots, configured afresh (model_configure logs through no callback) */
-    memset(&scratch, 0, sizeof scratch);
-    scratch.magic = MC_MAGIC;
-    scratch.fmi_version = inst != NULL ? inst->fmi_version : 3;
-    scratch.d = *d;
-    if (model_configure(&scratch) != MC_OK) {
+    mc_instance scratch; /* the candidate's slots, configured afresh */
+    if (mc_configure_scratch(inst, d, &scratch) != MC_OK) {
         snprintf(msg, msg_len, "the parameter slots do not configure observer %d", (int)d->i[S_observer]);
         return MC_ERROR;
     }
