@@ -1,4 +1,14 @@
-"""``fto-fmi listen``: live external-torque estimation and collision alarm on a CAN bus."""
+"""``fto-fmi listen``: live external-torque estimation and collision alarm on a CAN bus.
+
+The status line shows cycles/s, lag behind the bus and the alarms raised; the exit summary lists the events
+in time order (onset, end, duration, peak over the event; observer resets between them). With --json the
+summary is one JSON object on stdout; with --json or --quiet the start line and the status line go to
+stderr (--quiet: no status line). Warnings go to stderr in every mode; after 3 s without a frame the
+listener says where it listens and what to check.
+
+Exit codes: 0 when cycles were estimated, 3 when nothing was (no frame heard, or no frame that completed a
+cycle), 2 on an error (one line on stderr).
+"""
 
 from __future__ import annotations
 
@@ -9,8 +19,25 @@ import sys
 import threading
 from types import FrameType
 
-from ._bus import add_bus_arguments, bus_opener
-from ._common import add_robot_arguments, output_file, parse_floats, parse_observers, positive
+from ._bus import add_bus_arguments, bus_config, bus_opener
+from ._common import (
+    add_result_options,
+    add_robot_arguments,
+    emit,
+    output_file,
+    parse_floats,
+    parse_observers,
+    positive,
+)
+from .listen_console import (
+    SilenceWatch,
+    bus_description,
+    exit_code,
+    silence_hint,
+    status_line,
+    summary_text,
+    warning_lines,
+)
 
 #: Seconds between status lines when stdout is not a terminal.
 LOG_EVERY = 5.0
@@ -19,7 +46,7 @@ LOG_EVERY = 5.0
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``listen``."""
     p = sub.add_parser("listen", help="estimate external torque live from CAN frames, flag collisions",
-                       description=__doc__)
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_arguments(p)
     p.add_argument("--joint-map", metavar="FILE",
                    help="joint map TOML (default: the simulated arm's; for --robot/--urdf other than planar2, "
@@ -46,29 +73,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--stop-when-idle", type=float, default=None, metavar="S",
                    help="stop once frames have come and then none for S seconds (every queued frame is "
                         "read first: a listener slower than the arm still estimates every cycle)")
+    p.add_argument("--log-frames", metavar="FILE",
+                   help="write every frame heard as a python-can log, format by suffix (.asc, .blf, .csv, .db, "
+                        ".log, .mf4 with asammdf, .trc, .txt; text formats also .gz), finished atomically")
     p.add_argument("--summary", metavar="FILE", help="write the exit summary as JSON")
-    p.add_argument("--quiet", action="store_true",
-                   help="no live status line (on a terminal it updates in place; otherwise one line every 5 s)")
+    add_result_options(p, "the exit summary (as --summary writes it)")
     p.set_defaults(func=run)
-
-
-def _status_line(st: dict[str, object]) -> str:
-    tau = st["tau_ext"]
-    tau_s = "-" if tau is None else " ".join(f"{v:+7.3f}" for v in tau)  # type: ignore[attr-defined]
-    stale = f" stale {','.join(st['stale'])}" if st["stale"] else ""  # type: ignore[arg-type,attr-defined]
-    lag = st.get("lag_ms")
-    lag_s = "-" if lag is None else f"{lag:.1f}"
-    lagging = " LAGGING (alarms unreliable)" if st.get("lagging") else ""
-    return (f"{st['elapsed']:7.1f} s  {st['rate_hz']:6.0f} cyc/s  cycles {st['cycles']}  dropped {st['dropped']}"
-            f"  unknown {st['unknown']}"
-            f"  p99 {st['p99_ms']} ms  lag {lag_s} ms  tau_ext [{tau_s}] N.m  alarm {st['alarm']}{stale}{lagging}")
 
 
 def run(args: argparse.Namespace) -> int:
     """Open the bus, listen until the duration, Ctrl-C or SIGTERM, print (and write) the summary."""
     from ..atomic import write_text_atomic
     from ..detect import DetectorConfig, Thresholds
-    from ..errors import ParameterError
+    from ..errors import LogError, ParameterError
     from ..live.assembler import CycleAssembler
     from ..live.listener import LiveEstimator
     from ..live.listener import run as listen
@@ -107,16 +124,29 @@ def run(args: argparse.Namespace) -> int:
     positive(args.stop_when_idle, "--stop-when-idle")
     output_file(args.summary, "--summary")
     output_file(args.record, "--record")
+    output_file(args.log_frames, "--log-frames")
+    if args.log_frames:
+        from ..live.frame_log import format_suffixes
+        format_suffixes(args.log_frames)  # an unknown suffix is refused before the bus is opened
     open_bus = bus_opener(args)
     first = open_bus()  # a bus that cannot be opened at all is an error, not a reconnect loop
     pending = [first]  # handed to listen() on its first connect
+    config_bus = bus_config(args)
+    where = bus_description(config_bus.get("interface"), config_bus.get("channel"), first.channel_info)
     recorder = None
+    frame_log = None
     finished = False
+    # stdout carries the result; with --json/--quiet the start and status lines go to stderr
+    console = sys.stderr if (args.json or args.quiet) else sys.stdout
+    tty = console.isatty() and not args.quiet
     try:
         if args.record:
             from ..live.recorder import McapRecorder
             recorder = McapRecorder(args.record, tuple(robot.joint_names), [o.name for o in observers],
                                     {o.name: o.describe() for o in observers})
+        if args.log_frames:
+            from ..live.frame_log import FrameLog
+            frame_log = FrameLog(args.log_frames)
         period = None if args.rate is None else 1.0 / args.rate
         listener = LiveEstimator(CycleAssembler(jm, db, period=period), estimator, detector=config,
                                  joint_timeout=args.joint_timeout, send=args.send, recorder=recorder,
@@ -128,25 +158,31 @@ def run(args: argparse.Namespace) -> int:
 
         signal.signal(signal.SIGTERM, on_signal)
         signal.signal(signal.SIGINT, on_signal)
-        tty = sys.stdout.isatty() and not args.quiet
         print(f"listen: {', '.join(o.name for o in observers)} on {first.channel_info}, joints "
-              f"{', '.join(robot.joint_names)}", flush=True)
+              f"{', '.join(robot.joint_names)}", file=console, flush=True)
 
         def opener():  # noqa: ANN202 - first call hands over the bus opened above
             return pending.pop() if pending else open_bus()
 
         last_line = [0.0]
+        silence = SilenceWatch()
 
         def status(st: dict[str, object]) -> None:
+            elapsed = float(st["elapsed"])  # type: ignore[arg-type]
+            heard_before = silence.check(elapsed, int(st["frames"]))  # type: ignore[call-overload]
+            if heard_before is not None:
+                print(("\n" if tty else "") + silence_hint(config_bus.get("interface"), where, silence.after,
+                                                           heard_before), file=sys.stderr, flush=True)
             if tty:
-                print("\r" + _status_line(st), end="", flush=True)
-            elif not args.quiet and float(st["elapsed"]) - last_line[0] >= LOG_EVERY:  # type: ignore[arg-type]
-                last_line[0] = float(st["elapsed"])  # type: ignore[arg-type]
-                print(_status_line(st), flush=True)  # not a terminal (a log): one line every LOG_EVERY s
+                print("\r" + status_line(st), end="", file=console, flush=True)
+            elif not args.quiet and elapsed - last_line[0] >= LOG_EVERY:
+                last_line[0] = elapsed
+                print(status_line(st), file=console, flush=True)  # not a terminal (a log): every LOG_EVERY s
 
-        listen(opener, listener, duration=args.duration, stop=stop, on_status=status, idle=args.stop_when_idle)
+        listen(opener, listener, duration=args.duration, stop=stop, on_status=status, idle=args.stop_when_idle,
+               also=() if frame_log is None else (frame_log.write,))
         finished = True
-    finally:  # on any error: no leaked bus, no half-written recording
+    finally:  # on any error: no leaked bus, no half-written recording or frame log
         if pending:
             pending.pop().shutdown()
         if recorder is not None:
@@ -154,46 +190,36 @@ def run(args: argparse.Namespace) -> int:
                 recorder.close()
             else:
                 recorder.abort()
+        if frame_log is not None and not finished:
+            frame_log.abort()
     if tty:
-        print()
+        print(file=console)
+    log_error = None
+    if frame_log is not None:
+        try:
+            frame_log.close()
+        except LogError as exc:  # the writer failed (its file removed): summary first, then the error line
+            log_error = exc
     summary = listener.summary()
+    summary["bus"] = where
     if recorder is not None:
         summary["record"] = {"path": args.record, "cycles": recorder.written, "dropped": recorder.dropped}
-    print(_summary_text(summary), flush=True)
+    if frame_log is not None:
+        summary["frame_log"] = frame_log.describe()
+    code = exit_code(summary)
+    summary["exit_code"] = code
+    text = json.dumps(summary, indent=2, default=str) + "\n"
     if args.summary:
-        write_text_atomic(args.summary, json.dumps(summary, indent=2, default=str) + "\n")
-    return 0
+        write_text_atomic(args.summary, text)
+    emit(args, summary_text(summary, where), json.loads(text))
+    if args.json or args.quiet:  # the warnings end the text summary; otherwise they go to stderr
+        for line in warning_lines(summary, where):
+            print(line, file=sys.stderr, flush=True)
+    if log_error is not None:
+        raise log_error
+    return code
 
 
-def _summary_text(s: dict[str, object]) -> str:
-    a, li, lat = s["assembler"], s["listener"], s["latency"]
-    lines = [
-        f"listen: {a['frames']} frames, {a['cycles']} cycles, {a['dropped_cycles']} dropped, "  # type: ignore[index]
-        f"{a['unknown_ids']} unknown, {a['bad_dlc']} bad DLC, {a['error_frames']} error frames, "  # type: ignore[index]
-        f"{li['bus_errors']} bus errors, {li['reconnects']} reconnects, {li['resets']} observer resets",  # type: ignore[index]
-        f"listen: latency frame->estimate p50 {lat['p50_ms']} ms, p99 {lat['p99_ms']} ms, "  # type: ignore[index]
-        f"max {lat['max_ms']} ms",  # type: ignore[index]
-    ]
-    lag = s.get("lag") or {}
-    if lag:
-        lines.append(f"listen: lag behind the bus p50 {lag['p50_ms']} ms, p99 {lag['p99_ms']} ms, max "  # type: ignore[index]
-                     f"{lag['max_ms']} ms (limit {lag['limit_ms']} ms)")  # type: ignore[index]
-        if lag["episodes"]:  # type: ignore[index]
-            lines.append(f"listen: WARNING: lagged more than {lag['limit_ms']} ms behind the bus "  # type: ignore[index]
-                         f"{lag['episodes']} time(s), {lag['lagging_samples']} samples; "  # type: ignore[index]
-                         f"{li['unreliable_alarms']} alarm(s) raised then are unreliable (late)")  # type: ignore[index]
-    classes = s.get("error_classes") or {}
-    if classes:
-        lines.append("listen: error frames by class: " + ", ".join(
-            f"{k} {v}" for k, v in sorted(classes.items())))  # type: ignore[union-attr]
-    if li.get("rx_overflows"):  # type: ignore[union-attr]
-        lines.append(f"listen: {li['rx_overflows']} frames dropped by the kernel (receive buffer full)")  # type: ignore[index]
-    dets = [e for e in s["events"] if e.get("kind") == "detection" and e.get("phase") == "onset"]  # type: ignore[union-attr,attr-defined]
-    for e in dets:
-        lines.append(f"listen: {e['level']} on {e['joint_name']} at {e['onset']:.3f} s (peak so far "
-                     f"{e['peak']:+.2f} N.m)")
-    others = [e for e in s["events"] if e.get("kind") != "detection"]  # type: ignore[union-attr,attr-defined]
-    for e in others:
-        detail = json.dumps({k: v for k, v in e.items() if k not in ("t", "kind")})
-        lines.append(f"listen: {e['kind']} at {e['t']:.3f} s {detail}")
-    return "\n".join(lines)
+#: The names the summary and status text had here (kept for callers).
+_summary_text = summary_text
+_status_line = status_line

@@ -27,20 +27,21 @@ from __future__ import annotations
 import errno
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import can
 import numpy as np
 
-from ..detect import Detector, DetectorConfig, Episode, Event, Thresholds, score_detection
+from ..detect import LEVELS, Detector, DetectorConfig, Episode, Event, Thresholds, score_detection
 from ..errors import CoreError, FtoError, SampleError
 from ..pipeline import RESETTLE, StreamingEstimator
 from ..plausibility import StreamMonitor
 from .assembler import Cycle, CycleAssembler
 from .lag import MAX_LAG, LagMeter, LatencyStats
 from .protocol import alarm_frame, estimate_frames
+from .timeline import event_timeline
 
 #: Reference |τ_d| (N·m) above which the truth counts as a collision episode when scoring detection.
 TRUTH_LEVEL = 0.1
@@ -145,6 +146,8 @@ class LiveEstimator(can.Listener):
         self.host_clock = host_clock
         self.events: list[dict[str, object]] = []
         self.events_omitted = 0
+        #: detection events raised so far, by level (the status line's alarm count)
+        self.alarm_counts: dict[str, int] = {level: 0 for level in LEVELS}
         self.error_classes: dict[str, int] = {}
         self._rate_mark: tuple[float, int] = (time.monotonic(), 0)
         self.last: dict[str, np.ndarray] = {}
@@ -290,6 +293,8 @@ class LiveEstimator(can.Listener):
     def _on_event(self, ev: Event) -> None:
         started = ev.end is None
         reliable = not self.lag.lagging
+        if started:
+            self.alarm_counts[ev.level] += 1
         self._note(ev.onset if started else float(ev.end or ev.onset),
                    {"kind": "detection", "phase": "onset" if started else "end", **ev.to_dict(),
                     "reliable": reliable})
@@ -387,6 +392,7 @@ class LiveEstimator(can.Listener):
             return {"elapsed": now - self.started, "frames": a.frames, "cycles": a.cycles, "rate_hz": rate,
                     "dropped": a.dropped_cycles, "unknown": a.unknown_ids, "bad_dlc": a.bad_dlc,
                     "p99_ms": self.latency.describe()["p99_ms"], "alarm": self.alarm,
+                    "alarms": dict(self.alarm_counts),
                     "lag_ms": None if self.lag.current is None else self.lag.current * 1e3,
                     "lagging": self.lag.lagging,
                     "stale": [self.assembler.joint_map.joint_names[j] for j in self.stale],
@@ -394,9 +400,13 @@ class LiveEstimator(can.Listener):
                     "reconnects": self.counters.reconnects}
 
     def summary(self) -> dict[str, object]:
-        """Everything counted, latency p50/p99/max, events and the detection score, as JSON-ready data."""
+        """Everything counted, latency p50/p99/max, events and the detection score, as JSON-ready data.
+
+        ``timeline``: the events in time order, each detection event once with its end, duration and real
+        peak (:mod:`fto_fmi.live.timeline`); ``events`` keeps the raw notes (onset and end separately)."""
         with self._lock:
             a = self.assembler.counters
+            detections = [e.to_dict() for e in self.detector.events()]
             return {
                 "joints": list(self.joint_names), "observers": [o.name for o in self.estimator.observers],
                 "primary": self.primary, "duration_s": time.monotonic() - self.started,
@@ -409,7 +419,9 @@ class LiveEstimator(can.Listener):
                 else self.detector.thresholds.describe(self.joint_names),
                 "events": list(self.events), "events_omitted": self.events_omitted,
                 "error_classes": dict(self.error_classes),
-                "detections": [e.to_dict() for e in self.detector.events()],
+                "detections": detections,
+                "timeline": event_timeline(self.events, detections),
+                "alarms": dict(self.alarm_counts),
                 "detection_score": self.detection_score(),
                 "last_error": self.last_error,
                 "plausibility": dict(self.plausibility.counters),
@@ -430,10 +442,12 @@ def _quiet(func: Callable[[], Any]) -> None:
         pass
 
 
-def _drain(bus: can.BusABC, listener: LiveEstimator, limit: int = 1_000_000, seconds: float = 5.0) -> None:
+def _drain(bus: can.BusABC, listener: LiveEstimator, limit: int = 1_000_000, seconds: float = 5.0,
+           also: Sequence[Callable[[can.Message], None]] = ()) -> None:
     """Before a failed bus is closed, hand the listener what it still holds: SocketCAN reports an interface
     going down at once, ahead of the frames already queued in the socket (a slow listener's backlog),
-    which closing the socket would throw away. Bounded by ``limit`` frames and ``seconds``."""
+    which closing the socket would throw away (``also`` get them too). Bounded by ``limit`` frames and
+    ``seconds``."""
     deadline = time.monotonic() + seconds
     for _ in range(limit):
         try:
@@ -443,16 +457,21 @@ def _drain(bus: can.BusABC, listener: LiveEstimator, limit: int = 1_000_000, sec
         if msg is None or time.monotonic() > deadline:
             return
         listener.on_message_received(msg)
+        for other in also:
+            other(msg)
 
 
 def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration: float | None = None,
         stop: threading.Event | None = None, on_status: Callable[[dict[str, object]], None] | None = None,
         status_every: float = 0.5, backoff: tuple[float, float] = (0.1, 5.0),
-        heartbeat: float = 1.0, idle: float | None = None) -> LiveEstimator:
+        heartbeat: float = 1.0, idle: float | None = None,
+        also: Sequence[Callable[[can.Message], None]] = ()) -> LiveEstimator:
     """Listen until ``duration`` s passed, ``stop`` is set or (with ``idle``) no frame came for ``idle`` s
     once frames have come; reconnect (back-off from ``backoff[0]`` doubling to ``backoff[1]`` s) when
     opening or reading the bus fails. With ``listener.send`` the alarm state goes on the bus at every
-    connect and every ``heartbeat`` s. Returns the listener (ask it for a summary)."""
+    connect and every ``heartbeat`` s. ``also``: more receivers of every frame (after the listener, on the
+    Notifier's thread, e.g. :class:`fto_fmi.live.frame_log.FrameLog`'s ``write``; they must not raise).
+    Returns the listener (ask it for a summary)."""
     stop = stop or threading.Event()
     deadline = None if duration is None else time.monotonic() + duration
     seen = [0, time.monotonic()]  # frames counted so far, when that count last changed
@@ -484,7 +503,7 @@ def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration
         delay = backoff[0]
         listener.bus = bus
         listener.bus_failed.clear()
-        notifier = can.Notifier(bus, [listener], timeout=0.05)
+        notifier = can.Notifier(bus, [listener, *also], timeout=0.05)
         listener.announce()
         try:
             next_status = time.monotonic() + status_every
@@ -503,7 +522,7 @@ def run(open_bus: Callable[[], can.BusABC], listener: LiveEstimator, *, duration
             notifier.stop(timeout=1.0)
             listener.bus = None
             if listener.bus_failed.is_set():
-                _drain(bus, listener)
+                _drain(bus, listener, also=also)
             listener.counters.rx_overflows += int(getattr(bus, "rx_overflows", 0) or 0)
             _shutdown(bus)
         if listener.bus_failed.is_set():
