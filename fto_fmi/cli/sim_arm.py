@@ -6,6 +6,10 @@ arm listens: with ``--reflex stop|retract`` the listener's alarm frame (``listen
 pose or back off along its path from the next cycle on. The n-DOF scenarios (``panda_collision``) are
 simulated before sending (their plant is Python; no reflex). With ``--fd`` (a CAN FD bus) the frames go out
 as CAN FD frames: the same 8-byte payloads, bit-rate switch set.
+
+The transmit summary (frames, cycles, late cycles, full-queue retries, send errors, reflexes) is printed at
+the end; --json prints it as one JSON object on stdout (the start lines go to stderr), --quiet prints only
+warnings (on stderr). Exit code 1 when frames were given up (send errors), 2 on an error.
 """
 
 from __future__ import annotations
@@ -13,13 +17,14 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import sys
 import threading
 import time
 from types import FrameType
 from typing import TYPE_CHECKING
 
 from ._bus import add_bus_arguments, bus_opener
-from ._common import output_file, positive
+from ._common import add_result_options, emit, output_file, positive
 
 if TYPE_CHECKING:
     import can
@@ -57,6 +62,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
                    help="alarm state (or above) that starts the reflex, default %(default)s")
     p.add_argument("--dbc", metavar="FILE", help="DBC of the protocol (default: the packaged arm.dbc)")
     p.add_argument("--summary", metavar="FILE", help="write the transmit counts as JSON")
+    add_result_options(p, "the transmit counts (as --summary writes them)")
     p.set_defaults(func=run)
 
 
@@ -78,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--queue-retry must be in 0 … 3600 s, got {args.queue_retry}")
     output_file(args.summary, "--summary")
     stop = threading.Event()
+    console = sys.stderr if (args.json or args.quiet) else sys.stdout  # stdout carries the result
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         stop.set()
@@ -109,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
                                          reflex_on=args.reflex_on, fd=fd)
         else:
             print(f"sim-arm: simulating {args.scenario} ({scenario.duration:g} s) before sending "
-                  "(its plant is Python)", flush=True)
+                  "(its plant is Python)", file=console, flush=True)
             cycles = scenario_frames(db, scenario, seed=args.seed, truth=not args.no_truth)
             for frame in (f for cycle in cycles for f in cycle) if fd else ():
                 frame.is_fd = True
@@ -127,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"sim-arm: {args.scenario}, {len(cycles)} cycles of {per_cycle} frames at "
           f"{1 / scenario.dt:g} Hz on {bus.channel_info}{' (looping)' if args.loop else ''}"
           f"{'' if realtime else ' (pre-simulated)'}"
-          f"{f', reflex {args.reflex} on {args.reflex_on}' if args.reflex != 'none' else ''}", flush=True)
+          f"{f', reflex {args.reflex} on {args.reflex_on}' if args.reflex != 'none' else ''}", file=console,
+          flush=True)
     t0 = time.monotonic()
     try:
         retry = RETRY_FOR if args.queue_retry is None else args.queue_retry
@@ -147,14 +155,16 @@ def run(args: argparse.Namespace) -> int:
                              "reflexes": 0 if plant is None else len(plant.reflexes),
                              "ignored_alarms": 0 if plant is None else plant.ignored_alarms,
                              "reflex_events": [] if plant is None else [r.as_dict() for r in plant.reflexes]}
-    print(f"sim-arm: sent {stats.frames} frames in {stats.cycles} cycles over {elapsed:.2f} s; "
-          f"late cycles {stats.late_cycles} (worst {stats.max_lateness * 1e3:.2f} ms), "
-          f"full transmit queue {stats.queue_full + stats.cut_short} times ({stats.retried_frames} frames "
-          f"retried, longest "
-          f"{stats.max_retry_s * 1e3:.1f} ms), send errors {stats.send_errors}"
-          + (f"; reflexes {out['reflexes']} ({out['alarms']} alarm frames read)" if plant is not None else "")
-          + (f" ({', '.join(f'{k} {v}' for k, v in sorted(stats.send_error_kinds.items()))})"
-             if stats.send_error_kinds else ""), flush=True)
+    text = (f"sim-arm: sent {stats.frames} frames in {stats.cycles} cycles over {elapsed:.2f} s; "
+            f"late cycles {stats.late_cycles} (worst {stats.max_lateness * 1e3:.2f} ms), "
+            f"full transmit queue {stats.queue_full + stats.cut_short} times ({stats.retried_frames} frames "
+            f"retried, longest {stats.max_retry_s * 1e3:.1f} ms), send errors {stats.send_errors}"
+            + (f"; reflexes {out['reflexes']} ({out['alarms']} alarm frames read)" if plant is not None else "")
+            + (f" ({', '.join(f'{k} {v}' for k, v in sorted(stats.send_error_kinds.items()))})"
+               if stats.send_error_kinds else ""))
     if args.summary:
         write_text_atomic(args.summary, json.dumps(out, indent=2) + "\n")
+    emit(args, text, out)
+    if stats.send_errors and (args.json or args.quiet):  # the text summary says it; else a warning on stderr
+        print(f"sim-arm: WARNING: {stats.send_errors} frames given up (send errors)", file=sys.stderr, flush=True)
     return 0 if stats.send_errors == 0 else 1
