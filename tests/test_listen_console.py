@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import importlib.util
 import io
 import json
 import re
@@ -275,7 +276,9 @@ def test_frame_log_is_never_left_half_written(tmp_path: Path, monkeypatch: pytes
         log.close()
     assert list(tmp_path.iterdir()) == []
     for name, why in [("c.xyz", "python-can has no writer for '.xyz'"), ("d.blf.gz", "gzips only its text"),
-                      ("e", "no suffix")]:
+                      ("e", "no suffix"),
+                      *([("f.mf4", "python-can cannot write it")] if importlib.util.find_spec("asammdf") is None
+                        else [])]:
         with pytest.raises(ParameterError, match=re.escape(why)):
             FrameLog(tmp_path / name)
     assert list(tmp_path.iterdir()) == []
@@ -308,3 +311,23 @@ def test_sim_arm_json_and_quiet(capsys) -> None:  # noqa: ANN001
         assert out == "" and "sent" not in err
     finally:
         rx.shutdown()
+
+
+@pytest.mark.timeout(120)
+def test_silence_on_the_remote_bridge_names_its_url(tmp_path: Path) -> None:
+    """A listener on the loopback bridge with no arm: after 3 s the hint names the URL and what to check;
+    at the end the warning and exit 3 (a separate process, as a user runs it)."""
+    import subprocess
+    import sys
+
+    from fto_fmi.live.bridge import Bridge
+
+    with Bridge(channel="silent", log=tmp_path / "bridge.log") as bridge:
+        proc = subprocess.run([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
+                               "listen", "-i", "remote", "-c", bridge.url, "--duration", "5"],
+                              capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert f"no frame heard for 3 s on -i remote -c {bridge.url}" in proc.stderr
+    assert "-c is the bridge's URL" in proc.stderr and "check that the arm is started" in proc.stderr
+    assert f"WARNING: no frame heard on -i remote -c {bridge.url}" in proc.stdout
+    assert "None" not in proc.stdout + proc.stderr

@@ -139,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
     # stdout carries the result; with --json/--quiet the start and status lines go to stderr
     console = sys.stderr if (args.json or args.quiet) else sys.stdout
     tty = console.isatty() and not args.quiet
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}  # put back at the end
     try:
         if args.record:
             from ..live.recorder import McapRecorder
@@ -183,6 +184,9 @@ def run(args: argparse.Namespace) -> int:
                also=() if frame_log is None else (frame_log.write,))
         finished = True
     finally:  # on any error: no leaked bus, no half-written recording or frame log
+        for sig, handler in handlers.items():
+            if handler is not None:  # None: not installed from Python, nothing to put back
+                signal.signal(sig, handler)
         if pending:
             pending.pop().shutdown()
         if recorder is not None:
