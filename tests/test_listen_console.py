@@ -119,9 +119,9 @@ def two_runs(db, tmp_path_factory) -> Iterator[dict[str, object]]:  # noqa: ANN0
     arm.start()
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            # the arm sends faster than real time: a lag limit it cannot reach keeps lag notes out of the table
+            # the arm sends faster than real time: a high lag limit keeps lag notes out of the table (mostly)
             rc = main(["listen", "-i", "virtual", "-c", "console-two-runs", "--send", "--duration", "90",
-                       "--stop-when-idle", "1.5", "--max-lag", "1000", "--summary", str(tmp / "s.json"), "--log-frames",
+                       "--stop-when-idle", "1.5", "--max-lag", "10", "--summary", str(tmp / "s.json"), "--log-frames",
                        str(tmp / "run.log")])
     finally:
         arm.join(60)
@@ -139,7 +139,7 @@ def test_events_are_listed_in_time_order_with_resets_between_them(two_runs) -> N
     assert two_runs["rc"] == 0 and s["exit_code"] == 0
     assert s["assembler"]["frames"] == len(two_runs["frames"])  # type: ignore[arg-type]
     rows = _table(out)
-    kinds = ["reset" if "observer reset" in r else r[4] for r in rows]
+    kinds = ["reset" if "observer reset" in r else r[4] for r in rows if r[1] not in ("lagging", "lag back")]
     assert kinds == ["contact", "collision", "reset", "contact", "collision"], rows
     times = [float(r[0]) for r in rows]
     assert times == sorted(times)
@@ -184,7 +184,7 @@ def test_log_frames_holds_every_frame_heard(two_runs) -> None:  # noqa: ANN001
     assert np.allclose([m.timestamp for m in got], [m.timestamp for m in sent], rtol=0, atol=1e-6)  # type: ignore[attr-defined]
 
 
-@pytest.mark.parametrize("suffix", [".blf", ".asc", ".log", ".csv", ".trc", ".asc.gz"])
+@pytest.mark.parametrize("suffix", [".blf", ".asc", ".csv", ".trc", ".asc.gz"])  # .log: test_log_frames_holds_…
 def test_log_frames_in_each_python_can_format_reads_back(db, tmp_path, capsys, suffix: str) -> None:  # noqa: ANN001
     """--log-frames in every format python-can writes (no asammdf here: .mf4 is refused in one line):
     can.LogReader gives back the ids, data and timestamps sent (relative to the first frame: ASC and BLF
@@ -205,14 +205,15 @@ def test_log_frames_in_each_python_can_format_reads_back(db, tmp_path, capsys, s
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]  # no temporary file left
 
 
-def test_nothing_heard_warns_hints_and_exits_3(capsys) -> None:  # noqa: ANN001
-    rc = main(["listen", "-i", "virtual", "-c", "console-nobody", "--duration", "5"])
+def test_nothing_heard_warns_and_exits_3_without_a_figure_not_measured(capsys) -> None:  # noqa: ANN001
+    """A short silent run: the warning and exit 3, no latency/lag figures, no "None", and no hint yet (it
+    comes after 3 s of silence: test_silence_on_the_remote_bridge_names_its_url)."""
+    rc = main(["listen", "-i", "virtual", "-c", "console-nobody", "--duration", "0.5"])
     out, err = capsys.readouterr()
     assert rc == NO_TRAFFIC_EXIT == 3
     assert "WARNING: no frame heard on -i virtual -c console-nobody" in out and "nothing estimated (exit 3)" in out
-    assert ("no frame heard for 3 s on -i virtual -c console-nobody" in err
-            and "check that the arm is started" in err and "-c is the channel name the sender uses" in err)
-    assert "None" not in out + err and "latency" not in out  # no figure that was not measured
+    assert "None" not in out + err and "latency" not in out and "lag" not in out
+    assert "check that" not in err
 
 
 def test_quiet_prints_only_the_warning_and_json_says_the_exit_code(capsys) -> None:  # noqa: ANN001
@@ -290,6 +291,12 @@ def test_log_frames_with_a_bad_suffix_is_one_line_before_listening(capsys) -> No
     assert rc == 2 and err.count("\n") == 1 and "--log-frames x.mp3: python-can has no writer for '.mp3'" in err
 
 
+def test_a_lag_limit_beyond_10_s_is_refused(capsys) -> None:  # noqa: ANN001
+    rc = main(["listen", "-i", "virtual", "-c", "console-lag", "--max-lag", "1000", "--duration", "0.1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--max-lag must be in (0, 10] s, got 1000.0" in err
+
+
 def test_sim_arm_json_and_quiet(capsys) -> None:  # noqa: ANN001
     rx = can.Bus(interface="virtual", channel="console-sim")
     try:
@@ -331,3 +338,37 @@ def test_silence_on_the_remote_bridge_names_its_url(tmp_path: Path) -> None:
     assert "-c is the bridge's URL" in proc.stderr and "check that the arm is started" in proc.stderr
     assert f"WARNING: no frame heard on -i remote -c {bridge.url}" in proc.stdout
     assert "None" not in proc.stdout + proc.stderr
+    assert "virtual bus connects nothing" not in proc.stderr  # the hint is the remote interface's
+
+
+def test_an_event_still_on_at_exit_says_so(db, capsys) -> None:  # noqa: ANN001
+    """The arm stops mid-hit (joint 2's collision at 1.2 s still on at 1.25 s): the event is listed open, with
+    no end and the peak so far; the JSON says ``open: true`` and ``end: null``."""
+    frames = _arm_frames(db, runs=1, seconds=1.25)
+    rc, out, err = _listen(db, capsys, "console-open", frames, "--max-lag", "10", "--summary", "/dev/null")
+    assert rc == 0, err
+    rows = [r for r in _table(out) if len(r) >= 7]
+    assert [r[4] for r in rows] == ["contact", "collision"]
+    for r in rows:
+        assert r[1] == "open" and r[2] == "-" and "still on at exit: end unknown, peak so far" in r[7]
+        assert float(r[5]) > 2.0  # the hit's rise, well above the thresholds
+    assert "None" not in out
+
+
+def test_status_of_a_real_listener_counts_its_alarms(db) -> None:  # noqa: ANN001
+    from fto_fmi.can.joint_map import JointMap
+    from fto_fmi.live.assembler import CycleAssembler
+    from fto_fmi.live.listener import LiveEstimator
+    from fto_fmi.pipeline import StreamingEstimator, build_observers
+
+    scenario = get_scenario("collision")
+    est = StreamingEstimator(scenario.robot(), build_observers(("FTO",), 2), backend="core")
+    li = LiveEstimator(CycleAssembler(JointMap.default(), db), est, lag_host=False)
+    assert "alarms 0 (0 collision)" in status_line(li.status()) and "None" not in status_line(li.status())
+    for f in _arm_frames(db, runs=1):
+        li.on_message_received(f)
+    li.finish()
+    st = li.status()
+    assert st["alarms"] == {"contact": 1, "collision": 1} and st["cycles"] == 1501
+    line = status_line(st)
+    assert "alarms 2 (1 collision)" in line and "lag 0.0 ms" in line and "cyc/s" in line

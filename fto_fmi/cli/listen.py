@@ -3,8 +3,8 @@
 The status line shows cycles/s, lag behind the bus and the alarms raised; the exit summary lists the events
 in time order (onset, end, duration, peak over the event; observer resets between them). With --json the
 summary is one JSON object on stdout; with --json or --quiet the start line and the status line go to
-stderr (--quiet: no status line). Warnings go to stderr in every mode; after 3 s without a frame the
-listener says where it listens and what to check.
+stderr (--quiet: no status line, no summary). Warnings end the summary (on stderr with --json or --quiet);
+after 3 s without a frame the listener says on stderr where it listens and what to check.
 
 Exit codes: 0 when cycles were estimated, 3 when nothing was (no frame heard, or no frame that completed a
 cycle), 2 on an error (one line on stderr).
@@ -41,6 +41,8 @@ from .listen_console import (
 
 #: Seconds between status lines when stdout is not a terminal.
 LOG_EVERY = 5.0
+#: Largest --max-lag, s (alarms later than this are no alarms; the lag histogram spans 20 × the limit).
+MAX_LAG_LIMIT = 10.0
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -66,7 +68,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
                    help="alarm when a joint sends nothing for this long, default %(default)s s")
     p.add_argument("--max-lag", type=float, default=0.05, metavar="S",
                    help="lag behind the bus (bus time of the newest frame - time of the sample estimated) above "
-                        "which the listener warns and marks its alarms unreliable, default %(default)s s")
+                        "which the listener warns and marks its alarms unreliable, at most 10 s, default %(default)s s")
     p.add_argument("--send", action="store_true", help="send estimate and alarm frames back on the bus")
     p.add_argument("--record", metavar="OUT.mcap", help="record joint states, estimates and events as MCAP")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
@@ -120,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
     positive(args.joint_timeout, "--joint-timeout")
-    positive(args.max_lag, "--max-lag")
+    if not 0 < args.max_lag <= MAX_LAG_LIMIT:  # the lag histogram's size grows with the limit
+        raise ParameterError(f"--max-lag must be in (0, {MAX_LAG_LIMIT:g}] s, got {args.max_lag}")
     positive(args.stop_when_idle, "--stop-when-idle")
     output_file(args.summary, "--summary")
     output_file(args.record, "--record")
