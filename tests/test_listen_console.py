@@ -372,3 +372,49 @@ def test_status_of_a_real_listener_counts_its_alarms(db) -> None:  # noqa: ANN00
     assert st["alarms"] == {"contact": 1, "collision": 1} and st["cycles"] == 1501
     line = status_line(st)
     assert "alarms 2 (1 collision)" in line and "lag 0.0 ms" in line and "cyc/s" in line
+
+
+@pytest.mark.timeout(150)
+def test_a_listener_stopped_by_sigterm_leaves_a_complete_frame_log(db, tmp_path: Path) -> None:  # noqa: ANN001
+    """``listen --log-frames run.blf`` as a process on the loopback bridge, ended by SIGTERM: the BLF is
+    finished (python-can's writer stopped: header and last container written) and holds every frame heard,
+    as many as the summary counts. The sender knows the listener has them all from its estimate frames
+    (``--send``: one ``FTO_ESTIMATE_A`` per cycle)."""
+    import subprocess
+    import sys
+    import time
+
+    from fto_fmi.live.bridge import Bridge, stop_process
+
+    frames = _arm_frames(db, runs=1, seconds=0.3)
+    cycles = len(frames) // 3
+    alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
+    estimate_id = db.get_message_by_name("FTO_ESTIMATE_A").frame_id
+    log = tmp_path / "run.blf"
+    with Bridge(channel="sigterm", log=tmp_path / "bridge.log") as bridge:
+        out = open(tmp_path / "listen.out", "wb")  # noqa: SIM115 - closed below, after the process
+        proc = subprocess.Popen([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
+                                 "listen", "-i", "remote", "-c", bridge.url, "--send", "-q", "--duration", "120",
+                                 "--log-frames", str(log), "--summary", str(tmp_path / "s.json")],
+                                stdout=out, stderr=subprocess.STDOUT)
+        bus = can.Bus(interface="remote", channel=bridge.url)
+        try:
+            assert wait_for_frame(bus, alarm_id, 60.0), "the listener never announced itself"
+            for f in frames:
+                bus.send(f)
+            estimates, deadline = 0, time.monotonic() + 60
+            while estimates < cycles and time.monotonic() < deadline:
+                m = bus.recv(0.2)
+                estimates += m is not None and m.arbitration_id == estimate_id
+            assert estimates == cycles, f"{estimates} of {cycles} cycles estimated within 60 s"
+            proc.send_signal(15)
+            assert proc.wait(60) == 0, (tmp_path / "listen.out").read_text()
+        finally:
+            bus.shutdown()
+            stop_process(proc)
+            out.close()
+    s = json.loads((tmp_path / "s.json").read_text())
+    got = list(can.LogReader(log))
+    assert s["frame_log"]["frames"] == s["assembler"]["frames"] == len(got) == len(frames)
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in frames]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bridge.log", "listen.out", "run.blf", "s.json"]
