@@ -418,3 +418,17 @@ def test_a_listener_stopped_by_sigterm_leaves_a_complete_frame_log(db, tmp_path:
     assert s["frame_log"]["frames"] == s["assembler"]["frames"] == len(got) == len(frames)
     assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in frames]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bridge.log", "listen.out", "run.blf", "s.json"]
+
+
+def test_a_frame_log_that_fails_is_one_error_line_after_the_summary(db, tmp_path, capsys,  # noqa: ANN001
+                                                                     monkeypatch) -> None:  # noqa: ANN001
+    def full(self, msg) -> None:  # noqa: ANN001
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(can.CanutilsLogWriter, "on_message_received", full)
+    frames = _arm_frames(db, runs=1, seconds=0.1)
+    rc, out, err = _listen(db, capsys, "console-full", frames, "--log-frames", str(tmp_path / "run.log"))
+    assert rc == 2 and f"listen: {tmp_path / 'run.log'} not written: OSError:" in out  # the listener still ran
+    assert err.strip().splitlines()[-1].startswith(f"fto-fmi listen: error: --log-frames {tmp_path / 'run.log'}: "
+                                                   "writing failed after 0 frames (OSError: [Errno 28] No space")
+    assert list(tmp_path.iterdir()) == []

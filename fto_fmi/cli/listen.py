@@ -178,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
                 print(("\n" if tty else "") + silence_hint(config_bus.get("interface"), where, silence.after,
                                                            heard_before), file=sys.stderr, flush=True)
             if tty:
-                print("\r" + status_line(st), end="", file=console, flush=True)
+                print("\r" + status_line(st) + "\033[K", end="", file=console, flush=True)  # K: clear the rest
             elif not args.quiet and elapsed - last_line[0] >= LOG_EVERY:
                 last_line[0] = elapsed
                 print(status_line(st), file=console, flush=True)  # not a terminal (a log): every LOG_EVERY s
@@ -219,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
     if args.summary:
         write_text_atomic(args.summary, text)
     emit(args, summary_text(summary, where), json.loads(text))
-    if args.json or args.quiet:  # the warnings end the text summary; otherwise they go to stderr
+    if args.json or args.quiet:  # no text summary on stdout to end with the warnings: they go to stderr
         for line in warning_lines(summary, where):
             print(line, file=sys.stderr, flush=True)
     if log_error is not None:

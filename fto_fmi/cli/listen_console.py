@@ -137,7 +137,8 @@ def summary_text(s: Mapping[str, Any], where: str = "the bus") -> str:
                      + (f" ({record['dropped']} dropped)" if record.get("dropped") else ""))
     frame_log = s.get("frame_log")
     if frame_log:
-        lines.append(f"listen: wrote {frame_log['frames']} frames to {frame_log['path']}")
+        lines.append(f"listen: wrote {frame_log['frames']} frames to {frame_log['path']}" if not frame_log.get("error")
+                     else f"listen: {frame_log['path']} not written: {frame_log['error']}")
     if a["cycles"]:
         lines.append(f"listen: alarms {alarm_count(s.get('alarms'))}")
         lines += timeline_lines(s.get("timeline") or [])
