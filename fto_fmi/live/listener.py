@@ -382,7 +382,8 @@ class LiveEstimator(can.Listener):
         return score_detection(self.detector.events(), episodes, self.joint_names)  # type: ignore[return-value]
 
     def status(self) -> dict[str, object]:
-        """A snapshot for the status line: counts, latency, the last estimate, alarm."""
+        """A snapshot for the status line: counts, cycles/s, latency, lag, the last estimate, the alarm state
+        and the alarms raised so far (detection events by level)."""
         with self._lock:
             a = self.assembler.counters
             now = time.monotonic()
