@@ -24,8 +24,11 @@ demo: $(STAMP)
 reproduce: $(STAMP)
 	$(VENV)/bin/fto-fmi reproduce --seeds 5 --out out/reproduce
 
+# on every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process); tests/conftest.py keeps a module's
+# module-scoped fixtures on one worker
+PYTEST_WORKERS ?= auto
 test: $(STAMP) fmu
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup
 
 # the four FMUs (FtoObserver, TwoLinkArm × FMI 2.0, FMI 3.0) into fmu/dist; skipped when up to date
 fmu: $(STAMP)

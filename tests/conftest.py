@@ -1,10 +1,43 @@
-"""Shared fixtures: the paper scenario's simulated run (seed 0), made once per session."""
+"""Shared fixtures (the paper scenario's simulated run, seed 0, made once per session) and the rules that let
+``make test`` run the suite on several pytest-xdist workers (``-n auto --dist loadgroup``):
+
+- a test that uses a fixture of module, class or package scope runs on the same worker as the other tests of
+  its module (an ``xdist_group`` named after the module, added here unless the test names a group itself),
+  so such a fixture (a booted guest, generated logs, a cluster) is made once, not once per worker;
+- artefacts every worker needs (the FMU builds) are made once per run in a folder shared by the workers
+  (:mod:`run_cache`);
+- a test writes only below its ``tmp_path`` / ``tmp_path_factory`` and binds only ports the OS chose
+  (port 0, ``free_port()``), never a fixed one.
+"""
 
 from __future__ import annotations
 
 import pytest
+import run_cache
 
 from fto_fmi.sim import SimRun, paper_scenario
+
+_SHARED_SCOPES = {"module", "class", "package"}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    run_cache.start_run()  # the controller's folder; its xdist workers inherit it through the environment
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    run_cache.end_run()
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("xdist_group") is not None:
+            continue
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        defs = (d for ds in info.name2fixturedefs.values() for d in ds)
+        if any(d.scope in _SHARED_SCOPES for d in defs):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
 
 
 @pytest.fixture(scope="session")

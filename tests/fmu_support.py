@@ -1,9 +1,10 @@
 """Helpers of the FMU tests: the four FMUs built once per session, and a small master on fmpy's low-level API.
 
 ``built_fmus()`` reuses ``fmu/dist`` when it is up to date with the sources (``make test`` builds it first),
-otherwise builds once into a temporary directory; ``robot_fmus()`` builds the Panda's four (FtoObserver_panda,
-Arm_panda) once per session. :class:`Slave` drives one FMU instance by the variable table's names (FMI 3
-names; for FMI 2 the element scalars ``q[1]`` … are mapped), collecting log messages.
+otherwise builds once per test run into the run's shared folder; ``robot_fmus()`` builds the Panda's four
+(FtoObserver_panda, Arm_panda) once per test run (:mod:`run_cache`: one build for all pytest-xdist
+workers). :class:`Slave` drives one FMU instance by the variable table's names (FMI 3 names; for FMI 2 the
+element scalars ``q[1]`` … are mapped), collecting log messages.
 """
 
 from __future__ import annotations
@@ -13,12 +14,12 @@ import ctypes
 import importlib.util
 import shutil
 import sys
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from run_cache import made_once
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("FtoObserver", "TwoLinkArm")
@@ -41,14 +42,9 @@ def load_tool(name: str) -> Any:
 
 @lru_cache(maxsize=1)
 def built_fmus() -> dict[tuple[str, int], Path]:
-    """(model, FMI version) → .fmu path, built at most once per session."""
+    """(model, FMI version) → .fmu path, built at most once per test run."""
     build = load_tool("build_fmu")
-    if build.up_to_date(build.DIST):
-        out = build.DIST
-    else:
-        out = Path(tempfile.mkdtemp(prefix="fto-fmus-"))
-        atexit.register(shutil.rmtree, out, True)
-        build.build(out)
+    out = build.DIST if build.up_to_date(build.DIST) else made_once("fmus", build.build)
     return {(m, v): out / build.fmu_name(m, v) for m in MODELS for v in VERSIONS}
 
 
@@ -68,13 +64,14 @@ def robot_models() -> dict[str, Any]:
 
 @lru_cache(maxsize=1)
 def robot_fmus() -> dict[tuple[str, int], Path]:
-    """(FtoObserver_panda | Arm_panda, FMI version) → .fmu path, built once per session through the CLI, as a
-    user builds them (``fto-fmi fmu build --robot panda --out DIR``)."""
+    """(FtoObserver_panda | Arm_panda, FMI version) → .fmu path, built once per test run through the CLI, as
+    a user builds them (``fto-fmi fmu build --robot panda --out DIR``)."""
     from fto_fmi.cli import main
 
-    d = Path(tempfile.mkdtemp(prefix="fto-robot-fmus-"))
-    atexit.register(shutil.rmtree, d, True)
-    assert main(["fmu", "build", "--robot", ROBOT, "--out", str(d)]) == 0
+    def build(d: Path) -> None:
+        assert main(["fmu", "build", "--robot", ROBOT, "--out", str(d)]) == 0
+
+    d = made_once(f"robot-fmus-{ROBOT}", build)
     return {(m, v): d / f"{m}-fmi{v}.fmu" for m in ROBOT_MODELS for v in VERSIONS}
 
 
