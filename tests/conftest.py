@@ -1,6 +1,7 @@
 """Shared fixtures (the paper scenario's simulated run, seed 0, made once per session) and the rules that let
 ``make test`` run the suite on several pytest-xdist workers (``-n auto --dist loadgroup``):
 
+- the slowest modules are collected first (:data:`SLOW_FIRST`), so the workers finish together;
 - a test that uses a fixture of module, class or package scope runs on the same worker as the other tests of
   its module (an ``xdist_group`` named after the module, added here unless the test names a group itself),
   so such a fixture (a booted guest, generated logs, a cluster) is made once, not once per worker;
@@ -18,6 +19,12 @@ import run_cache
 from fto_fmi.sim import SimRun, paper_scenario
 
 _SHARED_SCOPES = {"module", "class", "package"}
+#: Modules that take the longest (a booted guest, sanitizer builds, FMU builds, Python-plant oracles), run
+#: first so that no worker is left with a long one at the end; the other modules follow in their usual order.
+#: Only the order of whole modules changes (a module's own tests keep theirs); unknown names are ignored.
+SLOW_FIRST = ("test_socketcan_uml.py", "test_robot_arm_fmu.py", "test_fmu_hostile.py", "test_robot_fmu.py",
+              "test_fuzz_fmu.py", "test_fmu.py", "test_robot_planar.py", "test_arm_c.py", "test_plant_c.py",
+              "test_fuzz_logs.py", "test_report.py")
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -28,7 +35,13 @@ def pytest_unconfigure(config: pytest.Config) -> None:
     run_cache.end_run()
 
 
+def _module_rank(item: pytest.Item) -> int:
+    name = item.nodeid.split("::", 1)[0].rsplit("/", 1)[-1]
+    return SLOW_FIRST.index(name) if name in SLOW_FIRST else len(SLOW_FIRST)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    items.sort(key=_module_rank)  # stable: the same order on every worker, as xdist requires
     for item in items:
         if item.get_closest_marker("xdist_group") is not None:
             continue
