@@ -78,6 +78,7 @@ _BUFFER_LIMIT = 4096
 HORIZON = 32
 #: Reference frames in a row off the grid (mode time) after which the grid is acquired anew.
 _OFF_GRID_LIMIT = 3
+_new = object.__new__
 
 
 @dataclass(frozen=True)
@@ -147,6 +148,7 @@ class _Stream:
         self.active = True                   # truth: waited for
         self.misses = 0
         self.superseded = 0                  # mode trigger/closes: frames replaced since the last trigger
+        self.joints: list[int] = []          # the joints whose position/velocity/effort it carries
 
     @property
     def stride(self) -> int:
@@ -217,6 +219,8 @@ class CycleAssembler:
         if not any(s.required for s in self._order):
             raise LogError(f"{joint_map.source}: the joint map uses no position/effort message")
         self._joints_of = {k: sorted({f[1] for f in s.fields if f[0] != 3}) for k, s in streams.items()}
+        for k, st in streams.items():
+            st.joints = self._joints_of[k]
         #: (ID, extended?) → (the DBC message, its multiplexer signal or None)
         self._ids: dict[tuple[int, bool], tuple[Any, str | None]] = {}
         wanted: dict[tuple[int, bool], list[str]] = {}
@@ -236,6 +240,7 @@ class CycleAssembler:
         self._in_dbc: dict[tuple[int, bool], bool] = {}
         self._trigger_joints: list[int] = []
         self._opens = self.sampling.mode == "trigger" and self.sampling.edge == "opens"
+        self._closes = self.sampling.mode == "trigger" and self.sampling.edge == "closes"
         self._mode = self.sampling.mode
         #: per stream: (flat index kind·n + joint, signal, gain, offset) of each field it carries
         self._flat = {k: [(kind * self.n + j, sig, gain, off) for kind, j, sig, gain, off in st.fields]
@@ -254,6 +259,14 @@ class CycleAssembler:
             stream = streams.get((key[0], key[1], None))
             if fast is not None and mux_name is None and key != self._trigger_key and stream is not None:
                 self._route[key] = (fast, int(message.length), stream)
+        #: the fast path of the trigger of edge "closes" (compiled, not multiplexed): (extractor, length, stream)
+        self._trigger_route: tuple[Extractor, int, _Stream] | None = None
+        if self._trigger_key is not None and not self._opens:
+            fast = self.decoders.get(self._trigger_key)
+            known = self._ids.get(self._trigger_key)
+            stream = streams.get((self._trigger_key[0], self._trigger_key[1], None))
+            if fast is not None and known is not None and known[1] is None and stream is not None:
+                self._trigger_route = (fast, int(known[0].length), stream)
         self._counter_bits = 0
         if self.sampling.mode == "counter":
             sig = next(g for g in self._ref.source.message.signals if g.name == self.sampling.counter)
@@ -264,6 +277,7 @@ class CycleAssembler:
         self._floor_first: float | None = None
         self.period: float | None = None   #: measured tick period, s
         self._prev: Cycle | None = None
+        self._prev_flat: list[float] = []   # the previous sample's flat rows (q, q̇, τ, truth) as floats
         self._pending_reason: str | None = "start"
         self._drops_since = 0
         self._last_ts: float | None = None
@@ -313,7 +327,7 @@ class CycleAssembler:
             prev = self._last_ts
             data = msg.data
             # no time jump, no gap (the very tests of _continuity), the DBC's length: straight to the stream
-            if (prev is not None and not ts < prev - self.backstep and not ts - prev > self.gap
+            if (prev is not None and ts >= prev - self.backstep and ts - prev <= self.gap  # (False for NaN)
                     and len(data) == route[1]):
                 if ts > prev:
                     self._last_ts = ts
@@ -323,6 +337,22 @@ class CycleAssembler:
                     c.decode_errors += 1
                     return []
                 return self._take(route[2], ts, values)
+        elif key == self._trigger_key and self._trigger_route is not None:  # edge "closes": the tick ends here
+            fast, length, stream = self._trigger_route
+            ts = float(msg.timestamp)
+            prev = self._last_ts
+            data = msg.data
+            if (prev is not None and ts >= prev - self.backstep and ts - prev <= self.gap
+                    and len(data) == length):  # as the slow path below with no gap, jump or bad length
+                if ts > prev:
+                    self._last_ts = ts
+                try:
+                    values = fast(bytes(data))
+                except Exception:  # noqa: BLE001 - as below
+                    c.decode_errors += 1
+                    return self._close_window(ts)
+                self._take(stream, ts, values)
+                return self._close_window(ts)
         known = self._ids.get(key)
         is_trigger = key == self._trigger_key
         if known is None and not is_trigger:
@@ -424,29 +454,29 @@ class CycleAssembler:
     def _take(self, stream: _Stream, ts: float, values: dict[str, float]) -> list[Cycle]:
         if stream.required:
             seen = self.last_seen
-            for j in self._joints_of[stream.key]:
+            for j in stream.joints:
                 seen[j] = ts
             floor = self._seen_floor
             if floor is not None and ts < floor:
                 self._seen_floor = ts  # stays a lower bound of every joint's last frame time
         else:
             stream.active, stream.misses = True, 0
+        if self._closes:  # mode trigger, edge "closes": the frame waits for its tick's trigger
+            if stream.pending:  # its tick's trigger never came: that tick is lost
+                self.counters.superseded_frames += 1
+                stream.superseded += 1
+                if stream.superseded > self._lost_ticks:
+                    self._lost_ticks = stream.superseded
+                    self._count_lost(self._trigger_joints)
+            stream.pending = [(ts, values)]
+            return []
         mode = self._mode
         if stream is self._ref and mode == "counter":
             self._note_period(ts)
         if mode == "counter":
             k = self._counter_tick(int(values[str(self.sampling.counter)]))
             return self._assign(stream, k, ts, values)
-        if mode == "trigger":
-            if self.sampling.edge == "closes":
-                if stream.pending:  # its tick's trigger never came: that tick is lost
-                    self.counters.superseded_frames += 1
-                    stream.superseded += 1
-                    if stream.superseded > self._lost_ticks:
-                        self._lost_ticks = stream.superseded
-                        self._count_lost(self._trigger_joints)
-                stream.pending = [(ts, values)]
-                return []
+        if mode == "trigger":  # edge "opens" ("closes" returned above)
             if self._t_trig is None or ts > self._window_end:
                 self.counters.unassigned_frames += 1
                 return []
@@ -569,14 +599,28 @@ class CycleAssembler:
         tick = _Tick(k)
         tick.t_first = ts
         self._lost_ticks = 0
+        frames = tick.frames
+        first = ts
         for s in self._order:
             s.superseded = 0
             if s.pending:
                 t, v = s.pending[-1]
                 s.pending = []
-                tick.frames[s.key] = (t, v)
-                tick.t_first = min(tick.t_first, t)
-                self._remember(s, k, t, v)
+                frames[s.key] = (t, v)
+                if t < first:
+                    first = t
+                last = s.last_tick  # _remember, inline (once per source and tick)
+                if last is None:
+                    s.last_tick = k
+                elif k > last:
+                    s.steps.append(k - last)
+                    s.last_tick = k
+                s.history.append((k, t, v))
+        tick.t_first = first
+        if not self._ticks:  # the usual case: no other tick waits, this one is decided at once
+            self._decided = k if self._decided is None else max(self._decided, k)
+            cycle = self._decide(tick)
+            return [] if cycle is None else [cycle]
         self._ticks[k] = tick
         return self._decide_upto(k)
 
@@ -653,9 +697,11 @@ class CycleAssembler:
         truth_lost = False
         held = 0
         held_ages: list[float] = []
+        frames = tick.frames
         for s in self._order:
-            if s.key in tick.frames:
-                got.append((s, tick.frames[s.key][1]))
+            frame = frames.get(s.key)
+            if frame is not None:
+                got.append((s, frame[1]))
                 continue
             old = next(((t, v) for k, t, v in reversed(s.history) if k < tick.k), None)
             age = np.inf if old is None else tick.t_first - old[0]
@@ -680,15 +726,16 @@ class CycleAssembler:
             c.truth_missing += 1
         return self._build(got, tick.t_first, held)
 
-    def _jumped(self, prev: Cycle, q: np.ndarray, dt: float) -> bool:
-        """Whether ``q`` lies more than ``jump`` rad from where ``prev`` moving at its velocity is after ``dt``
-        s. After a clock resync both the frame time and the counted ticks are tried: a sender that stalled
-        (frames late, no tick lost) is not an arm that restarted."""
-        if prev.qd is None:
-            off = [abs(a - b) for a, b in zip(q.tolist(), prev.q.tolist(), strict=True)]
+    def _jumped(self, prev: list[float], q: list[float], dt: float) -> bool:
+        """Whether ``q`` lies more than ``jump`` rad from where the previous sample (``prev``: its q, then its
+        q̇ when the map has velocity, as floats) moving at its velocity is after ``dt`` s. After a clock
+        resync both the frame time and the counted ticks are tried: a sender that stalled (frames late, no
+        tick lost) is not an arm that restarted."""
+        n = self.n
+        if not self._has_velocity:
+            off = [abs(a - b) for a, b in zip(q, prev[:n], strict=True)]
         else:
-            off = [abs(a - (b + v * dt)) for a, b, v in zip(q.tolist(), prev.q.tolist(), prev.qd.tolist(),
-                                                             strict=True)]
+            off = [abs(a - (b + v * dt)) for a, b, v in zip(q, prev[:n], prev[n:2 * n], strict=True)]
         if any(x != x for x in off):
             return False  # as NumPy's max: a NaN hides every other joint
         return max(off) > self.jump
@@ -704,35 +751,40 @@ class CycleAssembler:
         t = float(f"{t_first:.6f}")
         grid = self.grid_period
         dt_ticks = None  # the time the counted ticks span (grid clock only)
-        if grid is not None and self._prev is not None and self._pending_reason is None:
+        prev = self._prev
+        if grid is not None and prev is not None and self._pending_reason is None:
             dt_ticks = grid * (1 + self._drops_since)
-            t_grid = float(f"{self._prev.t + dt_ticks:.6f}")
+            t_grid = float(f"{prev.t + dt_ticks:.6f}")
             if t - t_grid > self.resync:  # frames ran ahead (whole ticks lost?): jump forward
                 self.counters.clock_resyncs += 1
             else:  # late frames (stalls, bursts) stay on the grid: the grid never runs backwards
                 t = t_grid
         self._drops_since = 0
-        q, tau = arr[0], arr[2]
-        qd = arr[1] if self._has_velocity else None
-        ref = arr[3] if self._has_truth and not any(v != v for v in flat[3 * n:]) else None
+        q_list = flat[:n]
         reason = self._pending_reason
-        prev = self._prev
         if reason is None and prev is not None:
             dt = t - prev.t
             if dt <= 0:
                 reason = "time_jump"
             else:
-                if self._jumped(prev, q, dt) and (dt_ticks is None or self._jumped(prev, q, dt_ticks)):
+                before = self._prev_flat
+                if self._jumped(before, q_list, dt) and (dt_ticks is None or self._jumped(before, q_list, dt_ticks)):
                     reason = "restart"
-        if reason == "time_jump":
-            self.counters.time_jumps += 1
-        elif reason == "gap":
-            self.counters.gaps += 1
-        elif reason == "restart":
-            self.counters.restarts += 1
+        if reason is not None:
+            if reason == "time_jump":
+                self.counters.time_jumps += 1
+            elif reason == "gap":
+                self.counters.gaps += 1
+            elif reason == "restart":
+                self.counters.restarts += 1
         self._pending_reason = None
-        cycle = Cycle(t=t, q=q, qd=qd, tau=tau, tau_ext_ref=ref, index=self.counters.cycles,
-                      reset=reason is not None, reason=reason, held=held, state=arr[:3])
+        ref = arr[3] if self._has_truth and not any(v != v for v in flat[3 * n:]) else None
+        # a Cycle made without the frozen dataclass's field-by-field __init__ (~5 µs a sample): same fields
+        cycle = _new(Cycle)
+        cycle.__dict__.update(t=t, q=arr[0], qd=arr[1] if self._has_velocity else None, tau=arr[2],
+                              tau_ext_ref=ref, index=self.counters.cycles, reset=reason is not None,
+                              reason=reason, held=held, state=arr[:3])
+        self._prev_flat = flat
         self.counters.cycles += 1
         self._prev = cycle
         return cycle
