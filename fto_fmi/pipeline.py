@@ -153,6 +153,8 @@ class StreamingEstimator:
             target = c_terms_of(robot)
             if target is not None:
                 self._one = SampleStep(target, self.streams, self._n)
+        #: with one observer on the one C step: the view of its estimate row (copied out per sample)
+        self._first_row = None if self._one is None or len(self._names) != 1 else self._one.out[0]
 
     def reset(self) -> None:
         """Re-initialise every observer at the next sample (after a gap or a time jump)."""
@@ -164,24 +166,26 @@ class StreamingEstimator:
         """τ̂_ext (N·m) of each observer at time t (s) for joint state q (rad), q̇ (rad/s), τ (N·m).
         ``state``: the same three as the rows of one [3, n] array, when the caller has it (one copy)."""
         one = self._one
-        n = self._n
-        if one is not None and state is not None and state.shape == one.x.shape:
-            try:
-                np.copyto(one.x, state)
-            except (ValueError, TypeError):
-                self._bad(t, q, qd, tau)
-            one.step(float(t))
-            return self._estimates(one.out)
-        if one is not None and len(q) == n and len(qd) == n and len(tau) == n:
+        if one is not None:
             x = one.x
-            try:
-                x[0] = q
-                x[1] = qd
-                x[2] = tau
-            except (ValueError, TypeError):
-                self._bad(t, q, qd, tau)
-            one.step(float(t))
-            return self._estimates(one.out)
+            if state is not None and state.shape == x.shape:
+                try:
+                    np.copyto(x, state)
+                except (ValueError, TypeError):
+                    self._bad(t, q, qd, tau)
+                one.step(t)
+                return self._estimates()
+            n = self._n
+            if len(q) == n and len(qd) == n and len(tau) == n:  # (no broadcasting of a shorter row)
+                try:
+                    x[0] = q
+                    x[1] = qd
+                    x[2] = tau
+                except (ValueError, TypeError):
+                    self._bad(t, q, qd, tau)
+                one.step(t)
+                return self._estimates()
+        n = self._n
         try:
             x = np.stack([np.asarray(q, dtype=float), np.asarray(qd, dtype=float), np.asarray(tau, dtype=float)])
         except (ValueError, TypeError):
@@ -191,12 +195,13 @@ class StreamingEstimator:
         row = terms_from_arrays(self.robot, np.array([float(t)]), x[0:1], x[1:2], x[2:3], self.families).row(0)
         return {obs.name: stream.step(row) for obs, stream in zip(self.observers, self.streams, strict=True)}
 
-    def _estimates(self, out: np.ndarray) -> dict[str, np.ndarray]:
-        names = self._names
-        if len(names) == 1:
-            return {names[0]: out[0].copy()}
-        block = out.copy()
-        return {name: block[i] for i, name in enumerate(names)}
+    def _estimates(self) -> dict[str, np.ndarray]:
+        """The one C step's estimates, copied out of its fixed buffer (name → [n] N·m)."""
+        assert self._one is not None
+        if self._first_row is not None:
+            return {self._names[0]: self._first_row.copy()}
+        block = self._one.out.copy()
+        return {name: block[i] for i, name in enumerate(self._names)}
 
     def _bad(self, t: float, q: object, qd: object, tau: object) -> None:
         try:

@@ -114,8 +114,8 @@ class SampleStep:
         """Step on the sample in :attr:`x` at time ``t`` (s); the estimates are then in :attr:`out`.
         A sample that is not finite is a SampleError, terms that cannot be computed a ParameterError, an
         observer that fails (diverged, time not increasing) a CoreError naming it."""
-        if self._fn(self._ctx_addr, t) != 0:
-            self._fail(t)
+        if self._fn(self._ctx_addr, t) != 0:  # (ctypes converts t to a C double: a float or any real number)
+            self._fail(float(t))
 
     def _fail(self, t: float) -> None:
         where = int(self._lib.fto_live_failed(self._ctx))

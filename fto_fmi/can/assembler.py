@@ -320,7 +320,7 @@ class CycleAssembler:
         if msg.is_remote_frame:
             c.remote_frames += 1
             return []
-        key = (int(msg.arbitration_id), bool(msg.is_extended_id))
+        key = (msg.arbitration_id, msg.is_extended_id)  # (an int-like ID hashes and compares as the int)
         route = self._route.get(key)
         if route is not None:  # the common case: a used, non-trigger, non-multiplexed message
             ts = float(msg.timestamp)
@@ -332,7 +332,7 @@ class CycleAssembler:
                 if ts > prev:
                     self._last_ts = ts
                 try:
-                    values = route[0](bytes(data))
+                    values = route[0](data)  # (int.from_bytes reads the bytearray as it is: no copy)
                 except Exception:  # noqa: BLE001 - as below
                     c.decode_errors += 1
                     return []
@@ -347,12 +347,13 @@ class CycleAssembler:
                 if ts > prev:
                     self._last_ts = ts
                 try:
-                    values = fast(bytes(data))
+                    values = fast(data)
                 except Exception:  # noqa: BLE001 - as below
                     c.decode_errors += 1
                     return self._close_window(ts)
                 self._take(stream, ts, values)
                 return self._close_window(ts)
+        key = (int(msg.arbitration_id), bool(msg.is_extended_id))
         known = self._ids.get(key)
         is_trigger = key == self._trigger_key
         if known is None and not is_trigger:
