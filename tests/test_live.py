@@ -133,9 +133,10 @@ def test_time_jumps_gaps_and_restarts_flag_a_reset(db, fault: str, reason: str) 
 
 
 def test_a_stalled_sender_is_not_an_arm_restart(db) -> None:  # noqa: ANN001
-    """A fast joint (3 rad/s) whose sender stalls 60 ms mid-run, then sends its backlog in a burst: the grid
-    clock resyncs forward once, but no tick was lost, so the position is where the velocity puts it one
-    period on and no restart is declared (a stall of the sending machine, CI's false 'restart')."""
+    """A fast joint (3 rad/s) whose sender stalls 60 ms mid-run, then sends its backlog in a burst: no tick
+    was lost, so the grid clock keeps every sample on the period (it does not re-anchor on the burst), the
+    position is where the velocity puts it one period on and no restart is declared (a stall of the
+    sending machine, CI's false 'restart')."""
     k = np.arange(60)
     q = np.stack([3.0 * k * PERIOD, -3.0 * k * PERIOD], axis=1)
     qd = np.tile([3.0, -3.0], (60, 1))
@@ -150,7 +151,8 @@ def test_a_stalled_sender_is_not_an_arm_restart(db) -> None:  # noqa: ANN001
             frames.append(f)
     asm = CycleAssembler(JointMap.default(), db, period=PERIOD)
     got = _feed(asm, frames)
-    assert len(got) == 60 and asm.counters.clock_resyncs == 1
+    assert len(got) == 60 and asm.counters.clock_resyncs == 0
+    assert np.round(np.diff([c.t for c in got]) / PERIOD, 6).tolist() == [1.0] * 59
     assert asm.counters.restarts == 0 and [c.index for c in got if c.reset] == [0]
 
 

@@ -47,9 +47,13 @@ error and remote frames: ignored and counted.
 Sample time ``t`` is the earliest frame of the tick (the trigger included), rounded to 1 µs (the resolution
 of candump logs and SocketCAN). Clock (optional): with ``period`` given (s, the arm's nominal cycle), sample
 times follow a grid instead: ``t_k = t_{k-1} + period · (1 + ticks dropped in between)``, re-anchored forward
-(``clock_resyncs``) when the frame time runs more than ``resync`` s ahead, and after a reset. Continuity: a
-sample is flagged ``reset`` (the observer must re-initialise) when it is the first, when time went backwards
-by more than ``backstep`` s (``time_jumps``), after a silence longer than ``gap`` s (``gaps``) — both also
+(``clock_resyncs``) when the frame time stays more than ``resync`` s ahead for :data:`RESYNC_AFTER` samples at
+the sender's pace (ticks lost without trace; a stalled sender's backlog, which comes in a burst, is not
+that), and after a reset. Without it, a sample whose interval lies more than half a period off the measured
+period (ticks lost counted in) is flagged ``irregular`` and counted (``irregular_intervals``): frames
+stamped on arrival that came late or in a burst, so the sample times — and the estimates on them — are off.
+Continuity: a sample is flagged ``reset`` (the observer must re-initialise) when it is the first, when time went
+backwards by more than ``backstep`` s (``time_jumps``), after a silence longer than ``gap`` s (``gaps``) — both also
 restart sample formation — or when the position jumps by more than ``jump`` rad beyond what the velocity
 explains (``restarts``: arm restarted).
 """
@@ -78,6 +82,9 @@ _BUFFER_LIMIT = 4096
 HORIZON = 32
 #: Reference frames in a row off the grid (mode time) after which the grid is acquired anew.
 _OFF_GRID_LIMIT = 3
+#: Grid clock: samples in a row with the frames more than ``resync`` ahead of the grid and at the sender's
+#: pace (no burst), before the grid is re-anchored forward.
+RESYNC_AFTER = 8
 _new = object.__new__
 
 
@@ -98,6 +105,8 @@ class Cycle:
     held: int = 0
     #: q, q̇, τ as the rows of one [3, n] array (q, qd, tau above are its rows; qd NaN without velocity)
     state: np.ndarray | None = field(default=None, compare=False, repr=False)
+    #: frame clock: the interval to the previous sample is off the measured period (``irregular_intervals``)
+    irregular: bool = False
 
 
 @dataclass
@@ -124,6 +133,11 @@ class AssemblerCounters:
     time_jumps: int = 0
     restarts: int = 0
     clock_resyncs: int = 0
+    #: frame clock: samples whose interval to the previous one is more than half a period off the measured
+    #: period (times its ticks, lost ones counted) — frames stamped on arrival that came late or in a burst
+    #: (a stalled sender catching up, a batching adapter): their times are not when they were measured, and
+    #: estimates on them are off (use the grid clock, ``period``)
+    irregular_intervals: int = 0
     regrids: int = 0            #: mode time: grid acquired anew after the sender's clock jumped
     missing: dict[str, int] = field(default_factory=dict)  #: joint → ticks dropped for lack of it
 
@@ -280,6 +294,8 @@ class CycleAssembler:
         self._prev_flat: list[float] = []   # the previous sample's flat rows (q, q̇, τ, truth) as floats
         self._pending_reason: str | None = "start"
         self._drops_since = 0
+        self._lead_run = 0                     # grid clock: samples in a row with frames > resync ahead
+        self._prev_frame_t = 0.0               # grid clock: the previous sample's frame time, s
         self._last_ts: float | None = None
         self._first_ts: float | None = None
         self._ref_last: float | None = None
@@ -727,6 +743,22 @@ class CycleAssembler:
             c.truth_missing += 1
         return self._build(got, tick.t_first, held)
 
+    def _ahead(self, interval: float, period: float) -> bool:
+        """Grid clock, the frames more than ``resync`` s ahead of the grid: whether to re-anchor now
+        (``interval``: frame time since the previous sample's, s). Only once they stayed that far ahead
+        :data:`RESYNC_AFTER` samples in a row at the sender's pace: ticks lost without trace leave a lead
+        that stays, while a stalled sender's backlog comes in a burst (intervals under ¾ period) that closes
+        it — re-anchoring there would put the whole stall into one sample interval, and the observers would
+        see a jump no arm made (false alarms)."""
+        if interval < 0.75 * period:
+            self._lead_run = 0
+            return False
+        self._lead_run += 1
+        if self._lead_run < RESYNC_AFTER:
+            return False
+        self._lead_run = 0
+        return True
+
     def _jumped(self, prev: list[float], q: list[float], dt: float) -> bool:
         """Whether ``q`` lies more than ``jump`` rad from where the previous sample (``prev``: its q, then its
         q̇ when the map has velocity, as floats) moving at its velocity is after ``dt`` s. After a clock
@@ -753,14 +785,20 @@ class CycleAssembler:
         grid = self.grid_period
         dt_ticks = None  # the time the counted ticks span (grid clock only)
         prev = self._prev
+        interval, self._prev_frame_t = t - self._prev_frame_t, t  # frame time since the previous sample's
         if grid is not None and prev is not None and self._pending_reason is None:
             dt_ticks = grid * (1 + self._drops_since)
             t_grid = float(f"{prev.t + dt_ticks:.6f}")
-            if t - t_grid > self.resync:  # frames ran ahead (whole ticks lost?): jump forward
+            lead = t - t_grid
+            if lead > self.resync and self._ahead(interval, grid):  # ticks lost without trace: jump ahead
                 self.counters.clock_resyncs += 1
             else:  # late frames (stalls, bursts) stay on the grid: the grid never runs backwards
+                if lead <= self.resync:
+                    self._lead_run = 0
                 t = t_grid
-        self._drops_since = 0
+        else:
+            self._lead_run = 0
+        drops, self._drops_since = self._drops_since, 0
         q_list = flat[:n]
         reason = self._pending_reason
         if reason is None and prev is not None:
@@ -771,6 +809,10 @@ class CycleAssembler:
                 before = self._prev_flat
                 if self._jumped(before, q_list, dt) and (dt_ticks is None or self._jumped(before, q_list, dt_ticks)):
                     reason = "restart"
+        irregular = (reason is None and grid is None and prev is not None and self.period is not None
+                      and abs(t - prev.t - self.period * (1 + drops)) > 0.5 * self.period)
+        if irregular:
+            self.counters.irregular_intervals += 1
         if reason is not None:
             if reason == "time_jump":
                 self.counters.time_jumps += 1
@@ -784,7 +826,7 @@ class CycleAssembler:
         cycle = _new(Cycle)
         cycle.__dict__.update(t=t, q=arr[0], qd=arr[1] if self._has_velocity else None, tau=arr[2],
                               tau_ext_ref=ref, index=self.counters.cycles, reset=reason is not None,
-                              reason=reason, held=held, state=arr[:3])
+                              reason=reason, held=held, state=arr[:3], irregular=irregular)
         self._prev_flat = flat
         self.counters.cycles += 1
         self._prev = cycle

@@ -14,7 +14,10 @@ The lag behind the bus (:mod:`fto_fmi.live.lag`: bus time of the newest frame re
 when it shows a backlog, minus the time of the sample being estimated) is measured per sample, shown in the
 status and the summary; above ``max_lag`` (default 50 ms) the listener warns (a ``lag`` event) and marks
 the alarms it raises meanwhile unreliable (``reliable: false`` on detection events, the ``unreliable`` bit
-of ``FTO_ALARM``, counted).
+of ``FTO_ALARM``, counted). Alarms raised within ``RESETTLE`` s of a sample the assembler flags irregular
+(its interval off the period: frames stamped on arrival by a late, bursty sender, so the observers
+integrated over wrong time steps) are marked unreliable the same way, and an ``irregular_timing`` event is
+noted; ``listen --rate`` (the grid clock) avoids it.
 
 Error frames (SocketCAN reports bus errors, bus-off, controller problems as frames with ``CAN_ERR_FLAG``)
 are counted, in total and per error class of ``linux/can/error.h``; the first of each class is noted as a
@@ -92,6 +95,8 @@ class LiveCounters:
     rx_overflows: int = 0   #: frames the kernel dropped: the receive buffer was full (SocketCAN only)
     lag_warnings: int = 0   #: times the lag behind the bus went above its limit
     unreliable_alarms: int = 0  #: alarm changes (contact, collision, back to none) raised while lagging
+    #: or within RESETTLE s of an irregular sample interval (frames stamped on arrival came late or in a
+    #: burst: the sample times, hence the estimates, are off; the assembler counts irregular_intervals)
 
 
 class LiveEstimator(can.Listener):
@@ -156,6 +161,10 @@ class LiveEstimator(can.Listener):
         self._prev_q: np.ndarray | None = None
         self._prev_t: float | None = None
         self._blank_until = -np.inf  # s: samples before it re-settle after a reset (detection off)
+        #: s: until then the sample times are suspect (an irregular interval: a burst stamped on arrival,
+        #: the observers integrated over the wrong time steps) and alarms are marked unreliable
+        self._timing_until = -np.inf
+        self._timing_suspect = False
         self._lock = threading.Lock()
         self.started = time.monotonic()
         self._wall = time.time() - time.perf_counter()  # wall clock = perf_counter + this (one read a cycle)
@@ -227,6 +236,12 @@ class LiveEstimator(can.Listener):
             self._prev_q = None
             if cycle.reason != "start":  # as the batch detector: no alarm while the observers re-settle
                 self._blank_until = t + RESETTLE
+        if cycle.irregular:
+            if t >= self._timing_until:
+                self._note(t, {"kind": "irregular_timing", "interval_s": None if self._prev_t is None
+                               else round(t - self._prev_t, 6), "period_s": self.assembler.period})
+            self._timing_until = t + RESETTLE
+        self._timing_suspect = t < self._timing_until
         order = self._order
         q, tau = (cycle.q[order], cycle.tau[order]) if self._reorder else (cycle.q, cycle.tau)
         if cycle.qd is not None:
@@ -289,7 +304,7 @@ class LiveEstimator(can.Listener):
 
     def _on_event(self, ev: Event) -> None:
         started = ev.end is None
-        reliable = not self.lag.lagging
+        reliable = not (self.lag.lagging or self._timing_suspect)
         self._note(ev.onset if started else float(ev.end or ev.onset),
                    {"kind": "detection", "phase": "onset" if started else "end", **ev.to_dict(),
                     "reliable": reliable})
@@ -341,7 +356,7 @@ class LiveEstimator(can.Listener):
             return
         self._alarm_counter += 1
         self._send([alarm_frame(self.assembler.db, time.time(), state, joint, peak, self.stale,
-                                self._alarm_counter, unreliable=self.lag.lagging)])
+                                self._alarm_counter, unreliable=self.lag.lagging or self._timing_suspect)])
 
     def _send(self, frames: list[can.Message]) -> None:
         assert self.bus is not None
