@@ -4,7 +4,9 @@ joint-torque profiles and forces on links (collisions, payloads), seeded noise �
 model, and what :mod:`fto_fmi.sim.nlink` runs.
 
 :func:`plant_params` fills the C parameter block; :func:`simulate_robot_c` runs a whole record in one C call
-and returns a :class:`~fto_fmi.sim.arm.SimRun`. Units: rad, rad/s, N·m, N, m, kg, s.
+and returns a :class:`~fto_fmi.sim.arm.SimRun`; :class:`SteppedRobotPlant` is the same plant one sample at a
+time (``sim-arm`` steps it as the clock runs; sample k equals sample k of the batch, bit for bit, the same C
+code). Units: rad, rad/s, N·m, N, m, kg, s.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import ctypes
 import math
 from collections.abc import Sequence
-from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_ulonglong
+from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_ulonglong, c_void_p
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -54,6 +56,10 @@ _SIGS: dict[str, tuple[object, list[object]]] = {
     "fto_plant_n_check": (c_int, [POINTER(_PlantNParams), *_MSG]),
     "fto_plant_n_pid_from_bandwidth": (c_int, [POINTER(_PlantNParams), _dp, c_double]),
     "fto_plant_n_simulate": (c_int, [POINTER(_PlantNParams), c_size_t, *([_dp] * 7), *_MSG]),
+    "fto_plant_n_size": (c_size_t, []),
+    "fto_plant_n_init": (c_int, [c_void_p, POINTER(_PlantNParams), *_MSG]),
+    "fto_plant_n_advance": (c_int, [c_void_p, *_MSG]),
+    "fto_plant_n_measured": (c_int, [c_void_p, c_void_p]),
 }
 
 
@@ -152,3 +158,34 @@ def simulate_robot_c(tables: rbd.RobotTables, params: _PlantNParams, steps: int,
     samples = JointSamples(t, arrs["q_m"], arrs["qd_m"], arrs["tau_m"], tables.joint_names, arrs["tau_d"],
                            source=source)
     return SimRun(samples, arrs["q"], arrs["qd"], arrs["tau"], arrs["tau_d"])
+
+
+class SteppedRobotPlant:
+    """The C plant of ``params`` one sample at a time: :attr:`row` holds sample k — t (s), then the measured
+    q (rad), q̇ (rad/s), τ (N·m) and the true τ_d (N·m), n values each — and :meth:`advance` goes to k + 1."""
+
+    def __init__(self, params: _PlantNParams) -> None:
+        lib = _lib()
+        self.n = int(params.robot.n)
+        self._state = ctypes.create_string_buffer(int(lib.fto_plant_n_size()))
+        self._msg = ctypes.create_string_buffer(core.MSG_LEN)
+        self.row = np.zeros(1 + 4 * self.n)
+        self._row_p = int(self.row.ctypes.data)
+        if lib.fto_plant_n_init(self._state, byref(params), self._msg, core.MSG_LEN) != 0:  # params copied in
+            raise ParameterError(f"robot plant: {self._msg.value.decode('utf-8', 'replace')}")
+        lib.fto_plant_n_measured(self._state, self._row_p)
+        self.k = 0
+        self._lib = lib
+
+    def advance(self) -> np.ndarray:
+        """Integrate to sample k + 1; its :attr:`row` (returned)."""
+        if self._lib.fto_plant_n_advance(self._state, self._msg, core.MSG_LEN) != 0:
+            raise ParameterError(f"robot plant, sample {self.k + 1}: {self._msg.value.decode('utf-8', 'replace')}")
+        self._lib.fto_plant_n_measured(self._state, self._row_p)
+        self.k += 1
+        return self.row
+
+    @property
+    def t(self) -> float:
+        """Time of the current sample, s."""
+        return float(self.row[0])

@@ -430,3 +430,21 @@ const char *fto_plant_n_params_diff(const fto_plant_n_params *a, const fto_plant
     }
     return NULL;
 }
+
+size_t fto_plant_n_size(void) { return sizeof(fto_plant_n); }
+
+int fto_plant_n_measured(const fto_plant_n *s, double *row)
+{
+    int j, n;
+    if (s == NULL || row == NULL)
+        return FTO_ERR_NULL;
+    n = s->par.robot.n;
+    row[0] = s->out.t;
+    for (j = 0; j < n; ++j) {
+        row[1 + j] = s->out.q_m[j];
+        row[1 + n + j] = s->out.qd_m[j];
+        row[1 + 2 * n + j] = s->out.tau_m[j];
+        row[1 + 3 * n + j] = s->out.tau_d[j];
+    }
+    return FTO_OK;
+}

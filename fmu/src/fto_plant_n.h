@@ -98,6 +98,10 @@ typedef struct {
     fto_plant_n_out out;                   /* outputs of sample k */
 } fto_plant_n;
 
+/* sizeof(fto_plant_n), bytes (a caller that only holds the state, e.g. from a foreign-function interface). */
+size_t fto_plant_n_size(void);
+/* Sample k's time (s) and what the arm measured and the truth, into `row` [1 + 4n]: t, q_m, q̇_m, τ_m, τ_d. */
+int fto_plant_n_measured(const fto_plant_n *s, double *row);
 /* Check, then start at rest at q_start and compute sample 0 (outputs in s->out). */
 int fto_plant_n_init(fto_plant_n *s, const fto_plant_n_params *p, char *msg, size_t msg_len);
 /* Integrate over [t_k, t_k + dt], then compute sample k + 1. FTO_ERR_DIVERGED if the state blows up. */

@@ -3,8 +3,8 @@
 The 2-link scenarios run on the C plant as the clock runs: each cycle is computed when it is due and sent
 at once (the first frame leaves as soon as the bus is open, for any ``--duration`` or ``--loop``), and the
 arm listens: with ``--reflex stop|retract`` the listener's alarm frame (``listen --send``) makes it hold its
-pose or back off along its path from the next cycle on. The n-DOF scenarios (``panda_collision``) are
-simulated before sending (their plant is Python; no reflex). With ``--fd`` (a CAN FD bus) the frames go out
+pose or back off along its path from the next cycle on. The n-DOF scenarios (``panda_collision``) step
+their C plant the same way (no reflex). With ``--fd`` (a CAN FD bus) the frames go out
 as CAN FD frames: the same 8-byte payloads, bit-rate switch set.
 """
 
@@ -61,14 +61,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
 
 
 def run(args: argparse.Namespace) -> int:
-    """Open the bus, send each cycle as it is computed (2-link) or pre-simulated (n-DOF), paced against a
+    """Open the bus, send each cycle as it is computed (the C plant stepped), paced against a
     monotonic clock, react to alarms, report the counts."""
     t_entry = time.monotonic()
     from ..atomic import write_text_atomic
     from ..errors import BusError, ParameterError
-    from ..live.arm_cycles import PlantCycles
+    from ..live.arm_cycles import PlantCycles, RobotCycles
     from ..live.protocol import load_dbc
-    from ..live.transmitter import RETRY_FOR, Transmitter, scenario_for, scenario_frames, wait_for_frame
+    from ..live.transmitter import RETRY_FOR, Transmitter, scenario_for, wait_for_frame
     from ..sim import Scenario
 
     if args.seed < 0:
@@ -86,10 +86,10 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, on_signal)
     db = load_dbc(args.dbc)
     scenario = scenario_for(args.scenario, args.rate, None if args.loop else args.duration)
-    realtime = isinstance(scenario, Scenario)
-    if not realtime and args.reflex != "none":
-        raise ParameterError(f"--reflex {args.reflex}: scenario {args.scenario} is simulated before sending "
-                             "(n-DOF plant); the reflex needs a 2-link scenario (paper, collision, contact)")
+    realtime = True  # every scenario steps its C plant as the clock runs (n-DOF ones without a reflex)
+    if not isinstance(scenario, Scenario) and args.reflex != "none":
+        raise ParameterError(f"--reflex {args.reflex}: scenario {args.scenario} has no reflex (n-DOF plant); "
+                             "the reflex needs a 2-link scenario (paper, collision, contact)")
     if getattr(args, "interface", None) == "remote":
         # the loopback bridge's virtual bus keeps the arm's stamps (each cycle's sample time): a stall of this
         # machine then delays frames but does not bend the time a listener estimates on
@@ -103,17 +103,11 @@ def run(args: argparse.Namespace) -> int:
         fd = bool(getattr(args, "fd", False))  # a CAN FD bus: the same 8-byte payloads, bit-rate switch
         plant: PlantCycles | None = None
         cycles: PlantCycles | list[list[can.Message]]
-        if realtime:
-            assert isinstance(scenario, Scenario)
+        if isinstance(scenario, Scenario):
             cycles = plant = PlantCycles(db, scenario, args.seed, truth=not args.no_truth, reflex=args.reflex,
                                          reflex_on=args.reflex_on, fd=fd)
         else:
-            print(f"sim-arm: simulating {args.scenario} ({scenario.duration:g} s) before sending "
-                  "(its plant is Python)", flush=True)
-            cycles = scenario_frames(db, scenario, seed=args.seed, truth=not args.no_truth)
-            for frame in (f for cycle in cycles for f in cycle) if fd else ():
-                frame.is_fd = True
-                frame.bitrate_switch = True
+            cycles = RobotCycles(db, scenario, args.seed, truth=not args.no_truth, fd=fd)
         waited = time.monotonic()
         if args.wait_for_listener is not None:
             if not wait_for_frame(bus, alarm_id, args.wait_for_listener, stop):

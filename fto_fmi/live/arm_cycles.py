@@ -34,6 +34,8 @@ from .protocol import ALARM_STATES, decode_alarm
 REFLEX_CHOICES: tuple[str, ...] = ("none", *REFLEXES)
 #: ``--reflex-on`` choices: the alarm states that can start the reflex (and every state above them).
 REFLEX_TRIGGERS: tuple[str, ...] = ("contact", "collision")
+#: Most cycles of an n-DOF run whose frames are kept for the next passes (20 s at 1 kHz; ~9 frames a cycle).
+KEEP_CYCLES = 20_000
 
 
 @dataclass
@@ -55,6 +57,26 @@ class Reflex:
         return asdict(self)
 
 
+def _packer(msg: Any) -> Any:
+    """``values → payload`` of a plain (not multiplexed, not container) DBC message: what cantools'
+    ``encode(values, scaling=True, strict=False)`` does — each signal's own conversion to its raw value, the
+    message's compiled bit layouts for both byte orders OR-ed — without its per-call checks and dispatch; the
+    message's own ``encode`` for anything else."""
+    codec = getattr(msg, "_codecs", None)
+    if msg.is_container or not codec or codec.get("multiplexers") or "formats" not in codec:
+        return lambda values: msg.encode(values, scaling=True, strict=False)
+    signals = [(sig.name, sig.conversion.numeric_scaled_to_raw) for sig in codec["signals"]]
+    big, little = codec["formats"].big_endian.pack, codec["formats"].little_endian.pack
+    length = int(msg.length)
+    from_bytes = int.from_bytes
+
+    def pack(values: dict[str, float]) -> bytes:
+        raw = {name: to_raw(values[name]) for name, to_raw in signals}
+        return (from_bytes(big(raw), "big") | from_bytes(little(raw), "little")).to_bytes(length, "big")
+
+    return pack
+
+
 class _CycleEncoder:
     """The frames :func:`~fto_fmi.live.protocol.truth_frames` + :func:`~fto_fmi.live.protocol.feedback_frames`
     make, byte for byte (cantools packs the bits, values clamped to each signal's range the same way), with
@@ -69,6 +91,7 @@ class _CycleEncoder:
         self.truth = ([db.get_message_by_name(name) for name in ("ARM_TRUTH_A", "ARM_TRUTH_B")[:(n + 3) // 4]]
                       if truth else [])
         self.ranges = {m.name: ranges(m) for m in (*self.feedback, *self.truth)}
+        self.pack = {m.name: _packer(m) for m in (*self.feedback, *self.truth)}
         self.n = n
 
     def _frame(self, msg: Any, values: dict[str, float], t: float) -> can.Message:
@@ -79,7 +102,7 @@ class _CycleEncoder:
             lo, hi = limits[key]
             values[key] = min(max(v, lo), hi)
         return can.Message(timestamp=t, arbitration_id=msg.frame_id, is_extended_id=msg.is_extended_frame,
-                           dlc=msg.length, data=msg.encode(values, scaling=True, strict=False))
+                           dlc=msg.length, data=self.pack[msg.name](values))
 
     def frames(self, t: float, q: Any, qd: Any, tau: Any, tau_d: Any) -> list[can.Message]:
         out = []
@@ -170,3 +193,54 @@ class PlantCycles:
         self.reflexes.append(Reflex(self.reflex, str(alarm["state"]), int(counter) if isinstance(counter, int) else -1,
                                     float(msg.timestamp), self._sent, self.loops, sample,
                                     sample * self.scenario.dt, 0))
+
+
+class RobotCycles:
+    """Cycles of an n-DOF ``scenario`` (:class:`~fto_fmi.sim.nlink.NLinkScenario`, e.g. ``panda_collision``)
+    made on demand from its C plant stepped one sample at a time (noise ``seed``), ``truth`` frames first: the
+    first frame leaves at once for any duration, and the record equals ``scenario.run(seed)`` sample for
+    sample. Asked in order (0 starts the scenario over); ``fd`` marks every frame CAN FD. No reflex, so every
+    pass is the same record: a run of at most :data:`KEEP_CYCLES` cycles keeps its first pass's frames and
+    sends them again on the next passes (``--loop``) instead of computing them anew."""
+
+    def __init__(self, db: Any, scenario: Any, seed: int | None = 0, *, truth: bool = True,
+                 fd: bool = False) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self.fd = fd
+        self.n = int(round(scenario.duration / scenario.dt)) + 1
+        self.joints = len(scenario.q_start)
+        self._encoder = _CycleEncoder(db, self.joints, truth)
+        self._primed: Any = scenario.stepped(seed)  # set up before the clock starts: cycle 0 costs no more
+        self._plant: Any = None
+        self._next = 0
+        self.loops = 0
+        self._kept: list[list[can.Message]] | None = [] if self.n <= KEEP_CYCLES else None
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int) -> list[can.Message]:
+        """The frames of cycle ``i`` (in order; 0 starts the scenario over), stamped with its sample time."""
+        if i == 0:
+            self.loops += 1
+        elif i != self._next:
+            raise ParameterError(f"sim-arm: cycle {i} asked for out of order (next is {self._next})")
+        self._next = i + 1
+        kept = self._kept
+        if kept is not None and len(kept) == self.n:  # a later pass: the first pass's frames again
+            return kept[i]
+        if i == 0:
+            self._plant, self._primed = self._primed or self.scenario.stepped(self.seed), None
+        else:
+            self._plant.advance()
+        n, row = self.joints, self._plant.row
+        frames = self._encoder.frames(float(row[0]), row[1:1 + n], row[1 + n:1 + 2 * n], row[1 + 2 * n:1 + 3 * n],
+                                      row[1 + 3 * n:1 + 4 * n])
+        if self.fd:
+            for frame in frames:
+                frame.is_fd = True
+                frame.bitrate_switch = True
+        if kept is not None:
+            kept.append(frames)
+        return frames

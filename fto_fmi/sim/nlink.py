@@ -201,11 +201,19 @@ class NLinkScenario:
             return self._run_python(robot, profiles, seed, source)
         if plant != "c":
             raise ParameterError(f"scenario {self.name}: plant must be 'c' or 'python', got {plant!r}")
+        from ..robot_plant import simulate_robot_c
+
+        tables, params = self.c_plant(robot, profiles, seed)
+        return simulate_robot_c(tables, params, int(round(self.duration / self.dt)) + 1, source=source)
+
+    def c_plant(self, robot: RobotModel, profiles: Sequence[Any], seed: int | None) -> tuple[Any, Any]:
+        """The robot's C tables and the C plant's checked parameters of this scenario (``profiles``: its
+        disturbances made on ``robot``; seed None: a fresh one)."""
         tables = getattr(robot, "tables", None)
         if tables is None:
             raise ParameterError(f"scenario {self.name}: the C plant needs the robot's C tables (a URDF robot on "
                                  "backend 'auto' or 'c' with 1-DoF joints); use plant='python'")
-        from ..robot_plant import COMPUTED_TORQUE, PID, plant_params, simulate_robot_c
+        from ..robot_plant import COMPUTED_TORQUE, PID, plant_params
 
         forces = [p.link_force() for p in profiles if isinstance(p, LinkCollision | LinkPayload)]
         joint_profiles = [p for p in profiles if not isinstance(p, LinkCollision | LinkPayload)]
@@ -219,7 +227,16 @@ class NLinkScenario:
             forces=forces, q_var=self.noise.q_var, qd_var=self.noise.qd_var, tau_var=self.noise.tau_var,
             velocity_sensor=self.noise.velocity == "sensor", seed=seed,
         )
-        return simulate_robot_c(tables, params, int(round(self.duration / self.dt)) + 1, source=source)
+        return tables, params
+
+    def stepped(self, seed: int | None = 0) -> Any:
+        """The scenario's C plant one sample at a time (:class:`~fto_fmi.robot_plant.SteppedRobotPlant`:
+        sample k equals sample k of :meth:`run` with the same seed), on a fresh robot."""
+        from ..robot_plant import SteppedRobotPlant
+
+        robot = self.robot()
+        _, params = self.c_plant(robot, [make(robot) for make in self.disturbances], seed)
+        return SteppedRobotPlant(params)
 
     def _controller(self, robot: RobotModel) -> ComputedTorque | PID:
         if self.controller == "pid":
