@@ -26,10 +26,20 @@ class LatencyStats:
     def __init__(self, limit: float = 0.1, resolution: float = 1e-6) -> None:
         self.resolution = float(resolution)
         self._per_s = 1.0 / self.resolution
-        self.bins = np.zeros(int(round(limit * self._per_s)) + 1, dtype=np.int64)
+        self._bins = np.zeros(int(round(limit * self._per_s)) + 1, dtype=np.int64)
+        self._last = self._bins.size - 1
+        self._pending: list[int] = []  # bin indices not yet counted into the histogram (one NumPy call per block)
         self.count = 0
         self.max = 0.0
         self.overflow = 0
+
+    @property
+    def bins(self) -> np.ndarray:
+        """Counts per bin (the last bin also holds the overflow)."""
+        if self._pending:
+            np.add.at(self._bins, self._pending, 1)
+            self._pending = []
+        return self._bins
 
     def add(self, seconds: float) -> None:
         """Record one latency (s)."""
@@ -39,10 +49,13 @@ class LatencyStats:
         i = int(round(seconds * self._per_s))
         if i < 0:
             i = 0
-        if i >= self.bins.size:
+        elif i > self._last:
             self.overflow += 1
-            i = self.bins.size - 1
-        self.bins[i] += 1
+            i = self._last
+        pending = self._pending
+        pending.append(i)
+        if len(pending) >= 512:
+            _ = self.bins
 
     def quantile(self, p: float) -> float | None:
         """The p-quantile (0 … 1), s, to the resolution (None when empty)."""
