@@ -16,6 +16,7 @@ from .. import __version__
 from ..errors import FtoError, ParameterError
 from .log import analyze_log
 from .options import AnalyzeOptions, Progress
+from .progress import StageListener
 from .store import PROCESS_LOCAL, OutputRoot, input_stamp, protocol
 from .summary import LogSummary, dump_json
 
@@ -144,13 +145,14 @@ def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: Ana
                  on_done: Callable[[LogOutcome], None] | None = None,
                  progress: Progress | None = None, on_read: Progress | None = None,
                  raise_errors: bool = False, resume: bool = False, scheduler: str | None = None,
-                 workers: int | None = None) -> BatchSummary:
+                 workers: int | None = None, stages: StageListener | None = None) -> BatchSummary:
     """Analyse every log, write ``out_root/summary.json`` and the fleet outputs, return the batch summary.
 
     Where: ``scheduler`` (a Dask scheduler's address, ``tcp://HOST:PORT``) or ``workers`` (a local Dask
     cluster of that many worker processes), else ``jobs`` local processes (1: this process).
     ``on_done`` hears each finished log (in completion order); ``on_read`` and ``progress`` hear each
-    log's samples read and estimated (only in this process). The combined summary lists the logs in the
+    log's samples read and estimated, ``stages`` each log's stages (read, estimate, write; only in this
+    process: see :mod:`fto_fmi.analysis.progress`). The combined summary lists the logs in the
     order given, whatever ran them. A log that fails is listed under ``failed`` with its one-line
     error (``raise_errors``: raise it instead, in this process, for a traceback).
     """
@@ -180,7 +182,7 @@ def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: Ana
             else:
                 finished(LogOutcome(task.path, task.name, done, resumed=True))
         tasks = todo
-    for res in _run(tasks, root, jobs, scheduler, workers, progress, on_read, raise_errors):
+    for res in _run(tasks, root, jobs, scheduler, workers, progress, on_read, raise_errors, stages):
         finished(res)
     ordered = [outcomes[nm] for nm in names]
     combined = BatchSummary(
@@ -203,7 +205,8 @@ def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: Ana
 
 
 def _run(tasks: Sequence[LogTask], root: OutputRoot, jobs: int, scheduler: str | None, workers: int | None,
-         progress: Progress | None, on_read: Progress | None, raise_errors: bool) -> Iterable[LogOutcome]:
+         progress: Progress | None, on_read: Progress | None, raise_errors: bool,
+         stages: StageListener | None = None) -> Iterable[LogOutcome]:
     """The outcomes of the tasks, in completion order, on the chosen executor."""
     if not tasks:
         return []
@@ -220,15 +223,16 @@ def _run(tasks: Sequence[LogTask], root: OutputRoot, jobs: int, scheduler: str |
         return run_on_dask(tasks, root, scheduler=scheduler, workers=workers)
     if jobs > 1 and len(tasks) > 1 and not raise_errors:
         return run_in_processes(tasks, jobs)
-    return _run_here(tasks, progress, on_read, raise_errors)
+    return _run_here(tasks, progress, on_read, raise_errors, stages)
 
 
 def _run_here(tasks: Sequence[LogTask], progress: Progress | None, on_read: Progress | None,
-              raise_errors: bool) -> Iterator[LogOutcome]:
+              raise_errors: bool, stages: StageListener | None = None) -> Iterator[LogOutcome]:
     for task in tasks:
         try:
             yield LogOutcome(task.path, task.name,
-                             analyze_log(task.path, task.out, task.name, task.options, progress, on_read))
+                             analyze_log(task.path, task.out, task.name, task.options, progress, on_read,
+                                         stages=stages))
         except FtoError as exc:
             if raise_errors:
                 raise

@@ -12,7 +12,8 @@ from ..errors import FtoError
 from ..samples import JointSamples
 from .compute import Analysis, read_samples, run_analysis
 from .options import AnalyzeOptions, Progress
-from .sinks import LogJob, write_all
+from .progress import StageListener, watch_read
+from .sinks import LogJob, wanted_sinks, write_all
 from .store import OutputRoot, display_name, input_stamp, local_input
 from .summary import LogSummary
 
@@ -20,12 +21,18 @@ SUMMARY_FILE = "summary.json"
 
 
 def write_outputs(analysis: Analysis, source: Path | None, root: OutputRoot | str | os.PathLike[str], name: str,
-                  label: str, options: AnalyzeOptions) -> LogSummary:
-    """Write every output of one log as the folder ``name`` of ``root`` (atomically); return the summary."""
+                  label: str, options: AnalyzeOptions, stages: StageListener | None = None) -> LogSummary:
+    """Write every output of one log as the folder ``name`` of ``root`` (atomically); return the summary.
+
+    ``stages`` hears the ``write`` stage: one unit per writer (the sinks, the report, the summary), each
+    announced by name as it ends."""
     root = root if isinstance(root, OutputRoot) else OutputRoot(root)
     tmp = root.staging(name)
     try:
-        files = write_all(analysis, tmp, LogJob(source, label, options))
+        if stages is not None:
+            stages.stage("write", float(len(wanted_sinks(options)) + options.report + 1), " writers")
+        on_sink = None if stages is None else (lambda sink: stages.advance(1.0, sink))
+        files = write_all(analysis, tmp, LogJob(source, label, options), on_sink=on_sink)
         summary = analysis.summary
         if options.report:  # the page lists every output, itself and summary.json included
             from ..report import REPORT_NAME, write_report
@@ -33,9 +40,13 @@ def write_outputs(analysis: Analysis, source: Path | None, root: OutputRoot | st
             files.append(REPORT_NAME)
             summary.outputs = [*files, SUMMARY_FILE]
             write_report(tmp, summary.to_dict(), summary.outputs)
+            if stages is not None:
+                stages.advance(1.0, "report")
         summary.outputs = [*files, SUMMARY_FILE]
         (tmp / SUMMARY_FILE).write_text(summary.to_json(), "utf-8")
         root.publish(tmp, name, last=SUMMARY_FILE)
+        if stages is not None:
+            stages.advance(1.0, "summary")
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise FtoError(f"{root.display(name)}: cannot write the outputs ({exc.strerror or exc}); "
@@ -48,25 +59,43 @@ def write_outputs(analysis: Analysis, source: Path | None, root: OutputRoot | st
 
 def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, options: AnalyzeOptions,
                 progress: Progress | None = None, on_read: Progress | None = None,
-                as_log: str | None = None) -> LogSummary:
+                as_log: str | None = None, stages: StageListener | None = None) -> LogSummary:
     """Read, analyse and write one log (a local path or a URL) into ``out_root/name``; return its summary.
 
     ``on_read(n)`` hears the number of samples once read; ``progress(k)`` the samples estimated, per chunk;
+    ``stages`` every stage (read, estimate, write: see :mod:`fto_fmi.analysis.progress`);
     ``as_log``: the input's name to record when ``path`` is a copy of it (same bytes).
     """
     text = os.fspath(path)
+    if stages is not None:
+        stages.begin(name)
     stamp = input_stamp(text)
     with local_input(text) as source:
-        samples = read_samples(source, options)
+        with watch_read(source, stages):
+            samples = read_samples(source, options)
         if on_read is not None:
             on_read(len(samples))
+        if stages is not None:
+            stages.stage("estimate", float(len(samples)), " samples")
+            progress = _both(progress, lambda k: stages.advance(float(k)))
         analysis = run_analysis(samples, options, progress, log=as_log or text, name=name)
         if as_log is not None:  # a copy of the input: name the input, not the copy
             analysis.summary.source = as_log
             analysis.summary.read_report.source = as_log
         analysis.summary.input = stamp
         analysis.summary.options_fingerprint = options.fingerprint()
-        return write_outputs(analysis, source, out_root, name, display_name(as_log or text), options)
+        return write_outputs(analysis, source, out_root, name, display_name(as_log or text), options, stages)
+
+
+def _both(first: Progress | None, second: Progress) -> Progress:
+    """A callback telling ``first`` (if any), then ``second``."""
+    if first is None:
+        return second
+
+    def tell(k: int) -> None:
+        first(k)
+        second(k)
+    return tell
 
 
 def analyze_samples(samples: JointSamples, out_root: str | Path | OutputRoot, name: str, options: AnalyzeOptions,

@@ -26,6 +26,7 @@ from ._common import (
     parse_params,
     progress_bar,
 )
+from .analyze_progress import StageBar
 
 if TYPE_CHECKING:
     from ..analysis import AnalyzeOptions, LogSummary
@@ -204,16 +205,12 @@ def run(args: argparse.Namespace) -> int:
     out = OutputRoot(args.out)
     out.prepare()
     options = options_from_args(args)
-    tty = sys.stdout.isatty()
+    show = sys.stdout.isatty() and not getattr(args, "quiet", False)  # progress: a terminal, not --quiet
     started = time.perf_counter()
     here = args.scheduler is None and args.workers is None and (args.jobs == 1 or len(paths) == 1)
-    bar = progress_bar(len(paths), "logs", unit="log", enabled=tty and len(paths) > 1)
-    sample_bar = progress_bar(None, "reading", unit=" samples", enabled=tty and here)
+    bar = progress_bar(len(paths), "logs", unit="log", enabled=show and len(paths) > 1)
+    stage_bar = StageBar(enabled=show and here, position=1 if len(paths) > 1 else 0)
     failures: list[LogOutcome] = []
-
-    def started_estimating(n: int) -> None:
-        sample_bar.set_description("estimating", refresh=False)
-        sample_bar.reset(total=n)
 
     def done(res: LogOutcome) -> None:
         bar.update(1)
@@ -222,12 +219,11 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         combined = analyze_logs(paths, out.url, options, jobs=args.jobs, on_done=done,
-                                progress=sample_bar.update, on_read=started_estimating,
                                 raise_errors=args.debug, resume=args.resume, scheduler=args.scheduler,
-                                workers=args.workers)
+                                workers=args.workers, stages=stage_bar if stage_bar.enabled else None)
     finally:
         bar.close()
-        sample_bar.close()
+        stage_bar.close()
     elapsed = time.perf_counter() - started
     if len(paths) == 1 and failures:
         raise FtoError(failures[0].error or "analysis failed")

@@ -9,6 +9,7 @@ since it lists the others.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -44,18 +45,32 @@ def wanted_sinks(options: AnalyzeOptions) -> list[ModuleType]:
     return [m for m in modules if m.wanted(options)]
 
 
-def write_all(analysis: Analysis, folder: Path, job: LogJob, threads: bool = True) -> list[str]:
+def sink_name(module: ModuleType) -> str:
+    """The sink's name: its module's last part ("tables", "plots"...)."""
+    return module.__name__.rsplit(".", 1)[-1]
+
+
+def write_all(analysis: Analysis, folder: Path, job: LogJob, threads: bool = True,
+              on_sink: Callable[[str], None] | None = None) -> list[str]:
     """Run every wanted sink into ``folder``; return the files written, in :data:`SINKS` order.
 
     With ``threads`` the sinks run side by side in threads (the Parquet/CSV writers, lz4 and PNG
-    compression release the GIL); the first error is raised after all have stopped."""
+    compression release the GIL); the first error is raised after all have stopped. ``on_sink(name)``
+    hears each sink that finished (from its thread)."""
     sinks = wanted_sinks(job.options)
+
+    def run(module: ModuleType) -> list[str]:
+        files: list[str] = module.write(analysis, folder, job)
+        if on_sink is not None:
+            on_sink(sink_name(module))
+        return files
+
     if not threads or len(sinks) < 2:
-        return [f for m in sinks for f in m.write(analysis, folder, job)]
+        return [f for m in sinks for f in run(m)]
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=len(sinks), thread_name_prefix="fto-sink") as pool:
-        futures = [pool.submit(m.write, analysis, folder, job) for m in sinks]
+        futures = [pool.submit(run, m) for m in sinks]
         errors = [f.exception() for f in futures]
     for exc in errors:
         if exc is not None:
