@@ -136,14 +136,22 @@ def event_spans(events: Sequence[Event], joint: int, t_end: float, resolution: f
 
 def _shade(ax: object, spans: Mapping[str, Sequence[tuple[float, float]]], window: tuple[float, float] | None,
            label: bool) -> int:
-    """Shade the event spans on ax (those within ``window``); return how many were not drawn (beyond
-    :data:`MAX_SPANS` per level)."""
+    """Shade the event spans on ax (those within ``window``), one collection of rectangles per level (x in
+    data, y in axes units, as ``axvspan`` draws them, but one artist instead of hundreds); return how many
+    were not drawn (beyond :data:`MAX_SPANS` per level)."""
+    from matplotlib.collections import PolyCollection
+
     left = 0
     for level, style in EVENT_STYLES.items():
         shown = [sp for sp in spans.get(level, ()) if window is None or (sp[1] >= window[0] and sp[0] <= window[1])]
-        for k, (lo, hi) in enumerate(shown[:MAX_SPANS]):
-            ax.axvspan(lo, hi, linewidth=0, zorder=0, label=f"{level} event" if label and k == 0 else None,  # type: ignore[attr-defined]
-                       **style)
+        drawn = shown[:MAX_SPANS]
+        if drawn:
+            y0, y1 = float(style.get("ymin", 0.0)), float(style.get("ymax", 1.0))  # type: ignore[arg-type]
+            verts = [((lo, y0), (lo, y1), (hi, y1), (hi, y0)) for lo, hi in drawn]
+            spans_artist = PolyCollection(verts, transform=ax.get_xaxis_transform(),  # type: ignore[attr-defined]
+                                          facecolors=style["color"], alpha=style["alpha"], linewidths=0,
+                                          edgecolors="none", zorder=0, label=f"{level} event" if label else None)
+            ax.add_collection(spans_artist, autolim=False)  # type: ignore[attr-defined]
         left += max(0, len(shown) - MAX_SPANS)
     return left
 

@@ -43,16 +43,15 @@ def _long_log(n_events: int, seconds: float = 1000.0, rate: float = 1000.0):  # 
 
 
 def _spans(ax) -> list[tuple[float, float]]:  # noqa: ANN001
-    """The (x0, x1) of the shaded event spans on an axes."""
-    from matplotlib.patches import Rectangle
+    """The (x0, x1) of the shaded event spans on an axes (each a rectangle of a collection)."""
+    from matplotlib.collections import PolyCollection
 
     out = []
-    for patch in ax.patches:
-        if isinstance(patch, Rectangle):  # what axvspan draws (matplotlib ≥ 3.9)
-            out.append((float(patch.get_x()), float(patch.get_x() + patch.get_width())))
-        else:  # a Polygon in older matplotlib
-            xs = np.asarray(patch.get_xy())[:, 0]
-            out.append((float(np.min(xs)), float(np.max(xs))))
+    for coll in ax.collections:
+        if isinstance(coll, PolyCollection):
+            for path in coll.get_paths():
+                xs = np.asarray(path.vertices)[:, 0]
+                out.append((float(np.min(xs)), float(np.max(xs))))
     return out
 
 
