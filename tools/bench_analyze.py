@@ -9,7 +9,9 @@ speed-up is printed against that baseline figure, with the machine's load beside
 2. Runs ``fto-fmi analyze LOG --observer fto,eso,gmo --out TMP/out`` in a child process ``--repeat`` times
    (every output: CSV, Parquet, plots, overlay) and reports the best wall time and the largest peak RSS
    (``os.wait4``), each as a ratio to its goal, and the peak of the RSS summed over the process and any
-   children (sampled every 20 ms; shared pages counted in each, so an upper bound).
+   children (sampled every 20 ms; shared pages counted in each, so an upper bound), and the CPU time
+   (user + sys of the child and the processes it waited for, ``os.wait4``) with the load average before and
+   after: on a loaded machine the wall time says little, the CPU time still compares runs.
 3. In this process, times the stages one by one (read, estimate + detect + score, tables, plots,
    overlay) so the total can be attributed to its owners.
 
@@ -29,6 +31,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,9 +71,10 @@ def _sample_tree(pid: int, peak: list[int], stop: threading.Event) -> None:
         stop.wait(0.02)
 
 
-def _run_child(log: Path, out: Path) -> tuple[float, int, int]:
-    """Wall time (s), peak RSS of the process (bytes, ``wait4``) and the sampled peak of the sum over the
-    process and its children of one ``fto-fmi analyze`` run."""
+def _run_child(log: Path, out: Path) -> tuple[float, int, int, float]:
+    """Wall time (s), peak RSS of the process (bytes, ``wait4``), the sampled peak of the sum over the
+    process and its children, and the CPU time (user + sys, s, of the process and the children it waited
+    for) of one ``fto-fmi analyze`` run."""
     exe = Path(sys.executable).with_name("fto-fmi")
     cmd = [str(exe), "analyze", str(log), "--observer", OBSERVERS, "--out", str(out)]
     t0 = time.perf_counter()
@@ -86,44 +90,59 @@ def _run_child(log: Path, out: Path) -> tuple[float, int, int]:
     err = proc.stderr.read().decode() if proc.stderr else ""
     if proc.returncode != 0:
         raise SystemExit(f"bench_analyze: fto-fmi analyze failed ({proc.returncode}): {err.strip()}")
-    return wall, int(usage.ru_maxrss) * 1024, peak[0]
+    return wall, int(usage.ru_maxrss) * 1024, peak[0], float(usage.ru_utime + usage.ru_stime)
 
 
-def _stages(log: Path, out: Path) -> dict[str, float]:
-    """Seconds per stage of one analysis, run in this process, one after the other (the CLI overlaps the
-    sinks in threads)."""
+def _cpu() -> float:
+    """CPU seconds (user + sys) of this process and the children it has waited for."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def _stages(log: Path, out: Path) -> tuple[dict[str, float], dict[str, float], int]:
+    """Wall and CPU seconds per stage of one analysis, run in this process, one after the other (the CLI
+    overlaps the sinks), and the samples."""
     from fto_fmi import analysis as an
-    from fto_fmi.analysis.sinks import LogJob, sink_module
+    from fto_fmi.analysis.fleet import write_fleet
+    from fto_fmi.analysis.sinks import SINKS, LogJob, sink_module
+    from fto_fmi.analysis.store import OutputRoot
+    from fto_fmi.report import write_report
 
     opts = an.AnalyzeOptions(observers=tuple(o.upper() for o in OBSERVERS.split(",")))
-    out.mkdir(parents=True, exist_ok=True)
-    times: dict[str, float] = {}
-    t = time.perf_counter()
-    samples = an.read_samples(log, opts)
-    times["read"] = time.perf_counter() - t
-    t = time.perf_counter()
-    result = an.run_analysis(samples, opts)
-    times["estimate_detect_score"] = time.perf_counter() - t
+    folder = out / "long"
+    folder.mkdir(parents=True, exist_ok=True)
+    wall: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+
+    def timed(name: str, func: Callable[[], object]) -> object:
+        t, c = time.perf_counter(), _cpu()
+        value = func()
+        wall[name], cpu[name] = time.perf_counter() - t, _cpu() - c
+        return value
+
+    samples = timed("read", lambda: an.read_samples(log, opts))
+    result = timed("estimate_detect_score", lambda: an.run_analysis(samples, opts, name="long"))
     job = LogJob(log, log.name, opts)
-    for name in ("tables", "events", "plots", "overlay"):
-        t = time.perf_counter()
-        sink_module(name).write(result, out, job)
-        times[name] = time.perf_counter() - t
-    times["samples"] = float(len(samples))
-    return times
+    for name in SINKS:
+        timed(name, lambda: sink_module(name).write(result, folder, job))  # noqa: B023 - called at once
+    timed("report", lambda: write_report(folder, result.summary.to_dict(), []))  # type: ignore[attr-defined]
+    (folder / "summary.json").write_text(result.summary.to_json(), "utf-8")  # type: ignore[attr-defined]
+    timed("fleet", lambda: write_fleet(OutputRoot(str(out)), [result.summary], plots=True))  # type: ignore[attr-defined]
+    return wall, cpu, len(samples)  # type: ignore[arg-type]
 
 
-def _sinks_overlapped(log: Path, out: Path) -> float:
-    """Seconds for every sink at once in threads (what the CLI does) on a fresh analysis."""
+def _sinks_overlapped(log: Path, out: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of every sink at once as the CLI runs them (figures in a forked child, the
+    others in threads) on a fresh analysis."""
     from fto_fmi import analysis as an
     from fto_fmi.analysis.sinks import LogJob, write_all
 
     opts = an.AnalyzeOptions(observers=tuple(o.upper() for o in OBSERVERS.split(",")))
     out.mkdir(parents=True, exist_ok=True)
     result = an.run_analysis(an.read_samples(log, opts), opts)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), _cpu()
     write_all(result, out, LogJob(log, log.name, opts), threads=True)
-    return time.perf_counter() - t
+    return time.perf_counter() - t, _cpu() - c
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,12 +164,15 @@ def main(argv: list[str] | None = None) -> int:
             t = time.perf_counter()
             _make_log(args.samples, log)
             print(f"made {log} ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t:.1f} s")
+        load_before = os.getloadavg()
         runs = [_run_child(log, work / f"out{k}") for k in range(args.repeat)]
+        load_runs = os.getloadavg()
         wall = min(r[0] for r in runs)
+        cpu = min(r[3] for r in runs)
         rss = max(r[1] for r in runs)
         tree = max(r[2] for r in runs)
-        stages = _stages(log, work / "stages") if not args.no_stages else {"samples": float(args.samples)}
-        n = int(stages.pop("samples"))
+        stages, stage_cpu, n = (_stages(log, work / "stages") if not args.no_stages
+                                else ({}, {}, args.samples))
         overlapped = _sinks_overlapped(log, work / "overlapped") if not args.no_stages else None
         load = os.getloadavg()
         print(f"fto-fmi analyze ({OBSERVERS}) of {n} samples: best wall {wall:.2f} s of {args.repeat} "
@@ -158,23 +180,34 @@ def main(argv: list[str] | None = None) -> int:
               f"{BASELINE_S} s before issue 15), peak RSS {rss / 1e6:.0f} MB "
               f"(goal {GOAL_BYTES / 1e6:.0f} MB, ratio {rss / GOAL_BYTES:.2f}); process tree "
               f"{tree / 1e6:.0f} MB")
+        print(f"  CPU time (user + sys of the child and its children) best {cpu:.2f} s of "
+              f"{', '.join(f'{r[3]:.2f}' for r in runs)}; load average (1 min) {load_before[0]:.2f} before the "
+              f"runs, {load_runs[0]:.2f} after, {load[0]:.2f} at the end, on {os.cpu_count()} CPUs")
         total = sum(stages.values())
         for name, sec in stages.items():
-            print(f"  {name:<24s} {sec:6.2f} s  {100 * sec / total:5.1f} %")
-        serial_sinks = sum(stages.get(k, 0.0) for k in ("tables", "events", "plots", "overlay"))
+            print(f"  {name:<24s} wall {sec:6.2f} s  {100 * sec / total:5.1f} %   CPU {stage_cpu[name]:6.2f} s")
+        sink_names = ("tables", "events", "overview", "plots", "overlay")
+        serial_sinks = sum(stages.get(k, 0.0) for k in sink_names)
+        serial_cpu = sum(stage_cpu.get(k, 0.0) for k in sink_names)
         if overlapped is not None:
-            print(f"  sinks one after the other {serial_sinks:.2f} s, side by side in threads {overlapped:.2f} s "
-                  f"({serial_sinks / overlapped:.2f}x)")
+            print(f"  sinks one after the other {serial_sinks:.2f} s (CPU {serial_cpu:.2f} s), side by side as "
+                  f"the CLI runs them {overlapped[0]:.2f} s (CPU {overlapped[1]:.2f} s; "
+                  f"{serial_sinks / overlapped[0]:.2f}x)")
         result = {"bench": "analyze", "samples": n, "observers": OBSERVERS, "wall_s": round(wall, 3),
-                  "wall_runs_s": [round(r[0], 3) for r in runs], "peak_rss_mb": round(rss / 1e6, 1),
+                  "wall_runs_s": [round(r[0], 3) for r in runs], "cpu_s": round(cpu, 3),
+                  "cpu_runs_s": [round(r[3], 3) for r in runs], "peak_rss_mb": round(rss / 1e6, 1),
                   "goal_s": GOAL_S, "goal_mb": GOAL_BYTES / 1e6, "wall_ratio_to_goal": round(wall / GOAL_S, 3),
                   "rss_ratio_to_goal": round(rss / GOAL_BYTES, 3), "tree_peak_rss_mb": round(tree / 1e6, 1),
                   "tree_rss_ratio_to_goal": round(tree / GOAL_BYTES, 3),
                   "stages_s": {k: round(v, 3) for k, v in stages.items()},
+                  "stages_cpu_s": {k: round(v, 3) for k, v in stage_cpu.items()},
                   "sinks_serial_s": round(serial_sinks, 3),
-                  "sinks_threads_s": None if overlapped is None else round(overlapped, 3),
+                  "sinks_overlapped_s": None if overlapped is None else round(overlapped[0], 3),
+                  "sinks_overlapped_cpu_s": None if overlapped is None else round(overlapped[1], 3),
                   "baseline_s": BASELINE_S, "speedup_vs_baseline": round(BASELINE_S / wall, 3),
-                  "cpus": os.cpu_count(), "load_1min": round(load[0], 2), "load_5min": round(load[1], 2)}
+                  "cpus": os.cpu_count(), "load_1min_before": round(load_before[0], 2),
+                  "load_1min_after_runs": round(load_runs[0], 2), "load_1min": round(load[0], 2),
+                  "load_5min": round(load[1], 2)}
         print(json.dumps(result))
     finally:
         if args.keep is None:

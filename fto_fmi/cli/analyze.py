@@ -199,8 +199,10 @@ def format_log_table(summary: LogSummary) -> str:
 def run(args: argparse.Namespace) -> int:
     """Analyse every log; print the tables and where the outputs went; non-zero exit if any failed."""
     from ..analysis import LogOutcome, analyze_logs
+    from ..analysis.memory import return_freed_memory
     from ..analysis.store import OutputRoot, expand_inputs
 
+    return_freed_memory()  # a long log's freed arrays leave the process (RSS stays near what is held)
     paths = expand_inputs(args.logs)
     out = OutputRoot(args.out)
     out.prepare()

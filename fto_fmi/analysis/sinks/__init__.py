@@ -50,23 +50,57 @@ def sink_name(module: ModuleType) -> str:
     return module.__name__.rsplit(".", 1)[-1]
 
 
+#: Sinks that draw figures: matplotlib holds the GIL, so where it can they run in a forked child process.
+FIGURE_SINKS = frozenset({"overview", "plots"})
+
+
 def write_all(analysis: Analysis, folder: Path, job: LogJob, threads: bool = True,
-              on_sink: Callable[[str], None] | None = None) -> list[str]:
+              on_sink: Callable[[str], None] | None = None, fork: bool = True) -> list[str]:
     """Run every wanted sink into ``folder``; return the files written, in :data:`SINKS` order.
 
     With ``threads`` the sinks run side by side in threads (the Parquet/CSV writers, lz4 and PNG
-    compression release the GIL); the first error is raised after all have stopped. ``on_sink(name)``
-    hears each sink that finished (from its thread)."""
+    compression release the GIL) — the figures, with ``fork`` and a single-threaded process, in a forked
+    child process instead (:mod:`fto_fmi.analysis.forked_sinks`); the first error is raised after all
+    have stopped. ``on_sink(name)`` hears each sink that finished (from its thread)."""
     sinks = wanted_sinks(job.options)
+    files: dict[str, list[str]] = {}
 
-    def run(module: ModuleType) -> list[str]:
-        files: list[str] = module.write(analysis, folder, job)
+    def run(module: ModuleType) -> None:
+        files[sink_name(module)] = module.write(analysis, folder, job)
         if on_sink is not None:
             on_sink(sink_name(module))
-        return files
 
     if not threads or len(sinks) < 2:
-        return [f for m in sinks for f in run(m)]
+        for m in sinks:
+            run(m)
+        return [f for m in sinks for f in files[sink_name(m)]]
+    from ..forked_sinks import can_fork, start
+
+    away = [m for m in sinks if sink_name(m) in FIGURE_SINKS] if fork and can_fork() else []
+    here = [m for m in sinks if m not in away]
+    child = start(away, analysis, folder, job) if away and here else None
+    if child is None:
+        here = sinks
+    try:
+        _run_in_threads(run, here)
+    except BaseException:
+        if child is not None:
+            child.kill()
+        raise
+    if child is not None:
+        for m, written in zip(away, child.result(), strict=True):
+            files[sink_name(m)] = written
+            if on_sink is not None:
+                on_sink(sink_name(m))
+    return [f for m in sinks for f in files[sink_name(m)]]
+
+
+def _run_in_threads(run: Callable[[ModuleType], None], sinks: list[ModuleType]) -> None:
+    """``run(sink)`` for every sink, side by side in threads; the first error is raised after all ended."""
+    if len(sinks) < 2:
+        for m in sinks:
+            run(m)
+        return
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=len(sinks), thread_name_prefix="fto-sink") as pool:
@@ -75,4 +109,3 @@ def write_all(analysis: Analysis, folder: Path, job: LogJob, threads: bool = Tru
     for exc in errors:
         if exc is not None:
             raise exc
-    return [f for fut in futures for f in fut.result()]
