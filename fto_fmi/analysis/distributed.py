@@ -25,6 +25,7 @@ from typing import Any
 from ..errors import FtoError, ParameterError
 from .batch import LogOutcome, LogTask
 from .log import analyze_log
+from .memory import MMAP_THRESHOLD, TRIM_THRESHOLD
 from .store import PROCESS_LOCAL, OutputRoot, display_name, filesystem, protocol
 
 #: Seconds to wait for the scheduler when connecting.
@@ -65,16 +66,40 @@ def _payload(path: str) -> bytes | None:
 
 def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
     """(client, local cluster or None)."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     if scheduler is not None:
         try:
             return Client(scheduler, timeout=CONNECT_TIMEOUT), None
         except (OSError, TimeoutError) as exc:
             raise ParameterError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None)
+    cluster = local_cluster(workers or 1)
     return Client(cluster), cluster
+
+
+#: Dask settings of the local cluster's workers: no statistical profiler (it samples the analysing
+#: thread's stack every 10 ms, holding the GIL) and no GIL contention monitor — per-log overhead that a
+#: batch of logs does not need (the cluster has no dashboard to show them); and glibc's allocator set as
+#: ``analyze`` sets it (:mod:`fto_fmi.analysis.memory`) instead of Dask's default
+#: ``MALLOC_TRIM_THRESHOLD_=65536``, which also pins the mmap threshold at 128 KiB: every array above it
+#: mapped and unmapped anew, 15 % more CPU per log here.
+LOCAL_WORKER_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": TRIM_THRESHOLD,
+    "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": MMAP_THRESHOLD,
+}
+
+
+def local_cluster(workers: int) -> Any:
+    """A local Dask cluster of ``workers`` processes (one thread each), bound to 127.0.0.1, no dashboard,
+    with :data:`LOCAL_WORKER_CONFIG`."""
+    import dask
+    from dask.distributed import LocalCluster
+
+    with dask.config.set(LOCAL_WORKER_CONFIG):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address=None)
 
 
 def run_on_dask(tasks: Sequence[LogTask], root: OutputRoot, *, scheduler: str | None = None,
