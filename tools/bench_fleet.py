@@ -89,9 +89,9 @@ def main(argv: list[str] | None = None) -> int:
             client.run(_warm_worker, str(one), str(work / "warm-workers"), opts)
             warm_s = time.perf_counter() - t
             cpu0 = client.run(_cpu)
-            t = time.perf_counter()
+            t, c = time.perf_counter(), _cpu()
             dask = analyze_logs(paths, work / "dask", opts, scheduler=cluster.scheduler_address)
-            wall_dask = time.perf_counter() - t
+            wall_dask, cpu_here = time.perf_counter() - t, _cpu() - c  # here: the scheduler, the client
             cpu_dask = sum(client.run(_cpu).values()) - sum(cpu0.values())
         finally:
             client.close()
@@ -104,15 +104,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.logs} logs of {args.samples} samples (every output{'' if args.plots else ' but plots'}): "
               f"--jobs 1 {wall_serial:.2f} s ({args.logs / wall_serial:.2f} logs/s, CPU {cpu_serial:.2f} s), "
               f"{args.workers} Dask workers {wall_dask:.2f} s ({args.logs / wall_dask:.2f} logs/s, workers' CPU "
-              f"{cpu_dask:.2f} s); speed-up {speedup:.2f}x (goal {GOAL_SPEEDUP}x, ratio "
-              f"{speedup / GOAL_SPEEDUP:.2f})")
+              f"{cpu_dask:.2f} s, this process with the scheduler {cpu_here:.2f} s); speed-up {speedup:.2f}x "
+              f"(goal {GOAL_SPEEDUP}x, ratio {speedup / GOAL_SPEEDUP:.2f})")
         print(f"  cluster start {start_s:.2f} s, warm-up (one log per worker) {warm_s:.2f} s; counting both "
               f"the speed-up is {cold:.2f}x; load average {load_before[0]:.2f} before, {load_after[0]:.2f} "
               f"after on {os.cpu_count()} CPUs")
         print(json.dumps({"bench": "fleet", "logs": args.logs, "samples_per_log": args.samples,
                           "workers": args.workers, "plots": args.plots, "jobs1_s": round(wall_serial, 3),
                           "jobs1_cpu_s": round(cpu_serial, 3), "dask_s": round(wall_dask, 3),
-                          "dask_workers_cpu_s": round(cpu_dask, 3), "cluster_start_s": round(start_s, 3),
+                          "dask_workers_cpu_s": round(cpu_dask, 3), "dask_scheduler_process_cpu_s": round(cpu_here, 3),
+                          "cluster_start_s": round(start_s, 3),
                           "warm_up_s": round(warm_s, 3), "speedup": round(speedup, 3),
                           "speedup_with_start_and_warm_up": round(cold, 3), "goal_speedup": GOAL_SPEEDUP,
                           "speedup_ratio_to_goal": round(speedup / GOAL_SPEEDUP, 3),
