@@ -4,20 +4,16 @@ log and for a batch, and prints nothing of it when stdout is a pipe."""
 
 from __future__ import annotations
 
-import fcntl
 import os
-import pty
 import re
-import select
-import struct
 import subprocess
 import sys
-import termios
 import threading
 import time
 from pathlib import Path
 
 import pytest
+from tty_support import run_in_tty
 
 from fto_fmi.analysis import AnalyzeOptions, analyze_log
 from fto_fmi.analysis import progress as progress_mod
@@ -103,32 +99,9 @@ def test_a_disabled_bar_draws_nothing(capsys: pytest.CaptureFixture[str]) -> Non
 
 
 def _run_in_pty(cmd: list[str], timeout: float = 240.0) -> tuple[int, str]:
-    """Run ``cmd`` with stdout and stderr on a pseudo-terminal of 200 columns; (exit code, all it wrote)."""
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 50, 200, 0, 0))  # tqdm needs a width
-    proc = subprocess.Popen(cmd, stdin=slave, stdout=slave, stderr=slave, close_fds=True, cwd=ROOT)
-    os.close(slave)
-    chunks: list[bytes] = []
-    deadline = time.monotonic() + timeout
-    try:
-        while time.monotonic() < deadline:
-            ready, _, _ = select.select([master], [], [], 0.5)
-            if ready:
-                try:
-                    data = os.read(master, 65536)
-                except OSError:  # EIO: the child closed the terminal
-                    break
-                if not data:
-                    break
-                chunks.append(data)
-            elif proc.poll() is not None:
-                break
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        code = proc.wait(timeout=30)
-        os.close(master)
-    return code, b"".join(chunks).decode("utf-8", errors="replace")
+    """``cmd`` on a pseudo-terminal (tests/tty_support.py); (exit code, all it wrote, one line per redraw)."""
+    code, lines = run_in_tty(cmd, timeout=timeout, cwd=str(ROOT), columns=200)
+    return code, "\n".join(lines)
 
 
 def _bar_lines(text: str) -> list[str]:
@@ -147,6 +120,13 @@ def test_cli_shows_every_stage_with_totals_under_a_terminal(tmp_path: Path) -> N
     done = [ln for ln in lines if "paper: writing: 100%" in ln and f"{len(WRITERS)}/{len(WRITERS)} [" in ln]
     assert done and all(w in done[-1] for w in WRITERS), lines[-5:]
     assert "reading: 0.00 samples" not in text
+
+
+def test_cli_quiet_and_json_draw_no_progress_on_a_terminal(tmp_path: Path) -> None:
+    for flag in ("--quiet", "--json"):
+        code, text = _run_in_pty([str(FTO_FMI), "analyze", str(PAPER), "-o", str(tmp_path / flag), flag])
+        assert code == 0, text[-2000:]
+        assert not _bar_lines(text) and not any(f"{s}:" in text for s in ("reading", "estimating", "writing"))
 
 
 def test_cli_prints_no_progress_into_a_pipe(tmp_path: Path) -> None:

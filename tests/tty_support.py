@@ -15,15 +15,16 @@ from collections.abc import Sequence
 
 
 def run_in_tty(cmd: Sequence[str], timeout: float = 300.0, cwd: str | None = None,
-               env: dict[str, str] | None = None) -> tuple[int, list[str]]:
-    """(exit code, output lines) of ``cmd`` run with a pty as stdin, stdout and stderr; each ``\\r`` redraw
-    of a progress bar is its own line. The process is killed after ``timeout`` s (then the code is -9)."""
+               env: dict[str, str] | None = None, columns: int = 120) -> tuple[int, list[str]]:
+    """(exit code, output lines) of ``cmd`` run with a pty of ``columns`` as stdin, stdout and stderr; each
+    ``\\r`` redraw of a progress bar is its own line. The process is killed after ``timeout`` s (then the
+    code is -9)."""
     master, slave = pty.openpty()
-    # a terminal of 40 rows x 120 columns: with none set, width-aware bars (tqdm) draw nothing
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))
+    # a terminal of 40 rows: with no size set, width-aware bars (tqdm) draw nothing
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, columns, 0, 0))
     try:
         proc = subprocess.Popen(list(cmd), stdin=slave, stdout=slave, stderr=slave, cwd=cwd,
-                                env={**os.environ, "COLUMNS": "120", **(env or {})}, close_fds=True)
+                                env={**os.environ, "COLUMNS": str(columns), **(env or {})}, close_fds=True)
     finally:
         os.close(slave)
     chunks: list[bytes] = []
