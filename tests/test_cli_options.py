@@ -214,3 +214,35 @@ def test_fmu_build_json_lists_the_fmus(capsys: pytest.CaptureFixture[str]) -> No
                                                   "TwoLinkArm-fmi2.fmu", "TwoLinkArm-fmi3.fmu"]
     assert all(Path(p).is_file() for p in paths)
     assert main(["fmu", "build", "-o", str(dist), "--quiet"]) == 0 and capsys.readouterr().out == ""
+
+
+@pytest.fixture(scope="module")
+def bursty_capture(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``logs/collision.log`` with cycles 1000-1019 stamped as a stalled sender's burst: all of them 10 µs
+    apart just before cycle 1020 (what an interface that stamps on arrival records), by python-can's writer."""
+    path = tmp_path_factory.mktemp("burst") / "bursty.log"
+    cycles = sorted({round(m.timestamp, 6) for m in can.LogReader(str(SHIPPED / "collision.log"))})
+    end = cycles[1020]
+    moved = {cycles[k]: end - (1020 - k) * 1e-5 for k in range(1000, 1020)}
+    with can.Logger(str(path)) as writer:
+        for msg in can.LogReader(str(SHIPPED / "collision.log")):
+            t = round(msg.timestamp, 6)
+            msg.timestamp = moved.get(t, t)
+            writer.on_message_received(msg)
+    return path
+
+
+def test_a_bursty_capture_is_a_counted_warning_and_rate_puts_it_right(bursty_capture: Path, tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["analyze", str(bursty_capture), "-o", str(tmp_path / "raw"), "--json", *FAST]) == 0
+    log = json.loads(capsys.readouterr().out)["logs"][0]
+    # 21 intervals are off; the frame clock's measured period (a running median) follows a long burst after
+    # about ten of them, so the count is a lower bound
+    assert log["read_report"]["counters"]["irregular_intervals"] >= 5
+    assert any("sample interval(s) more than half a period off the cycle" in w and "--rate" in w
+               for w in log["read_report"]["warnings"])
+    clean = _analyze(SHIPPED / "collision.log", tmp_path / "clean")
+    gridded = _analyze(bursty_capture, tmp_path / "gridded", "--rate", "1000")
+    np.testing.assert_allclose(gridded[T], clean[T], atol=1e-9)
+    est = estimate_columns(clean)
+    np.testing.assert_allclose(gridded[est], clean[est], rtol=1e-9, atol=1e-9)

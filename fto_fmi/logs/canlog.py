@@ -49,6 +49,9 @@ _COUNTERS = {
     "gaps": "silence(s) longer than the assembler's gap",
     "time_jumps": "time jump(s) backwards",
     "restarts": "position jump(s) (arm restart?)",
+    "irregular_intervals": "sample interval(s) more than half a period off the cycle (a bursty sender or the "
+                           "interface's timestamps): the estimates around them are unreliable; for an arm on a "
+                           "fixed cycle give --rate HZ",
 }
 #: Counters that are information, not damage (no warning text in the report).
 _QUIET = {"unused_frames"}
