@@ -26,6 +26,9 @@ def test_local_cluster_workers_have_the_batch_settings() -> None:
     try:
         with distributed.Client(cluster) as client:
             (settings,) = client.run(_worker_settings).values()
+        # the scheduler's HTTP server: loopback, on a port the OS picked (a fixed 8787 clashes between runs)
+        http = {sock.getsockname()[:2] for sock in cluster.scheduler.http_server._sockets.values()}
+        assert http and all(host == "127.0.0.1" and port != 8787 for host, port in http), http
     finally:
         cluster.close()
     assert settings == (False, False, str(MMAP_THRESHOLD), str(TRIM_THRESHOLD))

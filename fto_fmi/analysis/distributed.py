@@ -98,8 +98,10 @@ def local_cluster(workers: int) -> Any:
     from dask.distributed import LocalCluster
 
     with dask.config.set(LOCAL_WORKER_CONFIG):
+        # the scheduler's HTTP server (health, metrics) on a port the OS picks, not a fixed 8787 that a second
+        # cluster on the machine would find taken
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address=None)
+                            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False})
 
 
 def run_on_dask(tasks: Sequence[LogTask], root: OutputRoot, *, scheduler: str | None = None,
