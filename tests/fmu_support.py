@@ -186,13 +186,17 @@ class Slave:
         return [m for s, m in self.messages if s >= 3]
 
     # ------------------------------------------------------------------ life cycle
-    def initialize(self, start_time: float = 0.0, **values: Any) -> None:
-        """Enter initialisation, set ``values`` (parameters and inputs by name), exit initialisation."""
+    def enter_initialization(self, start_time: float = 0.0) -> None:
+        """Enter initialisation mode at ``start_time`` (FMI 2: setupExperiment first)."""
         if self.version == 2:
             self.fmu.setupExperiment(startTime=start_time)
             self.fmu.enterInitializationMode()
         else:
             self.fmu.enterInitializationMode(startTime=start_time)
+
+    def initialize(self, start_time: float = 0.0, **values: Any) -> None:
+        """Enter initialisation, set ``values`` (parameters and inputs by name), exit initialisation."""
+        self.enter_initialization(start_time)
         self.set(**values)
         self.fmu.exitInitializationMode()
 

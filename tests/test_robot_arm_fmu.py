@@ -198,11 +198,6 @@ def plant_hostile_session(path: str, version: int) -> int:
     fmu = slave.fmu
     refuse, refused = refuser(slave)
 
-    def enter(t0: float) -> None:
-        if version == 2:
-            fmu.setupExperiment(startTime=t0)
-        (fmu.enterInitializationMode() if version == 2 else fmu.enterInitializationMode(startTime=t0))
-
     try:
         refuse(fmu.doStep, 0.0, 1e-3)                       # before initialisation
         refuse(slave.set, q=[0.0] * 7)                      # an output
@@ -211,11 +206,11 @@ def plant_hostile_session(path: str, version: int) -> int:
         refuse(slave.set, bandwidth=-1.0)                   # must be > 0
         refuse(slave.set, collision_width=[0.05, 0.0])      # must be > 0
         refuse(slave.set, payload_mass=float("nan"))
-        enter(0.0)
+        slave.enter_initialization(0.0)
         slave.set(bandwidth=1e200)                          # accepted by its bounds: > 0 …
         refuse(fmu.exitInitializationMode)                  # … but w² overflows: the first sample is not finite
         fmu.reset()
-        enter(0.0)
+        slave.enter_initialization(0.0)
         fmu.exitInitializationMode()
         refuse(fmu.doStep, 0.0, 1.5e-3)                     # not a whole number of samples
         refuse(fmu.doStep, 0.0, 100.0)                      # more RK4 steps than one doStep may take

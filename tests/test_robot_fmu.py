@@ -161,24 +161,19 @@ def hostile_session(path: str, version: int) -> int:
     fmu, n = slave.fmu, 7
     refuse, refused = refuser(slave)
 
-    def enter(t0: float) -> None:
-        if version == 2:
-            fmu.setupExperiment(startTime=t0)
-        (fmu.enterInitializationMode() if version == 2 else fmu.enterInitializationMode(startTime=t0))
-
     try:
         refuse(fmu.doStep, 0.0, 1e-3)                        # before initialisation
         refuse(slave.set, observer=42)                       # no such observer
         refuse(slave.set, tau_ext=[1.0] * n)                 # an output
         refuse(slave.set, K1=[200.0] * (n - 1) + [-1.0])     # a gain must be > 0
-        enter(0.0)
+        slave.enter_initialization(0.0)
         refuse(slave.set, q=[float("nan")] + [0.0] * (n - 1))
         refuse(slave.set, tau=[0.0] * (n - 1) + [float("inf")])
         fmu.exitInitializationMode()
         refuse(fmu.doStep, 0.0, 0.0)                         # h must be > 0
         refuse(fmu.doStep, 0.5, 1e-3)                        # not the FMU's time
         fmu.reset()
-        enter(0.0)
+        slave.enter_initialization(0.0)
         slave.set(observer=1 + KINDS.index("NDOB"), q=[0.1] * n)  # velocity family, M⁻¹ every step
         fmu.exitInitializationMode()
         rng = np.random.default_rng(0)
