@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 .PHONY: demo reproduce test fmu clean
 
 # the C core is compiled into the package at install: re-install when its sources change
-CORE_SRC := $(wildcard fmu/src/fto_*.[ch])
+CORE_SRC := $(wildcard fmu/src/fto_*.[ch] fmu/src/python/*.c)
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)

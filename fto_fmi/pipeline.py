@@ -136,12 +136,13 @@ class StreamingEstimator:
     """Sample-by-sample twin of :func:`estimate`: feed (t, q, q̇, τ) of one sample, get τ̂_ext per observer.
 
     On the compiled core with a robot the C core evaluates (the planar arm, a URDF robot on the C terms),
-    a sample costs one C call (:class:`~fto_fmi.sample_step.SampleStep`: terms and every observer);
+    a sample costs one C call (:class:`~fto_fmi.sample_step.SampleStep`: terms and every observer; through
+    the CPython-API step where it is built, else ctypes; ``fast_step=False`` keeps to ctypes);
     otherwise (or with ``one_call=False``) the terms come from :func:`terms_from_arrays` and each observer
     steps on its own (same numbers)."""
 
     def __init__(self, robot: RobotModel, observers: Iterable[Observer], *, backend: Backend = "core",
-                 max_step: float | None = None, one_call: bool = True) -> None:
+                 max_step: float | None = None, one_call: bool = True, fast_step: bool = True) -> None:
         self.robot = robot
         self.observers = list(observers)
         self.families = {obs.family for obs in self.observers}
@@ -152,7 +153,7 @@ class StreamingEstimator:
         if one_call and backend == "core" and len(self.streams) <= MAX_OBSERVERS:
             target = c_terms_of(robot)
             if target is not None:
-                self._one = SampleStep(target, self.streams, self._n)
+                self._one = SampleStep(target, self.streams, self._n, use_fast=fast_step)
         #: with one observer on the one C step: the view of its estimate row (copied out per sample)
         self._first_row = None if self._one is None or len(self._names) != 1 else self._one.out[0]
 
@@ -167,6 +168,19 @@ class StreamingEstimator:
         ``state``: the same three as the rows of one [3, n] array, when the caller has it (one copy)."""
         one = self._one
         if one is not None:
+            fast = one.fast
+            if fast is not None:  # the CPython-API step: q, q̇, τ read in place
+                try:
+                    rc = fast(t, q, qd, tau)
+                except (TypeError, ValueError):
+                    pass  # not three float64 rows of n (a list, another dtype, a view): copy them below
+                else:
+                    if rc != 0:
+                        one._fail(float(t), (q, qd, tau))
+                    first = self._first_row
+                    if first is not None:
+                        return {self._names[0]: first.copy()}
+                    return self._estimates()
             x = one.x
             if state is not None and state.shape == x.shape:
                 try:

@@ -6,6 +6,12 @@ core: the sample goes into a fixed input buffer, one ctypes call computes the te
 (the :class:`~fto_fmi.core.Stream` objects keep owning them: ``reset()`` and ``get_state()`` work as
 before), and the estimates land in a fixed output buffer. No ctypes object is made per call.
 
+Two entry points reach that one C step: :meth:`SampleStep.step_rows` goes through the CPython-API module
+``fto_fmi._fto_step`` (``fmu/src/python/fto_step.c``: the sample's q, q̇, τ arrays are read in place through
+the buffer protocol, no copy, no ctypes conversion), :meth:`SampleStep.step` through ctypes on the fixed
+input buffer :attr:`SampleStep.x`. Both run ``fto_live_step3`` on the same context, bit for bit the same;
+the first is used wherever the module was built (:data:`FAST_STEP`; it needs Python's headers at install).
+
 :func:`arm_observer_terms` is the planar arm's batch twin (``fto_arm_series``, one C call for N samples):
 with it ``analyze`` and the listener compute the 2-link arm's terms with the same C code, bit for bit, as
 the FtoObserver FMU does.
@@ -29,6 +35,28 @@ from .observers.terms import ObserverTerms
 
 #: Most observers one SampleStep drives (FTO_LIVE_MAX_OBSERVERS).
 MAX_OBSERVERS = 8
+
+
+def _fast_step_type() -> Any:
+    """The CPython-API step (``fto_fmi._fto_step.LiveStep``), or None where the module was not built. A
+    module older than its C sources (a source checkout not reinstalled) is a CoreError, as for the core."""
+    try:
+        from . import _fto_step  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    from pathlib import Path
+
+    path = Path(_fto_step.__file__)
+    core._check_fresh(path)
+    glue = Path(__file__).resolve().parents[1] / "fmu" / "src" / "python" / "fto_step.c"
+    if glue.is_file() and glue.stat().st_mtime > path.stat().st_mtime:
+        raise CoreError(f"the compiled step {path.name} is older than fmu/src/python/fto_step.c; rebuild it with "
+                        "`.venv/bin/pip install -e .`")
+    return _fto_step.LiveStep
+
+
+#: ``fto_fmi._fto_step.LiveStep`` where the extension module was built, else None (ctypes only).
+FAST_STEP = _fast_step_type()
 
 _dp = POINTER(c_double)
 _declared = False
@@ -80,9 +108,11 @@ class SampleStep:
     """Terms + every observer of one sample in one C call (see the module docstring).
 
     ``target``: what :func:`c_terms_of` returns; ``streams``: the observers' core Streams (at most
-    :data:`MAX_OBSERVERS`, all for the robot's ``n`` joints)."""
+    :data:`MAX_OBSERVERS`, all for the robot's ``n`` joints); ``use_fast``: False keeps to ctypes (the
+    benchmark's old path)."""
 
-    def __init__(self, target: tuple[str, Any], streams: Sequence[core.Stream], n: int) -> None:
+    def __init__(self, target: tuple[str, Any], streams: Sequence[core.Stream], n: int, *,
+                 use_fast: bool = True) -> None:
         lib = _lib()
         if not 1 <= len(streams) <= MAX_OBSERVERS:
             raise ParameterError(f"one live step drives 1 … {MAX_OBSERVERS} observers, got {len(streams)}")
@@ -102,13 +132,25 @@ class SampleStep:
                 raise CoreError(self._msg.value.decode("utf-8", "replace"))
         #: the sample's input rows q, q̇, τ [3, n] and the estimates [observers, n], fixed buffers
         self.x = np.zeros((3, self.n))
-        self.out = np.zeros((len(self._streams), self.n))
+        # (on a bytearray: an array that does not own its memory cannot be resized, the C step keeps writing here)
+        self.out = np.frombuffer(bytearray(8 * len(self._streams) * self.n), dtype=np.float64).reshape(
+            len(self._streams), self.n)
         if lib.fto_live_bind(self._ctx, self.x.ctypes.data, self.out.ctypes.data, self._msg, core.MSG_LEN) != 0:
             raise CoreError(self._msg.value.decode("utf-8", "replace"))
         proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_double)
         self._fn = proto(("fto_live_run", lib))
         self._ctx_addr = ctypes.addressof(self._ctx)
         self._lib = lib
+        self._live = None
+        #: the CPython-API step ``fast(t, q, qd, tau) -> status`` on this context (None: not built)
+        self.fast: Any = None
+        if FAST_STEP is not None and use_fast:
+            if int(lib.fto_live_size()) != len(self._ctx):
+                raise CoreError("the compiled step and the core library disagree on fto_live's size; reinstall")
+            # keep: what the context points at (the robot's tables, the observers' C states) lives as long as
+            # the step, even when only the bound ``fast`` is kept
+            self._live = FAST_STEP(self._ctx, self.out, self._msg, (struct, [s._state for s in self._streams]))
+            self.fast = self._live.step
 
     def step(self, t: float) -> None:
         """Step on the sample in :attr:`x` at time ``t`` (s); the estimates are then in :attr:`out`.
@@ -117,12 +159,24 @@ class SampleStep:
         if self._fn(self._ctx_addr, t) != 0:  # (ctypes converts t to a C double: a float or any real number)
             self._fail(float(t))
 
-    def _fail(self, t: float) -> None:
+    def step_rows(self, t: float, q: Any, qd: Any, tau: Any) -> None:
+        """Step on the sample q (rad), q̇ (rad/s), τ (N·m) at time ``t`` (s) through the CPython-API module,
+        reading the three arrays in place (each C-contiguous float64 of ``n`` values, else TypeError /
+        ValueError naming it); the estimates are then in :attr:`out`. Errors as :meth:`step`. Only where
+        :attr:`fast` is set (the module was built)."""
+        if self.fast is None:
+            raise CoreError("the compiled step fto_fmi._fto_step is not built (Python's headers were missing at "
+                            "install); use step()")
+        if self.fast(t, q, qd, tau) != 0:
+            self._fail(float(t), (q, qd, tau))
+
+    def _fail(self, t: float, rows: tuple[Any, Any, Any] | None = None) -> None:
         where = int(self._lib.fto_live_failed(self._ctx))
         text = self._msg.value.decode("utf-8", "replace")
         if where == -2:
+            shown = self.x.tolist() if rows is None else [np.asarray(r).tolist() for r in rows]
             raise SampleError(f"sample at t={t} s: need finite q, qd, tau of {self.n} joints each, got "
-                              f"{self.x.tolist()} ({text})")
+                              f"{shown} ({text})")
         if where == -1:
             raise ParameterError(f"sample at t={t} s: {text}")
         raise CoreError(f"{self._streams[where].observer.name}: {text}")

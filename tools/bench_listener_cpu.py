@@ -6,14 +6,16 @@ Both paths that stay callable run side by side in this one process:
 
 - **fast**: the joint map's signals through the precompiled extractors (``fto_fmi.can.fastdecode``) and one
   C call per sample for the terms and every observer (``fto_fmi.sample_step``);
+- **fast, ctypes step**: the same with the sample step through ctypes (``fast_step=False``, the path before
+  the CPython-API step ``fto_fmi._fto_step``);
 - **generic**: every frame through cantools (``CycleAssembler(decode="cantools")``) and the generic
   per-sample path (``StreamingEstimator(one_call=False)``: ``terms_from_arrays`` + one ``Stream.step`` per
   observer).
 
 Figures: best of ``--repeat`` runs of process CPU time / cycles (µs), the generic/fast ratio, one sample from
-Python through the C core (``StreamingEstimator.step``, and the bare C call on fixed buffers; CPU µs), and the
-load average. Goal: ≤ 200 µs per Panda cycle, ≤ 5 µs per C sample call. The last
-line is one JSON object.
+Python through the C core (``StreamingEstimator.step`` through the CPython-API step and through ctypes, their
+ratio, and each bare call; CPU µs; checked bit-identical on 2000 random samples), and the load average.
+Goal: ≤ 200 µs per Panda cycle, ≤ 5 µs per C sample call. The last line is one JSON object.
 
     .venv/bin/python tools/bench_listener_cpu.py --seconds 4
 """
@@ -66,11 +68,12 @@ def _setup(robot_name: str, seconds: float, db: Any) -> tuple[Any, JointMap, Any
 
 
 def per_cycle_us(robot: Any, jm: JointMap, observers: Any, frames: list[can.Message], db: Any, fast: bool,
-                 repeat: int) -> tuple[float, LiveEstimator]:
-    """Best CPU µs per cycle over ``repeat`` fresh listeners."""
+                 repeat: int, capi: bool = True) -> tuple[float, LiveEstimator]:
+    """Best CPU µs per cycle over ``repeat`` fresh listeners (``capi``: the sample step through the
+    CPython-API module, else through ctypes)."""
     best, li = np.inf, None
     for _ in range(repeat):
-        est = StreamingEstimator(robot, observers(), one_call=fast)
+        est = StreamingEstimator(robot, observers(), one_call=fast, fast_step=capi)
         li = LiveEstimator(CycleAssembler(jm, db, decode="compiled" if fast else "cantools"), est)
         t0 = time.process_time()
         for msg in frames:
@@ -80,25 +83,50 @@ def per_cycle_us(robot: Any, jm: JointMap, observers: Any, frames: list[can.Mess
     return best / max(1, li.counters.estimates) * 1e6, li
 
 
-def sample_call_us(robot: Any, observers: Any, n_calls: int = 20000) -> tuple[float, float]:
-    """CPU µs of one sample from Python on the one-C-call path (terms + every observer), best of 3:
-    ``StreamingEstimator.step(t, q, qd, tau)`` (copy in, estimates out as a dict) and the bare
-    ``SampleStep.step(t)`` on its fixed buffers."""
-    est = StreamingEstimator(robot, observers())
-    one = est._one
-    assert one is not None, "the robot is not on the C core"
+def sample_call_us(robot: Any, observers: Any, n_calls: int = 20000, rounds: int = 3) -> dict[str, float]:
+    """CPU µs of one sample from Python on the one-C-call path (terms + every observer), best of ``rounds``
+    interleaved rounds, each path on a fresh estimator:
+
+    - ``capi``: ``StreamingEstimator.step(t, q, qd, tau)`` through the CPython-API step (``fto_fmi._fto_step``:
+      q, q̇, τ read in place, estimates copied out as a dict) — the path every caller takes now;
+    - ``ctypes``: the same through ctypes (``fast_step=False``: three row copies into the fixed input buffer,
+      the ctypes call, the estimates copied out) — the path before;
+    - ``capi_bare`` / ``ctypes_bare``: the bare calls (``SampleStep.fast(t, q, qd, tau)``, ``SampleStep.step(t)``
+      on the fixed buffer), the floor of each."""
     n = robot.n
     rng = np.random.default_rng(0)
     q, qd, tau = (rng.normal(0, 0.3, n) for _ in range(3))
-    best = [np.inf, np.inf]
-    for _ in range(3):
-        for i, call in enumerate((lambda k: est.step(k * PERIOD, q, qd, tau), lambda k: one.step(k * PERIOD))):
+    new = StreamingEstimator(robot, observers())
+    old = StreamingEstimator(robot, observers(), fast_step=False)
+    assert new._one is not None and new._one.fast is not None, "the CPython-API step is not built"
+    assert old._one is not None and old._one.fast is None
+    fast, bare = new._one.fast, old._one.step
+    calls = {"capi": (new, lambda k: new.step(k * PERIOD, q, qd, tau)),
+             "ctypes": (old, lambda k: old.step(k * PERIOD, q, qd, tau)),
+             "capi_bare": (new, lambda k: fast(k * PERIOD, q, qd, tau)),
+             "ctypes_bare": (old, lambda k: bare(k * PERIOD))}
+    best = dict.fromkeys(calls, np.inf)
+    for _ in range(rounds):
+        for name, (est, call) in calls.items():
             est.reset()
             t0 = time.process_time()
             for k in range(n_calls):
                 call(k)
-            best[i] = min(best[i], time.process_time() - t0)
-    return best[0] / n_calls * 1e6, best[1] / n_calls * 1e6
+            best[name] = min(best[name], time.process_time() - t0)
+    return {name: b / n_calls * 1e6 for name, b in best.items()}
+
+
+def same_estimates(robot: Any, observers: Any, n_samples: int = 2000) -> bool:
+    """Whether the CPython-API and the ctypes step give bit-identical estimates on the same random samples."""
+    rng = np.random.default_rng(1)
+    new = StreamingEstimator(robot, observers())
+    old = StreamingEstimator(robot, observers(), fast_step=False)
+    for k in range(n_samples):
+        q, qd, tau = rng.normal(0, 0.5, (3, robot.n))
+        a, b = new.step(k * PERIOD, q, qd, tau), old.step(k * PERIOD, q, qd, tau)
+        if not all(np.array_equal(a[name], b[name]) for name in a):
+            return False
+    return True
 
 
 def main() -> int:
@@ -113,20 +141,27 @@ def main() -> int:
         robot, jm, observers, frames = _setup(name, args.seconds, db)
         load_before = os.getloadavg()[0]
         fast_us, fast_li = per_cycle_us(robot, jm, observers, frames, db, True, args.repeat)
+        ct_us, ct_li = per_cycle_us(robot, jm, observers, frames, db, True, args.repeat, capi=False)
         slow_us, slow_li = per_cycle_us(robot, jm, observers, frames, db, False, args.repeat)
-        same = fast_li.counters.estimates == slow_li.counters.estimates and all(
-            np.array_equal(fast_li.last[k], slow_li.last[k]) for k in fast_li.last)
-        call_us, bare_us = sample_call_us(robot, observers)
+        same = all(fast_li.counters.estimates == li.counters.estimates and all(
+            np.array_equal(fast_li.last[k], li.last[k]) for k in fast_li.last) for li in (ct_li, slow_li))
+        calls = sample_call_us(robot, observers)
         cycles = fast_li.counters.estimates
         res = {"cycles": cycles, "frames_per_cycle": round(len(frames) / cycles, 2),
-               "fast_us_per_cycle": round(fast_us, 1), "generic_us_per_cycle": round(slow_us, 1),
-               "ratio": round(slow_us / fast_us, 2), "one_sample_c_call_us": round(call_us, 2),
-               "bare_c_call_us": round(bare_us, 2),
-               "same_last_estimate": same, "load_avg_1min": round((load_before + os.getloadavg()[0]) / 2, 2)}
+               "fast_us_per_cycle": round(fast_us, 1), "fast_ctypes_us_per_cycle": round(ct_us, 1),
+               "generic_us_per_cycle": round(slow_us, 1), "ratio": round(slow_us / fast_us, 2),
+               "one_sample_c_call_us": round(calls["capi"], 2),
+               "one_sample_ctypes_call_us": round(calls["ctypes"], 2),
+               "sample_call_ratio": round(calls["ctypes"] / calls["capi"], 2),
+               "bare_c_call_us": round(calls["capi_bare"], 2), "bare_ctypes_call_us": round(calls["ctypes_bare"], 2),
+               "same_last_estimate": same, "capi_equals_ctypes": same_estimates(robot, observers),
+               "load_avg_1min": round((load_before + os.getloadavg()[0]) / 2, 2)}
         results[name] = res
-        print(f"{name}: fast {fast_us:.1f} µs/cycle, generic {slow_us:.1f} µs/cycle (ratio {slow_us / fast_us:.2f}); "
-              f"one sample through the C core {call_us:.2f} µs (bare call {bare_us:.2f} µs); "
-              f"load {res['load_avg_1min']}", flush=True)
+        print(f"{name}: fast {fast_us:.1f} µs/cycle (with the ctypes step {ct_us:.1f}), generic {slow_us:.1f} "
+              f"µs/cycle (ratio {slow_us / fast_us:.2f}); one sample from Python: CPython-API step "
+              f"{calls['capi']:.2f} µs, ctypes {calls['ctypes']:.2f} µs (ratio {res['sample_call_ratio']}; bare "
+              f"calls {calls['capi_bare']:.2f} / {calls['ctypes_bare']:.2f} µs); bit-identical "
+              f"{res['capi_equals_ctypes']}; load {res['load_avg_1min']}", flush=True)
     panda = results.get("panda")
     goal = None if panda is None else bool(panda["fast_us_per_cycle"] <= GOAL_PANDA_US  # type: ignore[operator]
                                            and panda["one_sample_c_call_us"] <= GOAL_SAMPLE_US)  # type: ignore[operator]

@@ -24,6 +24,7 @@ int fto_live_init(fto_live *lv, const fto_robot *robot, const fto_arm_params *ar
             return rc;
         lv->n = FTO_ARM_N;
     }
+    lv->magic = FTO_LIVE_MAGIC;
     lv->robot = robot;
     lv->arm = arm;
     lv->failed = -1;
@@ -53,23 +54,36 @@ int fto_live_failed(const fto_live *lv) { return lv == NULL ? -1 : lv->failed; }
 
 int fto_live_step(fto_live *lv, double t, const double *x, double *out, char *msg, size_t msg_len)
 {
+    if (lv == NULL || x == NULL)
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_live_step: NULL argument");
+    return fto_live_step3(lv, t, x, x + lv->n, x + 2 * lv->n, out, msg, msg_len);
+}
+
+int fto_live_step3(fto_live *lv, double t, const double *q, const double *qd, const double *tau, double *out,
+                   char *msg, size_t msg_len)
+{
+    const double *row[3];
     fto_terms v;
-    int i, k, n, rc;
-    if (lv == NULL || x == NULL || out == NULL)
+    int i, j, k, n, rc;
+    if (lv == NULL || q == NULL || qd == NULL || tau == NULL || out == NULL)
         return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_live_step: NULL argument");
     n = lv->n;
     lv->failed = -2;
     if (!isfinite(t))
         return fto_fail(msg, msg_len, FTO_ERR_INPUT, "sample time is not finite");
-    for (i = 0; i < 3 * n; ++i)
-        if (!isfinite(x[i]))
-            return fto_fail(msg, msg_len, FTO_ERR_INPUT, "joint %d %s is not finite", i % n + 1,
-                            i < n ? "q" : (i < 2 * n ? "qd" : "tau"));
+    row[0] = q;
+    row[1] = qd;
+    row[2] = tau;
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < n; ++j)
+            if (!isfinite(row[i][j]))
+                return fto_fail(msg, msg_len, FTO_ERR_INPUT, "joint %d %s is not finite", j + 1,
+                                i == 0 ? "q" : (i == 1 ? "qd" : "tau"));
     lv->failed = -1;
     if (lv->arm != NULL)
-        rc = fto_arm_terms(lv->arm, x, x + n, x + 2 * n, &lv->terms, msg, msg_len);
+        rc = fto_arm_terms(lv->arm, q, qd, tau, &lv->terms, msg, msg_len);
     else
-        rc = fto_rbd_terms(lv->robot, x, x + n, x + 2 * n, lv->families, &lv->terms, msg, msg_len);
+        rc = fto_rbd_terms(lv->robot, q, qd, tau, lv->families, &lv->terms, msg, msg_len);
     if (rc != FTO_OK)
         return rc;
     v.p = lv->terms.p;

@@ -28,8 +28,11 @@ extern "C" {
 #endif
 
 #define FTO_LIVE_MAX_OBSERVERS 8
+/* fto_live.magic after fto_live_init: a context a foreign caller hands back is recognised as one */
+#define FTO_LIVE_MAGIC 0x46544f4cu
 
 typedef struct {
+    unsigned magic;                /* FTO_LIVE_MAGIC once initialised */
     const fto_robot *robot;        /* the tree robot, or NULL */
     const fto_arm_params *arm;     /* the planar 2-link arm, or NULL (exactly one of the two is set) */
     int n;                         /* joints */
@@ -56,6 +59,10 @@ int fto_live_add(fto_live *lv, fto_state *s, char *msg, size_t msg_len);
 /* One sample: checks x finite, computes the terms the observers need, steps every observer
  * (fto_stream_step). On error `failed` says where (fto_live_failed). */
 int fto_live_step(fto_live *lv, double t, const double *x, double *out, char *msg, size_t msg_len);
+
+/* fto_live_step with the sample's rows apart: q, qd, tau (n doubles each); the same numbers, bit for bit. */
+int fto_live_step3(fto_live *lv, double t, const double *q, const double *qd, const double *tau, double *out,
+                   char *msg, size_t msg_len);
 
 /* Bind fixed input/output/message buffers for fto_live_run (the caller keeps them alive). */
 int fto_live_bind(fto_live *lv, const double *x, double *out, char *msg, size_t msg_len);
