@@ -1,5 +1,7 @@
 """The listener's lag behind the bus (fto_fmi.live.lag): frames fed with chosen timestamps and a host clock
-the test sets, so nothing here depends on how fast the machine runs."""
+the test sets, so nothing here depends on how fast the machine runs. The listener-level runs model a machine:
+frames reach the listener at a chosen host time (a late sender: later than their stamps), and each cycle
+costs the listener a chosen time; a cycle waits until the listener is done with the previous one."""
 
 from __future__ import annotations
 
@@ -43,14 +45,39 @@ def test_lag_by_the_frames_alone_is_newest_frame_minus_sample_time() -> None:
 
 def test_host_clock_reveals_a_backlog_the_frames_cannot_show() -> None:
     m = LagMeter(limit=0.05)
-    for k in range(10):  # in step with the bus: 0.3 ms transit
+    for k in range(10):  # in step with the bus, waiting for each sample's frame: 0.3 ms transit
         m.frame(5.0 + k * PERIOD)
-        m.sample(5.0 + k * PERIOD, host=5.0003 + k * PERIOD)
-    assert m.transit == pytest.approx(0.0003) and m.current == pytest.approx(0.0, abs=1e-12)
+        m.sample(5.0 + k * PERIOD, host=5.0003 + k * PERIOD, fresh=True)
+    assert m.offset == pytest.approx(0.0003) and m.current == pytest.approx(0.0, abs=1e-12)
     m.frame(5.010)
-    # the listener reads the frame of 5.010 s at host time 5.0903: 80 ms of frames queued behind it
+    # the listener reads the frame of 5.010 s at host time 5.0903 without having waited for it: 80 ms of
+    # frames queued behind it
     assert m.sample(5.010, host=5.0903) == "over" and m.current == pytest.approx(0.080)
     assert m.describe()["current_ms"] == pytest.approx(80.0)
+    assert m.describe()["clock_offset_ms"] == pytest.approx(0.3)
+
+
+def test_a_late_sender_is_not_a_lagging_listener() -> None:
+    """A sender that stamps each frame with its planned sample time and falls behind its plan (a stall, then
+    a drift): the frames reach the listener ever later than their stamps, but the listener waits for each one
+    (fresh), so it is not behind the bus. The smallest-transit estimate took the sender's lateness for lag."""
+    m = LagMeter(limit=0.05)
+    late = 0.0
+    for k in range(2000):
+        stamp = 20.0 + k * PERIOD
+        if k == 500:
+            late += 0.2    # the sender stalled 200 ms
+        elif k > 1000:
+            late += 3e-4   # then it runs 30 % slow: 300 ms later still by the end
+        m.frame(stamp)
+        assert m.sample(stamp, host=stamp + 3e-4 + late, fresh=True) is None
+    d = m.describe()
+    assert d["max_ms"] == 0.0 and d["episodes"] == 0 and not d["lagging"]
+    assert d["clock_offset_ms"] == pytest.approx((0.2 + 999 * 3e-4 + 3e-4) * 1e3)
+    # and a backlog on top of the late sender still shows: 30 ms of frames queued behind the one read
+    m.frame(22.0)
+    m.sample(22.0, host=22.0 + 3e-4 + late + 0.030)
+    assert m.current == pytest.approx(0.030)
 
 
 def test_limit_must_be_positive() -> None:
@@ -76,22 +103,36 @@ SCENARIO = replace(get_scenario("collision"), duration=1.5)
 _FRAMES: list[list[can.Message]] = []
 
 
-def _run(db, backlog, **kw):  # noqa: ANN001, ANN202
-    """The collision run's first 1.5 s (hit on joint 2 at 1.2 s) through a listener whose host clock lies
-    ``backlog(k)`` s ahead of the frames of cycle k (a listener that fell behind by that much)."""
+class _Slow(StreamingEstimator):
+    """A StreamingEstimator whose k-th sample costs ``cost(k)`` s of the machine's clock ``clock[0]``."""
+
+    def __init__(self, clock: list[float], cost, *args, **kw) -> None:  # noqa: ANN001, ANN002, ANN003
+        super().__init__(*args, **kw)
+        self._clock, self._cost, self._k = clock, cost, 0
+
+    def step(self, *args, **kw):  # noqa: ANN002, ANN003, ANN201
+        self._clock[0] += self._cost(self._k)
+        self._k += 1
+        return super().step(*args, **kw)
+
+
+def _run(db, cost=lambda k: 1e-4, late=lambda k: 0.0, **kw):  # noqa: ANN001, ANN202
+    """The collision run's first 1.5 s (hit on joint 2 at 1.2 s) through a listener on a modelled machine:
+    the frames of cycle k reach it ``late(k)`` s after their stamps (+ 0.3 ms transport), when it is done
+    with the cycles before; cycle k costs it ``cost(k)`` s (0.1 ms unless given)."""
     scenario = SCENARIO
     if not _FRAMES:
         _FRAMES.extend(scenario_frames(db, scenario))
     obs = build_observers({"FTO": scenario.observers["FTO"]}, 2)
-    host = [0.0]
-    li = LiveEstimator(CycleAssembler(JointMap.default(), db), StreamingEstimator(scenario.robot(), obs),
-                       host_clock=lambda: host[0], send=True, **kw)
+    clock = [0.0]
+    li = LiveEstimator(CycleAssembler(JointMap.default(), db), _Slow(clock, cost, scenario.robot(), obs),
+                       host_clock=lambda: clock[0], clock=lambda: clock[0], send=True, **kw)
     bus = _Capture()
     li.bus = bus
     for k, frames in enumerate(_FRAMES):
         for i, f in enumerate(frames):
             stamp = T0 + k * PERIOD + i * 1e-5
-            host[0] = stamp + 0.0003 + backlog(k)
+            clock[0] = max(clock[0], stamp + 0.0003 + late(k))  # (a busy listener reads it when it can)
             li.on_message_received(can.Message(timestamp=stamp, arbitration_id=f.arbitration_id, data=f.data,
                                                is_extended_id=False))
     li.finish()
@@ -100,30 +141,41 @@ def _run(db, backlog, **kw):  # noqa: ANN001, ANN202
 
 
 def test_a_listener_in_step_with_the_bus_does_not_lag(db) -> None:  # noqa: ANN001
-    li, alarms = _run(db, lambda k: 0.0)
+    li, alarms = _run(db)
     lag = li.summary()["lag"]
     assert lag["count"] == li.counters.estimates == 1501
-    assert lag["max_ms"] <= 0.1 and lag["episodes"] == 0 and not lag["lagging"]  # 2 frames of 10 µs
+    # the first samples come from the grid acquisition's held-back frames (~8 periods late), the rest in step
+    assert lag["p99_ms"] <= 0.2 and lag["episodes"] == 0 and not lag["lagging"]
     assert li.counters.lag_warnings == 0 and li.counters.unreliable_alarms == 0
     assert any(a["state"] == "collision" for a in alarms) and not any(a["unreliable"] for a in alarms)
     onsets = [e for e in li.events if e["kind"] == "detection" and e["phase"] == "onset"]
     assert onsets and all(e["reliable"] for e in onsets)
 
 
-def test_a_backlog_past_the_limit_warns_and_marks_the_alarms_unreliable(db) -> None:  # noqa: ANN001
-    def backlog(k: int) -> float:  # from cycle 800 on the listener falls 0.5 ms behind per cycle, until 1300
-        return 0.0 if k < 800 else (min(k, 1300) - 800) * 5e-4 if k <= 1300 else 0.0
+def test_a_late_sender_does_not_make_the_listener_lag(db) -> None:  # noqa: ANN001
+    """The sender stalls 200 ms at 0.5 s, then runs 30 % slow (its frames still stamped with their planned
+    times); the listener waits for every cycle: no lag, no warning, reliable alarms."""
+    li, alarms = _run(db, late=lambda k: (0.2 if k >= 500 else 0.0) + 3e-4 * max(0, k - 1000))
+    lag = li.summary()["lag"]
+    assert lag["count"] == 1501 and lag["p99_ms"] <= 0.2 and lag["max_ms"] <= 10.0 and lag["episodes"] == 0
+    assert lag["clock_offset_ms"] == pytest.approx(200.0 + 0.3 * 500 + 0.4, abs=0.1)
+    assert li.counters.lag_warnings == 0 and li.counters.unreliable_alarms == 0
+    assert any(a["state"] == "collision" for a in alarms) and not any(a["unreliable"] for a in alarms)
 
-    li, alarms = _run(db, backlog)
+
+def test_a_backlog_past_the_limit_warns_and_marks_the_alarms_unreliable(db) -> None:  # noqa: ANN001
+    # cycles 850 … 1149 cost the listener 1.5 ms each: it falls 0.5 ms further behind per cycle (150 ms by
+    # cycle 1149), then works the backlog off at 0.9 ms per cycle (back below 25 ms near cycle 1289)
+    li, alarms = _run(db, cost=lambda k: 1.5e-3 if 850 <= k < 1150 else 1e-4)
     s = li.summary()
     lag = s["lag"]
     assert lag["episodes"] == 1 and li.counters.lag_warnings == 1
-    assert lag["max_ms"] == pytest.approx(250.0, abs=0.2)  # cycle 1300: 500 cycles × 0.5 ms
+    assert lag["max_ms"] == pytest.approx(150.0, abs=1.0)
     warns = [e for e in li.events if e["kind"] == "lag"]
     assert [e["phase"] for e in warns] == ["over", "back"]
-    assert warns[0]["t"] == pytest.approx(0.9, abs=1.5e-3) and warns[0]["limit_ms"] == 50.0
-    assert warns[1]["t"] == pytest.approx(1.301, abs=1e-3)
-    assert lag["lagging_samples"] == pytest.approx(401, abs=2)  # cycles 900 … 1300
+    assert warns[0]["t"] == pytest.approx(0.950, abs=3e-3) and warns[0]["limit_ms"] == 50.0
+    assert warns[1]["t"] == pytest.approx(1.289, abs=3e-3)
+    assert lag["lagging_samples"] == pytest.approx(339, abs=5)
     # the collision at 1.2 s is detected while 200 ms behind: its alarm is marked unreliable, on the bus too
     onsets = [e for e in li.events if e["kind"] == "detection" and e["phase"] == "onset"]
     assert onsets and all(not e["reliable"] for e in onsets if 0.901 <= float(e["onset"]) <= 1.3)
@@ -134,12 +186,15 @@ def test_a_backlog_past_the_limit_warns_and_marks_the_alarms_unreliable(db) -> N
 
 
 def test_lag_limit_is_an_option_and_frames_alone_judge_a_replay(db) -> None:  # noqa: ANN001
-    li, _ = _run(db, lambda k: 0.02 * (k > 100), max_lag=0.01, lag_host=False)  # host clock ignored
+    def cost(k: int) -> float:  # cycles 100 … 149 cost 1.5 ms: 25 ms behind by cycle 149
+        return 1.5e-3 if 100 <= k < 150 else 1e-4
+
+    li, _ = _run(db, cost, max_lag=0.01, lag_host=False)  # host clock ignored
     assert li.summary()["lag"]["max_ms"] <= 0.1 and li.counters.lag_warnings == 0
-    li, _ = _run(db, lambda k: 0.02 * (k > 100), max_lag=0.01)
+    li, _ = _run(db, cost, max_lag=0.01)
     assert li.counters.lag_warnings == 1 and li.summary()["lag"]["limit_ms"] == 10.0
     with pytest.raises(Exception, match="lag limit must be > 0 s"):
-        _run(db, lambda k: 0.0, max_lag=0.0)
+        _run(db, max_lag=0.0)
 
 
 def test_status_line_shows_the_lag() -> None:

@@ -1,12 +1,22 @@
 """How far the listener is behind: latency histograms and the lag behind the bus.
 
 :class:`LatencyStats`: durations in a fixed 1 µs histogram (bounded memory). :class:`LagMeter`: the lag
-of the sample being estimated behind the bus — ``bus time now − t_sample`` (s), where the bus time now is
-the timestamp of the newest frame received and, when the host clock is given, at least the host clock
-minus the smallest transit (host time − newest frame timestamp) seen so far: a listener working off a
-backlog (frames queued in the socket or the bridge) reads old frames, and the host clock tells how old
-they are. Above ``limit`` (s, default :data:`MAX_LAG`) the listener is **lagging**: it warns, and the alarms
-it raises then are marked unreliable (they come late); it is back once the lag falls below half the limit.
+of the sample being estimated behind the bus — ``bus timestamp of the newest frame − t_sample`` (s), both on
+the bus clock (the clock that stamps the frames; over the loopback bridge the sender's, which stamps each
+frame with its sample's time).
+
+The newest frame *on the bus* is not always the newest one the listener has read: a listener working off
+a backlog (frames queued in the socket or the bridge) reads old frames. With the host clock given, the
+meter estimates the bus clock now as ``host − offset``, where ``offset`` is host − newest frame timestamp
+measured at the latest **fresh** sample: one whose frames the listener waited for (it had read every
+frame queued before them, so the newest frame it had was the newest on the bus). Between fresh samples a
+backlog shows as the host clock running ahead of the frames. The offset holds whatever separates the two
+clocks at that moment — a sender that runs late but stamps its planned sample times, the transport — so
+a late sender is not taken for a lagging listener. (The smallest host − timestamp seen over the whole run,
+used before, was: once the sender fell behind its plan, every later sample counted its lateness as lag.)
+
+Above ``limit`` (s, default :data:`MAX_LAG`) the listener is **lagging**: it warns, and the alarms it raises
+then are marked unreliable (they come late); it is back once the lag falls below half the limit.
 """
 
 from __future__ import annotations
@@ -82,7 +92,7 @@ class LagMeter:
         self.limit = float(limit)
         self.stats = LatencyStats(limit=max(20.0, 20 * self.limit), resolution=1e-4)  # 0.1 ms bins
         self.newest = -math.inf       #: timestamp of the newest frame received, s (bus clock)
-        self.transit = math.inf       #: smallest host time − newest frame timestamp seen, s
+        self.offset: float | None = None  #: host − newest frame timestamp at the latest fresh sample, s
         self.current: float | None = None  #: lag of the latest sample, s
         self.lagging = False
         self.over = 0                 #: samples estimated while lagging
@@ -93,16 +103,16 @@ class LagMeter:
         if stamp > self.newest:
             self.newest = stamp
 
-    def sample(self, t: float, host: float | None = None) -> str | None:
-        """The sample of bus time ``t`` (s) is being estimated, at host time ``host`` (s, the clock the
-        interface stamps frames with; None: judge by the frames alone). Returns ``"over"`` when the lag just
-        went above the limit, ``"back"`` when it just fell below half of it, else None."""
+    def sample(self, t: float, host: float | None = None, fresh: bool = False) -> str | None:
+        """The sample of bus time ``t`` (s) is being estimated, at host time ``host`` (s; None: judge by the
+        frames alone); ``fresh``: the listener waited for this sample's frames (see the module docstring;
+        the first sample with a host time counts as fresh). Returns ``"over"`` when the lag just went above
+        the limit, ``"back"`` when it just fell below half of it, else None."""
         now = self.newest
         if host is not None and now > -math.inf:
-            transit = host - now
-            if transit < self.transit:
-                self.transit = transit
-            now = max(now, host - self.transit)
+            if fresh or self.offset is None:
+                self.offset = host - now
+            now = max(now, host - self.offset)
         lag = now - t if now > -math.inf else 0.0
         self.current = lag
         self.stats.add(max(0.0, lag))
@@ -121,5 +131,6 @@ class LagMeter:
     def describe(self) -> dict[str, object]:
         """p50 / p99 / max (ms), the limit, samples over it and episodes, for the summary."""
         return {**self.stats.describe(), "limit_ms": round(self.limit * 1e3, 4),
+                "clock_offset_ms": None if self.offset is None else round(self.offset * 1e3, 4),
                 "current_ms": None if self.current is None else round(self.current * 1e3, 4),
                 "lagging_samples": self.over, "episodes": self.episodes, "lagging": self.lagging}

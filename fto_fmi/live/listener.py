@@ -12,9 +12,12 @@ the estimate of that cycle, in a fixed 1 µs histogram (bounded memory).
 
 The lag behind the bus (:mod:`fto_fmi.live.lag`: bus time of the newest frame received, or the host clock
 when it shows a backlog, minus the time of the sample being estimated) is measured per sample, shown in the
-status and the summary; above ``max_lag`` (default 50 ms) the listener warns (a ``lag`` event) and marks
-the alarms it raises meanwhile unreliable (``reliable: false`` on detection events, the ``unreliable`` bit
-of ``FTO_ALARM``, counted). Alarms raised within ``RESETTLE`` s of a sample the assembler flags irregular
+status and the summary. A sample counts as **fresh** for the lag meter (its frames were the newest on the
+bus) when the listener had been idle at least :data:`FRESH_GAP` periods before the frame that completed it:
+it was waiting for that frame, not reading one queued long before. Above ``max_lag`` (default 50 ms) the
+listener warns (a ``lag`` event) and marks the alarms it raises meanwhile unreliable (``reliable: false``
+on detection events, the ``unreliable`` bit of ``FTO_ALARM``, counted). Alarms raised within ``RESETTLE`` s
+of a sample the assembler flags irregular
 (its interval off the period: frames stamped on arrival by a late, bursty sender, so the observers
 integrated over wrong time steps) are marked unreliable the same way, and an ``irregular_timing`` event is
 noted; ``listen --rate`` (the grid clock) avoids it.
@@ -48,6 +51,11 @@ from .timeline import event_timeline
 
 #: Reference |τ_d| (N·m) above which the truth counts as a collision episode when scoring detection.
 TRUTH_LEVEL = 0.1
+#: Idle time before the frame that completes a cycle, in cycle periods, from which the cycle counts as fresh
+#: (the listener was waiting for its frames: see :mod:`fto_fmi.live.lag`). Working off a backlog, the time
+#: between cycles is only the reading of the next cycle's queued frames (~0.2 ms for a Panda cycle over the
+#: bridge, far less over SocketCAN).
+FRESH_GAP = 0.5
 #: Listener notes kept for the summary (memory stays bounded on long runs; the rest are only counted).
 MAX_EVENTS = 10_000
 #: errno of a send that means the interface itself is gone (down, removed): reconnect, as for a failed read.
@@ -110,7 +118,8 @@ class LiveEstimator(can.Listener):
     behind the bus (:mod:`fto_fmi.live.lag`) above which the listener warns and marks its alarms
     unreliable; ``lag_host``: judge the lag by the host clock too (live; False: by the frames' timestamps
     alone, e.g. for a replay faster than real time); ``host_clock``: that clock (s, default the wall clock,
-    the one SocketCAN and the bridge stamp frames with).
+    the one SocketCAN and the bridge stamp frames with); ``clock``: the monotonic clock of the latency and
+    of the idle time before a cycle (s, default ``time.perf_counter``).
     """
 
     def __init__(self, assembler: CycleAssembler, estimator: StreamingEstimator, *,
@@ -118,7 +127,8 @@ class LiveEstimator(can.Listener):
                  send: bool = False, recorder: Recorder | None = None,
                  on_estimate: Callable[[float, dict[str, np.ndarray]], None] | None = None,
                  max_lag: float = MAX_LAG, lag_host: bool = True,
-                 host_clock: Callable[[], float] | None = None) -> None:
+                 host_clock: Callable[[], float] | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         self.assembler = assembler
         self.estimator = estimator
         robot_names = tuple(estimator.robot.joint_names)
@@ -149,6 +159,8 @@ class LiveEstimator(can.Listener):
         self.lag = LagMeter(max_lag)
         self.lag_host = bool(lag_host)
         self.host_clock = host_clock
+        self._clock = clock
+        self._idle_from = -np.inf  # clock time the last cycle's processing ended (s)
         self.events: list[dict[str, object]] = []
         self.events_omitted = 0
         #: detection events raised so far, by level (the status line's alarm count)
@@ -170,7 +182,7 @@ class LiveEstimator(can.Listener):
         self._timing_suspect = False
         self._lock = threading.Lock()
         self.started = time.monotonic()
-        self._wall = time.time() - time.perf_counter()  # wall clock = perf_counter + this (one read a cycle)
+        self._wall = time.time() - clock()  # wall clock = clock + this (one read a cycle)
         #: absolute time (µs, the bus clock) of the first cycle; times in estimates and events are relative
         self.t0_us: int | None = None
 
@@ -189,9 +201,12 @@ class LiveEstimator(can.Listener):
                     lag.newest = stamp
                 cycles = self.assembler.feed(msg)
                 if cycles:
-                    arrival = time.perf_counter()
-                    for cycle in cycles:
-                        self._process(cycle, arrival, stamp)
+                    arrival = self._clock()
+                    period = self.assembler.period
+                    fresh = period is not None and arrival - self._idle_from >= FRESH_GAP * period
+                    for cycle in cycles:  # (more than one: held-back cycles, read long ago: not fresh)
+                        self._process(cycle, arrival, stamp, fresh=fresh)
+                        fresh = False
                 self._check_stale(stamp)
             except Exception as exc:  # noqa: BLE001 - must not reach the Notifier (it would look like a bus fault)
                 self.counters.processing_errors += 1
@@ -229,7 +244,7 @@ class LiveEstimator(can.Listener):
                 self.recorder.t0_ns = t_us * 1000
         return float((t_us - self.t0_us) * 1000) / 1e9
 
-    def _process(self, cycle: Cycle, arrival: float, stamp: float, live: bool = True) -> None:
+    def _process(self, cycle: Cycle, arrival: float, stamp: float, live: bool = True, fresh: bool = False) -> None:
         t = self._relative(cycle.t)
         if cycle.reset:
             if cycle.reason != "start":
@@ -270,7 +285,8 @@ class LiveEstimator(can.Listener):
             return
         primary = est[self.primary]
         changed = self.detector.feed(t, primary, blank=t < self._blank_until)
-        done = time.perf_counter()
+        done = self._clock()
+        self._idle_from = done
         self.latency.add(done - arrival)
         now = self._wall + done
         lag = now - stamp
@@ -279,7 +295,7 @@ class LiveEstimator(can.Listener):
         host = None
         if live and self.lag_host:
             host = now if self.host_clock is None else self.host_clock()
-        change = self.lag.sample(cycle.t, host)
+        change = self.lag.sample(cycle.t, host, fresh)
         if change is not None:
             self._lag_changed(t, change)
         self.counters.estimates += 1
@@ -347,8 +363,8 @@ class LiveEstimator(can.Listener):
             self.recorder.write_event(t, record)
 
     def resync_clock(self) -> None:
-        """Re-read the offset of the wall clock from ``perf_counter`` (run() does it every 50 ms)."""
-        self._wall = time.time() - time.perf_counter()
+        """Re-read the offset of the wall clock from the listener's clock (run() does it every 50 ms)."""
+        self._wall = time.time() - self._clock()
 
     def announce(self) -> None:
         """With ``send``: put the current alarm state on the bus (:func:`run` does it on every (re)connect
@@ -381,7 +397,7 @@ class LiveEstimator(can.Listener):
     def finish(self) -> None:
         """End of input: close the open cycle and process it."""
         with self._lock:
-            arrival = time.perf_counter()
+            arrival = self._clock()
             for cycle in self.assembler.flush():
                 self._process(cycle, arrival, cycle.t, live=False)
             if self.recorder is not None:  # events still on at the end: recorded with end = None
