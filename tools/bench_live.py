@@ -5,7 +5,13 @@ with ``--robot panda``, the 7-DOF Panda (``sim-arm --scenario panda_collision``,
 Reports frames lost (goal 0), the latency from frame receive to estimate, p50 / p99 / max (2-DOF goal p99
 <= 2 ms), the listener's lag behind the bus (bus time of the newest frame, or the host clock when it is
 ahead, minus the time of the sample being estimated; Panda goal p99 <= 5 ms), the bus-to-estimate latency
-(frame timestamp set by the bridge → estimate) and the detection delays. Both the frame clock and the grid
+(frame timestamp set by the bridge → estimate) and the detection delays.
+
+The listener runs with ``--stop-when-idle``: it stops once it has read every frame the bridge still held
+for it (``drain_s``: how long after the arm's last cycle that took; frames lost are then frames that never
+arrived, not frames in flight when the listener was stopped). The CPU time of each process (the arm, the
+listener, the bridge; ``getrusage`` of the children) is reported, and the listener's per cycle, which over
+the bridge includes python-can-remote's client. Both the frame clock and the grid
 clock (``listen --rate``) can be measured in one run (``--clocks frames,grid``); the ratio printed is p99 /
 goal. The load average is reported with the figures. The last line is one JSON object.
 
@@ -18,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -47,17 +54,31 @@ def _wait_for(path: Path, text: str, proc: subprocess.Popen, timeout: float) -> 
     raise SystemExit(f"listener not ready after {timeout} s")
 
 
+#: s without frames after which the listener stops (it has read everything the bridge held for it)
+IDLE_S = 3.0
+#: s the listener may take after the arm's last cycle to read what is still queued, before it is stopped
+DRAIN_LIMIT_S = 120.0
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of the children waited for so far."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
              robot: str = "planar2") -> dict[str, object]:
     """One sim-arm → bridge → listen run; the listener's summary and the transmitter's counts."""
     scenario, robot_args = ROBOTS[robot]
     extra = (["--rate", str(rate)] if clock == "grid" else []) + robot_args
     load = [os.getloadavg()[0]]
+    cpu0 = _children_cpu()
     with Bridge(channel="bench") as bridge:
         out_path = work / f"listen-{clock}.out"
         with open(out_path, "wb") as out:
             listener = subprocess.Popen(_cli("listen", "-i", "remote", "-c", bridge.url, "--quiet", "--observer",
-                                             observer, "--summary", str(work / f"listen-{clock}.json"), *extra),
+                                             observer, "--stop-when-idle", str(IDLE_S),
+                                             "--summary", str(work / f"listen-{clock}.json"), *extra),
                                         stdout=out, stderr=subprocess.STDOUT)
         try:
             _wait_for(out_path, "listen: ", listener, 60)
@@ -65,10 +86,19 @@ def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
                                 "--duration", str(seconds), "--rate", str(rate),
                                 "--summary", str(work / f"sim-{clock}.json")),
                            check=True, capture_output=True, timeout=seconds + 120)
+            sent_at = time.monotonic()
+            cpu_sim = _children_cpu() - cpu0
             load.append(os.getloadavg()[0])
-            time.sleep(1.0)
+            try:
+                listener.wait(DRAIN_LIMIT_S + IDLE_S)
+                drained = True
+            except subprocess.TimeoutExpired:
+                drained = False
+            drain_s = max(0.0, time.monotonic() - sent_at - IDLE_S)
         finally:
             stop_process(listener, timeout=20)
+        cpu_listener = _children_cpu() - cpu0 - cpu_sim
+    cpu_bridge = _children_cpu() - cpu0 - cpu_sim - cpu_listener
     got = json.loads((work / f"listen-{clock}.json").read_text())
     sent = json.loads((work / f"sim-{clock}.json").read_text())
     score = got["detection_score"] or {}
@@ -85,6 +115,9 @@ def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
             "lag_warnings": got["listener"].get("lag_warnings"),
             "unreliable_alarms": got["listener"].get("unreliable_alarms"),
             "load_avg_1min": [round(x, 2) for x in load],
+            "drained": drained, "drain_s": round(drain_s, 2),
+            "cpu_s": {"sim_arm": round(cpu_sim, 2), "listener": round(cpu_listener, 2), "bridge": round(cpu_bridge, 2)},
+            "listener_cpu_us_per_cycle": round(cpu_listener / max(1, got["listener"]["estimates"]) * 1e6, 1),
             "detection_delays_ms": [None if d is None else round(d * 1e3, 1) for d in delays],
             "false_alarms": false_alarms}
 
@@ -111,7 +144,9 @@ def main() -> int:
                   f"{lat['p99_ms'] / GOAL_P99_MS:.3f}; bus->estimate p99 {res['bus_latency']['p99_ms']} ms; "  # type: ignore[index]
                   f"detection delays {res['detection_delays_ms']} ms, false alarms {res['false_alarms']}; "
                   f"lag behind the bus p50 {lag.get('p50_ms')} ms, p99 {lag.get('p99_ms')} ms, max "  # type: ignore[union-attr]
-                  f"{lag.get('max_ms')} ms; load {res['load_avg_1min']}",  # type: ignore[union-attr]
+                  f"{lag.get('max_ms')} ms; read everything {res['drain_s']} s after the arm stopped; CPU s "
+                  f"{res['cpu_s']}, listener {res['listener_cpu_us_per_cycle']} µs/cycle; load "
+                  f"{res['load_avg_1min']}",  # type: ignore[union-attr]
                   flush=True)
             runs.append(res)
     if args.robot == "panda":
