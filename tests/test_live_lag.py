@@ -5,6 +5,7 @@ costs the listener a chosen time; a cycle waits until the listener is done with 
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import can
@@ -15,7 +16,7 @@ from fto_fmi.can.joint_map import JointMap
 from fto_fmi.cli.listen import _status_line, _summary_text
 from fto_fmi.live.assembler import CycleAssembler
 from fto_fmi.live.lag import LagMeter
-from fto_fmi.live.listener import LiveEstimator
+from fto_fmi.live.listener import WAITS, LiveEstimator
 from fto_fmi.live.protocol import decode_alarm, load_dbc
 from fto_fmi.live.transmitter import scenario_frames
 from fto_fmi.pipeline import StreamingEstimator, build_observers
@@ -116,23 +117,31 @@ class _Slow(StreamingEstimator):
         return super().step(*args, **kw)
 
 
-def _run(db, cost=lambda k: 1e-4, late=lambda k: 0.0, **kw):  # noqa: ANN001, ANN202
+def _run(db, cost=lambda k: 1e-4, late=lambda k: 0.0, preempt=lambda k: 0.0, model_waits=True,  # noqa: ANN001, ANN202
+         **kw):
     """The collision run's first 1.5 s (hit on joint 2 at 1.2 s) through a listener on a modelled machine:
     the frames of cycle k reach it ``late(k)`` s after their stamps (+ 0.3 ms transport), when it is done
-    with the cycles before; cycle k costs it ``cost(k)`` s (0.1 ms unless given)."""
+    with the cycles before (it blocks waiting for a frame not there yet: a voluntary switch); cycle k costs
+    it ``cost(k)`` s (0.1 ms unless given); before cycle k the OS deschedules it ``preempt(k)`` s (no wait).
+    ``model_waits=False``: the listener without the switch counter (idle time alone)."""
     scenario = SCENARIO
     if not _FRAMES:
         _FRAMES.extend(scenario_frames(db, scenario))
     obs = build_observers({"FTO": scenario.observers["FTO"]}, 2)
-    clock = [0.0]
+    clock, waits = [0.0], [0]
     li = LiveEstimator(CycleAssembler(JointMap.default(), db), _Slow(clock, cost, scenario.robot(), obs),
-                       host_clock=lambda: clock[0], clock=lambda: clock[0], send=True, **kw)
+                       host_clock=lambda: clock[0], clock=lambda: clock[0], send=True,
+                       waits=(lambda: waits[0]) if model_waits else None, **kw)
     bus = _Capture()
     li.bus = bus
     for k, frames in enumerate(_FRAMES):
+        clock[0] += preempt(k)
         for i, f in enumerate(frames):
             stamp = T0 + k * PERIOD + i * 1e-5
-            clock[0] = max(clock[0], stamp + 0.0003 + late(k))  # (a busy listener reads it when it can)
+            arrives = stamp + 0.0003 + late(k)
+            if arrives > clock[0]:  # not there yet: the listener blocks until it comes
+                waits[0] += 1
+                clock[0] = arrives
             li.on_message_received(can.Message(timestamp=stamp, arbitration_id=f.arbitration_id, data=f.data,
                                                is_extended_id=False))
     li.finish()
@@ -183,6 +192,30 @@ def test_a_backlog_past_the_limit_warns_and_marks_the_alarms_unreliable(db) -> N
     assert any(a["state"] in ("contact", "collision") and a["unreliable"] for a in alarms)
     text = _summary_text(s)
     assert "lag behind the bus" in text and "WARNING: lagged more than 50.0 ms behind the bus 1 time(s)" in text
+
+
+def test_a_listener_descheduled_during_a_backlog_has_not_caught_up(db) -> None:  # noqa: ANN001
+    """150 ms of backlog as above, and the OS takes the CPU away for 5 ms at cycle 1000 (75 ms behind): the
+    long pause before that cycle is no wait for fresh frames (no voluntary switch), so the backlog still
+    shows. Judged by the idle time alone, the pause looked like waiting and hid the 75 ms built before it."""
+    def cost(k: int) -> float:
+        return 1.5e-3 if 850 <= k < 1150 else 1e-4
+
+    def preempt(k: int) -> float:
+        return 5e-3 if k == 1000 else 0.0
+
+    li, _ = _run(db, cost=cost, preempt=preempt)
+    assert li.summary()["lag"]["max_ms"] == pytest.approx(155.0, abs=1.0)
+    li, _ = _run(db, cost=cost, preempt=preempt, model_waits=False)
+    assert li.summary()["lag"]["max_ms"] < 100.0  # what the switch counter is for
+
+
+def test_the_thread_switch_counter_counts_a_blocking_wait() -> None:
+    if WAITS is None:
+        pytest.skip("no per-thread switch counter on this system (RUSAGE_THREAD)")
+    before = WAITS()
+    time.sleep(0.01)  # blocks: a voluntary context switch
+    assert WAITS() > before
 
 
 def test_lag_limit_is_an_option_and_frames_alone_judge_a_replay(db) -> None:  # noqa: ANN001

@@ -13,8 +13,10 @@ the estimate of that cycle, in a fixed 1 µs histogram (bounded memory).
 The lag behind the bus (:mod:`fto_fmi.live.lag`: bus time of the newest frame received, or the host clock
 when it shows a backlog, minus the time of the sample being estimated) is measured per sample, shown in the
 status and the summary. A sample counts as **fresh** for the lag meter (its frames were the newest on the
-bus) when the listener had been idle at least :data:`FRESH_GAP` periods before the frame that completed it:
-it was waiting for that frame, not reading one queued long before. Above ``max_lag`` (default 50 ms) the
+bus) when the listener waited for them: at least :data:`FRESH_GAP` periods passed between the end of the
+previous cycle's work and the frame that completed this one, and (where the system counts them, Linux) the
+receiving thread blocked in between (a voluntary context switch: the socket was empty) — a thread the OS
+merely descheduled while frames were queued has not waited for them. Above ``max_lag`` (default 50 ms) the
 listener warns (a ``lag`` event) and marks the alarms it raises meanwhile unreliable (``reliable: false``
 on detection events, the ``unreliable`` bit of ``FTO_ALARM``, counted). Alarms raised within ``RESETTLE`` s
 of a sample the assembler flags irregular
@@ -31,6 +33,7 @@ counted when the bus reports them (``rx_overflows``, :class:`~fto_fmi.live.socke
 from __future__ import annotations
 
 import errno
+import resource
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -56,6 +59,14 @@ TRUTH_LEVEL = 0.1
 #: between cycles is only the reading of the next cycle's queued frames (~0.2 ms for a Panda cycle over the
 #: bridge, far less over SocketCAN).
 FRESH_GAP = 0.5
+def voluntary_switches() -> int:
+    """Voluntary context switches of the calling thread so far (it blocked: in a read of an empty socket, on
+    a lock); Linux (``RUSAGE_THREAD``)."""
+    return int(resource.getrusage(resource.RUSAGE_THREAD).ru_nvcsw)
+
+
+#: The counter of :func:`voluntary_switches` where the system has one, else None (the idle time alone).
+WAITS: Callable[[], int] | None = voluntary_switches if hasattr(resource, "RUSAGE_THREAD") else None
 #: Listener notes kept for the summary (memory stays bounded on long runs; the rest are only counted).
 MAX_EVENTS = 10_000
 #: errno of a send that means the interface itself is gone (down, removed): reconnect, as for a failed read.
@@ -119,7 +130,8 @@ class LiveEstimator(can.Listener):
     unreliable; ``lag_host``: judge the lag by the host clock too (live; False: by the frames' timestamps
     alone, e.g. for a replay faster than real time); ``host_clock``: that clock (s, default the wall clock,
     the one SocketCAN and the bridge stamp frames with); ``clock``: the monotonic clock of the latency and
-    of the idle time before a cycle (s, default ``time.perf_counter``).
+    of the idle time before a cycle (s, default ``time.perf_counter``); ``waits``: a counter that grows when
+    the receiving thread blocks (default :data:`WAITS`; None: judge freshness by the idle time alone).
     """
 
     def __init__(self, assembler: CycleAssembler, estimator: StreamingEstimator, *,
@@ -128,7 +140,8 @@ class LiveEstimator(can.Listener):
                  on_estimate: Callable[[float, dict[str, np.ndarray]], None] | None = None,
                  max_lag: float = MAX_LAG, lag_host: bool = True,
                  host_clock: Callable[[], float] | None = None,
-                 clock: Callable[[], float] = time.perf_counter) -> None:
+                 clock: Callable[[], float] = time.perf_counter,
+                 waits: Callable[[], int] | None = WAITS) -> None:
         self.assembler = assembler
         self.estimator = estimator
         robot_names = tuple(estimator.robot.joint_names)
@@ -161,6 +174,8 @@ class LiveEstimator(can.Listener):
         self.host_clock = host_clock
         self._clock = clock
         self._idle_from = -np.inf  # clock time the last cycle's processing ended (s)
+        self._waits = waits
+        self._waits_seen: tuple[int, int] = (0, -1)  # (thread id, its wait count) at the previous cycle
         self.events: list[dict[str, object]] = []
         self.events_omitted = 0
         #: detection events raised so far, by level (the status line's alarm count)
@@ -204,6 +219,10 @@ class LiveEstimator(can.Listener):
                     arrival = self._clock()
                     period = self.assembler.period
                     fresh = period is not None and arrival - self._idle_from >= FRESH_GAP * period
+                    if self._waits is not None:  # and the thread blocked meanwhile (not just descheduled)
+                        seen = (threading.get_ident(), self._waits())
+                        fresh = fresh and seen[0] == self._waits_seen[0] and seen[1] != self._waits_seen[1]
+                        self._waits_seen = seen
                     for cycle in cycles:  # (more than one: held-back cycles, read long ago: not fresh)
                         self._process(cycle, arrival, stamp, fresh=fresh)
                         fresh = False
