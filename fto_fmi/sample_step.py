@@ -10,7 +10,8 @@ Two entry points reach that one C step: :meth:`SampleStep.step_rows` goes throug
 ``fto_fmi._fto_step`` (``fmu/src/python/fto_step.c``: the sample's q, q̇, τ arrays are read in place through
 the buffer protocol, no copy, no ctypes conversion), :meth:`SampleStep.step` through ctypes on the fixed
 input buffer :attr:`SampleStep.x`. Both run ``fto_live_step3`` on the same context, bit for bit the same;
-the first is used wherever the module was built (:data:`FAST_STEP`; it needs Python's headers at install).
+the first is used wherever the module was built (:func:`fast_step_type`; it needs Python's headers at
+install).
 
 :func:`arm_observer_terms` is the planar arm's batch twin (``fto_arm_series``, one C call for N samples):
 with it ``analyze`` and the listener compute the 2-link arm's terms with the same C code, bit for bit, as
@@ -25,6 +26,7 @@ from __future__ import annotations
 import ctypes
 from collections.abc import Sequence
 from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_size_t, c_void_p
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -37,9 +39,11 @@ from .observers.terms import ObserverTerms
 MAX_OBSERVERS = 8
 
 
-def _fast_step_type() -> Any:
-    """The CPython-API step (``fto_fmi._fto_step.LiveStep``), or None where the module was not built. A
-    module older than its C sources (a source checkout not reinstalled) is a CoreError, as for the core."""
+@lru_cache(maxsize=1)
+def fast_step_type() -> Any:
+    """The CPython-API step (``fto_fmi._fto_step.LiveStep``), or None where the module was not built
+    (loaded on first use). A module older than its C sources (a source checkout not reinstalled) is a
+    CoreError, as for the core."""
     try:
         from . import _fto_step  # type: ignore[attr-defined]
     except ImportError:
@@ -53,10 +57,6 @@ def _fast_step_type() -> Any:
         raise CoreError(f"the compiled step {path.name} is older than fmu/src/python/fto_step.c; rebuild it with "
                         "`.venv/bin/pip install -e .`")
     return _fto_step.LiveStep
-
-
-#: ``fto_fmi._fto_step.LiveStep`` where the extension module was built, else None (ctypes only).
-FAST_STEP = _fast_step_type()
 
 _dp = POINTER(c_double)
 _declared = False
@@ -144,12 +144,13 @@ class SampleStep:
         self._live = None
         #: the CPython-API step ``fast(t, q, qd, tau) -> status`` on this context (None: not built)
         self.fast: Any = None
-        if FAST_STEP is not None and use_fast:
+        live_step = fast_step_type() if use_fast else None
+        if live_step is not None:
             if int(lib.fto_live_size()) != len(self._ctx):
                 raise CoreError("the compiled step and the core library disagree on fto_live's size; reinstall")
             # keep: what the context points at (the robot's tables, the observers' C states) lives as long as
             # the step, even when only the bound ``fast`` is kept
-            self._live = FAST_STEP(self._ctx, self.out, self._msg, (struct, [s._state for s in self._streams]))
+            self._live = live_step(self._ctx, self.out, self._msg, (struct, [s._state for s in self._streams]))
             self.fast = self._live.step
 
     def step(self, t: float) -> None:

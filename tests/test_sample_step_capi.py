@@ -17,14 +17,14 @@ from fto_fmi.pipeline import StreamingEstimator, build_observers
 from fto_fmi.robots.planar2 import Planar2Link
 
 PERIOD = 1e-3
-needs_capi = pytest.mark.skipif(sample_step.FAST_STEP is None, reason="fto_fmi._fto_step not built")
+needs_capi = pytest.mark.skipif(sample_step.fast_step_type() is None, reason="fto_fmi._fto_step not built")
 
 
 def test_the_capi_step_is_built_where_python_headers_exist() -> None:
     headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
     if not headers.is_file():
         pytest.skip(f"no {headers}: the optional extension cannot be built here")
-    assert sample_step.FAST_STEP is not None, "Python.h is there but fto_fmi._fto_step was not built (a warning?)"
+    assert sample_step.fast_step_type() is not None, "Python.h is there but fto_fmi._fto_step was not built"
 
 
 def _panda():  # noqa: ANN202
@@ -118,7 +118,7 @@ def test_capi_step_reports_a_bad_sample_as_the_ctypes_step_does() -> None:
 
 @needs_capi
 def test_live_step_refuses_a_context_that_is_not_one() -> None:
-    LiveStep = sample_step.FAST_STEP
+    LiveStep = sample_step.fast_step_type()
     out, msg = np.zeros(2), bytearray(64)
     from fto_fmi import _fto_step  # type: ignore[attr-defined]
 
