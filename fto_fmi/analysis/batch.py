@@ -99,9 +99,13 @@ class BatchSummary:
 
 
 def run_task(task: LogTask) -> LogOutcome:
-    """Analyse one log; an :class:`FtoError` becomes the outcome's one-line error."""
+    """Analyse one log in a worker process of a pool; an :class:`FtoError` becomes the outcome's one-line
+    error. The pool keeps the cores busy with one log per worker, so the log's writers run one after the
+    other in the worker (``threads=False``: no sink threads, no forked figures competing with the other
+    workers)."""
     try:
-        return LogOutcome(task.path, task.name, analyze_log(task.path, task.out, task.name, task.options))
+        return LogOutcome(task.path, task.name, analyze_log(task.path, task.out, task.name, task.options,
+                                                            threads=False))
     except FtoError as exc:
         return LogOutcome(task.path, task.name, error=str(exc))
 

@@ -43,7 +43,9 @@ def run_payload_task(task: LogTask, payload: bytes | None) -> LogOutcome:
             local = tmp / display_name(task.path)
             local.write_bytes(payload)
             path = str(local)
-        summary = analyze_log(path, task.out, task.name, task.options, as_log=task.path)
+        # one log per worker thread: the cluster keeps the cores busy, so the log's writers run one after
+        # the other here (no sink threads, no forked figures) instead of competing with the other workers
+        summary = analyze_log(path, task.out, task.name, task.options, as_log=task.path, threads=False)
         return LogOutcome(task.path, task.name, summary)
     except FtoError as exc:
         return LogOutcome(task.path, task.name, error=str(exc))
@@ -79,13 +81,22 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
 
 #: Dask settings of the local cluster's workers: no statistical profiler (it samples the analysing
 #: thread's stack every 10 ms, holding the GIL) and no GIL contention monitor — per-log overhead that a
-#: batch of logs does not need (the cluster has no dashboard to show them); and glibc's allocator set as
-#: ``analyze`` sets it (:mod:`fto_fmi.analysis.memory`) instead of Dask's default
+#: batch of logs does not need (the cluster has no dashboard to show them); the periodic housekeeping of
+#: the scheduler, the nannies and the workers slowed to what a batch of second-long tasks needs (Dask's
+#: defaults — an event-loop health tick every 20 ms, a psutil system sample every 0.5 s, a memory check
+#: every 0.1 s, the active memory manager every 2 s, the cluster's repr every 0.5 s — cost an idle
+#: 2-worker cluster 12 % of a core here, 2 % so; memory limits are still enforced, at most 1 s late); and
+#: glibc's allocator set as ``analyze`` sets it (:mod:`fto_fmi.analysis.memory`) instead of Dask's default
 #: ``MALLOC_TRIM_THRESHOLD_=65536``, which also pins the mmap threshold at 128 KiB: every array above it
 #: mapped and unmapped anew, 15 % more CPU per log here.
 LOCAL_WORKER_CONFIG: dict[str, object] = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.scheduler.active-memory-manager.start": False,
+    "distributed.deploy.cluster-repr-interval": "10s",
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": TRIM_THRESHOLD,
     "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": MMAP_THRESHOLD,
 }

@@ -21,18 +21,20 @@ SUMMARY_FILE = "summary.json"
 
 
 def write_outputs(analysis: Analysis, source: Path | None, root: OutputRoot | str | os.PathLike[str], name: str,
-                  label: str, options: AnalyzeOptions, stages: StageListener | None = None) -> LogSummary:
+                  label: str, options: AnalyzeOptions, stages: StageListener | None = None,
+                  threads: bool = True) -> LogSummary:
     """Write every output of one log as the folder ``name`` of ``root`` (atomically); return the summary.
 
     ``stages`` hears the ``write`` stage: one unit per writer (the sinks, the report, the summary), each
-    announced by name as it ends."""
+    announced by name as it ends. ``threads``: the sinks side by side (see
+    :func:`~fto_fmi.analysis.sinks.write_all`); False in a batch worker, where other logs use the cores."""
     root = root if isinstance(root, OutputRoot) else OutputRoot(root)
     tmp = root.staging(name)
     try:
         if stages is not None:
             stages.stage("write", float(len(wanted_sinks(options)) + options.report + 1), " writers")
         on_sink = None if stages is None else (lambda sink: stages.advance(1.0, sink))
-        files = write_all(analysis, tmp, LogJob(source, label, options), on_sink=on_sink)
+        files = write_all(analysis, tmp, LogJob(source, label, options), threads=threads, on_sink=on_sink)
         summary = analysis.summary
         if options.report:  # the page lists every output, itself and summary.json included
             from ..report import REPORT_NAME, write_report
@@ -59,12 +61,14 @@ def write_outputs(analysis: Analysis, source: Path | None, root: OutputRoot | st
 
 def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, options: AnalyzeOptions,
                 progress: Progress | None = None, on_read: Progress | None = None,
-                as_log: str | None = None, stages: StageListener | None = None) -> LogSummary:
+                as_log: str | None = None, stages: StageListener | None = None,
+                threads: bool = True) -> LogSummary:
     """Read, analyse and write one log (a local path or a URL) into ``out_root/name``; return its summary.
 
     ``on_read(n)`` hears the number of samples once read; ``progress(k)`` the samples estimated, per chunk;
     ``stages`` every stage (read, estimate, write: see :mod:`fto_fmi.analysis.progress`);
-    ``as_log``: the input's name to record when ``path`` is a copy of it (same bytes).
+    ``as_log``: the input's name to record when ``path`` is a copy of it (same bytes); ``threads``: see
+    :func:`write_outputs`.
     """
     text = os.fspath(path)
     if stages is not None:
@@ -84,7 +88,8 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
             analysis.summary.read_report.source = as_log
         analysis.summary.input = stamp
         analysis.summary.options_fingerprint = options.fingerprint()
-        return write_outputs(analysis, source, out_root, name, display_name(as_log or text), options, stages)
+        return write_outputs(analysis, source, out_root, name, display_name(as_log or text), options, stages,
+                             threads=threads)
 
 
 def _both(first: Progress | None, second: Progress) -> Progress:
