@@ -12,6 +12,7 @@ import io
 from collections.abc import Sequence
 from typing import Any
 
+from .arrow_columns import column, table
 from .store import OutputRoot
 from .summary import LogSummary
 
@@ -22,6 +23,9 @@ LEVELS = ("contact", "collision")
 
 #: A noise floor this many times the fleet's median for the joint marks the robot in fleet.png.
 NOISE_OUTLIER = 3.0
+
+#: inches right of the bars for the joints' legend in fleet.png.
+LEGEND_WIDTH = 1.2
 
 
 def robot_of(summary: LogSummary) -> str:
@@ -99,10 +103,13 @@ def events_rows(root: OutputRoot, summaries: Sequence[LogSummary]) -> Any:
             column_types={k: v for k, v in types.items() if k not in ("log", "robot")},
             strings_can_be_null=False))
         n = t.num_rows
-        t = t.add_column(0, "robot", pa.array([robot_of(s)] * n, pa.string()))
-        t = t.add_column(0, "log", pa.array([s.name] * n, pa.string()))
-        tables.append(t.select(schema.names).cast(schema))
-    return pa.concat_tables(tables) if tables else schema.empty_table()
+        t = t.add_column(0, "robot", column(pa, [robot_of(s)] * n, pa.string()))
+        t = t.add_column(0, "log", column(pa, [s.name] * n, pa.string()))
+        t = t.select(schema.names)
+        # the CSV was read with the schema's types: a cast (which imports pyarrow.compute, ~0.15 s) only for
+        # a file whose columns came out otherwise
+        tables.append(t if t.schema.equals(schema) else t.cast(schema))
+    return pa.concat_tables(tables) if tables else table(pa, {name: [] for name in schema.names}, schema)
 
 
 def _parquet_bytes(table: Any) -> bytes:
@@ -121,7 +128,7 @@ def write_fleet(root: OutputRoot, summaries: Sequence[LogSummary], plots: bool =
     except ImportError:
         return []
     rows = fleet_rows(summaries)
-    root.write_bytes(FLEET_FILE, _parquet_bytes(pa.table(rows, schema=_fleet_schema(pa))))
+    root.write_bytes(FLEET_FILE, _parquet_bytes(table(pa, rows, _fleet_schema(pa))))
     root.write_bytes(EVENTS_FILE, _parquet_bytes(events_rows(root, summaries)))
     files = [FLEET_FILE, EVENTS_FILE]
     if plots and summaries:
@@ -138,6 +145,8 @@ def fleet_figure(rows: dict[str, list[Any]], dpi: int = 100) -> bytes:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    from ..plots import PNG_COMPRESS_LEVEL
+
     first = rows["observer"][0]
     keep = [i for i, o in enumerate(rows["observer"]) if o == first]
     robots = sorted({rows["robot"][i] for i in keep})
@@ -153,9 +162,19 @@ def fleet_figure(rows: dict[str, list[Any]], dpi: int = 100) -> bytes:
             minutes = sum(rows["span [s]"][i] for i in sel) / 60.0
             events = sum(rows["contact_events"][i] + rows["collision_events"][i] for i in sel)
             rate[r, j] = events / minutes if minutes > 0 else 0.0
-    fig = Figure(figsize=(max(6.0, 1.0 + 0.5 * len(robots) * max(1, len(joints)) ** 0.5), 6.4))
+    rotate = len(robots) > 8
+    # fixed margins (inches) instead of tight_layout (which lays every text out once more: ~0.3 s): the
+    # joints' legend in a column of its own right of the bars (never over one, no "best" search), rotated
+    # robot names given room by their length (≈ 0.06 in of height per character at 45°)
+    width = max(6.0, 1.0 + 0.5 * len(robots) * max(1, len(joints)) ** 0.5) + LEGEND_WIDTH
+    height = 6.4
+    bottom = 0.75 + (0.06 * max(len(r) for r in robots) if rotate else 0.0)
+    fig = Figure(figsize=(width, height + (bottom - 0.75)))
     FigureCanvasAgg(fig)
+    height = fig.get_figheight()
     ax_noise, ax_rate = fig.subplots(2, 1, sharex=True)
+    fig.subplots_adjust(left=1.15 / width, right=1 - (LEGEND_WIDTH + 0.1) / width, bottom=bottom / height,
+                        top=1 - 0.4 / height, hspace=0.35 / ((height - bottom - 0.4) / 2))
     x = np.arange(len(robots))
     width = 0.8 / max(1, len(joints))
     fleet_median = np.nanmedian(noise, axis=0) if np.isfinite(noise).any() else np.full(len(joints), np.nan)
@@ -169,20 +188,27 @@ def fleet_figure(rows: dict[str, list[Any]], dpi: int = 100) -> bytes:
                 ax_noise.annotate("noisy", (pos[r], noise[r, j]), ha="center", va="bottom", color="tab:red",
                                   fontsize="small")
     if np.isfinite(noise).any() and np.nanmin(noise[noise > 0], initial=np.inf) < np.inf:
+        from matplotlib.ticker import LogFormatter
+
         ax_noise.set_yscale("log")
+        # plain numbers (0.04, 0.1) on the log axis, labelled as the log scale's default labels them: its
+        # 10⁻¹ notation would build the mathtext parser, ~0.4 s, for these labels alone
+        ax_noise.yaxis.set_major_formatter(LogFormatter(10))
+        ax_noise.yaxis.set_minor_formatter(LogFormatter(10, labelOnlyBase=False))
         top = float(np.nanmax(noise))
         ax_noise.set_ylim(top=top * 1.6)  # room for the "noisy" marks above the highest bar
     ax_noise.set_ylabel(f"noise floor σ [N·m]\n({first}, lead-in, median of logs)")
-    ax_noise.set_title(f"fleet: {len(set(rows['log']))} logs, {len(robots)} robots")
+    # y given: no search for tick labels above the axes (there are none), ~0.1 s less per title
+    ax_noise.set_title(f"fleet: {len(set(rows['log']))} logs, {len(robots)} robots", y=1.0)
     ax_rate.set_ylabel("events per minute\n(contact + collision)")
-    ax_rate.set_xticks(x, robots, rotation=45 if len(robots) > 8 else 0, ha="right" if len(robots) > 8 else "center")
+    ax_rate.set_xticks(x, robots, rotation=45 if rotate else 0, ha="right" if rotate else "center")
     ax_rate.set_xlabel("robot (the folder of its logs)")
     for ax in (ax_noise, ax_rate):
         ax.grid(True, axis="y", alpha=0.3)
-    ax_noise.legend(title="joint", fontsize="small", ncol=min(len(joints), 4))
-    fig.tight_layout()
+    ax_noise.legend(title="joint", fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                    borderaxespad=0.0)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return buf.getvalue()
 
 
