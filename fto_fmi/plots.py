@@ -28,7 +28,7 @@ OBSERVER_STYLES: dict[str, dict[str, object]] = {
     "FTO_basic": {"color": "tab:pink", "linestyle": "-"},
 }
 
-#: Envelope buckets per line (about two per pixel column of the default figure).
+#: Envelope buckets per line at most (a PNG gets one per pixel column of its axes, fewer where narrower).
 BUCKETS = 1000
 
 #: zlib level of the PNGs: 1 encodes several times faster than the default 6, files ~1.5x larger.
@@ -110,15 +110,26 @@ def _zoom_window(t: np.ndarray, joint: int, reference: np.ndarray | None,
     return (lo, hi) if hi > lo and (hi - lo) < 0.8 * float(t[-1] - t[0]) else None
 
 
+def envelope_buckets(ax: object, fmt: str, dpi: int) -> int:
+    """Envelope buckets for a line on ``ax``: one per pixel column of the axes in a PNG of ``dpi`` (the
+    minimum and maximum of each column are what the column shows), at most :data:`BUCKETS`; a vector format
+    (zoomable) gets :data:`BUCKETS`."""
+    if fmt != "png":
+        return BUCKETS
+    width_in = ax.get_position().width * ax.get_figure().get_figwidth()  # type: ignore[attr-defined]
+    return max(1, min(BUCKETS, int(np.ceil(width_in * dpi))))
+
+
 def _draw(ax: object, t: np.ndarray, series: Sequence[tuple[str, np.ndarray, dict[str, object]]],
-          window: tuple[float, float] | None) -> None:
-    """Plot each (label, y, style) on ax, restricted to the window (s) and reduced to an envelope."""
+          window: tuple[float, float] | None, buckets: int = BUCKETS) -> None:
+    """Plot each (label, y, style) on ax, restricted to the window (s) and reduced to an envelope of
+    ``buckets``."""
     if window is not None:
         lo, hi = np.searchsorted(t, window[0]), np.searchsorted(t, window[1], side="right")
         t = t[lo:hi]
     for label, y, style in series:
         yy = y if window is None else y[lo:hi]
-        et, ey = envelope(t, yy)
+        et, ey = envelope(t, yy, buckets)
         ax.plot(et, ey, label=label, **style)  # type: ignore[attr-defined]
 
 
@@ -219,7 +230,7 @@ def overview_figure(path: str | Path, t: np.ndarray, joint_names: Sequence[str],
         series = [(observer, estimate[:, j], style)]
         if reference is not None:
             series.insert(0, ("reference τ_ext", reference[:, j], {"color": "black", "linewidth": 1.2, "zorder": 2}))
-        _draw(ax, t, series, None)
+        _draw(ax, t, series, None, envelope_buckets(ax, fmt, dpi))
         if thresholds is not None:
             hi = float(thresholds.pair("collision")[1][j])
             for sign in (1, -1):
@@ -280,7 +291,7 @@ def joint_figure(path: str | Path, t: np.ndarray, joint: int, joint_name: str,
     for col in range(n_cols):
         window = zoom if col == 1 else None
         ax = axes[0, col]
-        _draw(ax, t, top, window)
+        _draw(ax, t, top, window, envelope_buckets(ax, fmt, dpi))
         if thresholds is not None and names:
             for level, ls in (("contact", ":"), ("collision", "--")):
                 hi = float(thresholds.pair(level)[1][joint])
@@ -294,7 +305,7 @@ def joint_figure(path: str | Path, t: np.ndarray, joint: int, joint_name: str,
                      y=TITLE_Y)
         ax.set_ylabel("external torque τ_ext [N·m]")
         if has_ref:
-            _draw(axes[1, col], t, err, window)
+            _draw(axes[1, col], t, err, window, envelope_buckets(axes[1, col], fmt, dpi))
             axes[1, col].axhline(0.0, color="black", linewidth=0.8)
             axes[1, col].set_title(f"{joint_name}: estimation error" if col == 0
                                    else "estimation error (zoom)", y=TITLE_Y)

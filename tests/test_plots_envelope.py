@@ -94,3 +94,24 @@ def test_the_rgb_png_has_the_pixels_of_matplotlibs_rgba_png(tmp_path: Path) -> N
     with Image.open(tmp_path / "ours.png") as im:
         assert im.mode == "RGB" and im.info.get("Software", "").startswith("Matplotlib")
     assert np.array_equal(_pixels(tmp_path / "mpl.png"), _pixels(tmp_path / "ours.png"))
+
+
+def test_a_png_line_has_two_points_per_pixel_column_at_most(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures: list = []
+    real = plots._save
+    monkeypatch.setattr(plots, "_save", lambda fig, path, fmt, dpi: (figures.append(fig), real(fig, path, fmt, dpi))[1])
+    n = 1_000_000
+    t = np.arange(n) * 1e-3
+    est = np.random.default_rng(3).normal(0.0, 1.0, (n, 1))
+    ref = np.where(t > 500.0, 3.0, 0.0)[:, None]  # a disturbance: the figure gets its zoom column
+    for fmt in ("png", "svg"):
+        plots.joint_figure(tmp_path / f"j.{fmt}", t, 0, "j0", {"FTO": est}, reference=ref, dpi=110, fmt=fmt)
+        ax = figures[-1].axes[0]
+        columns = ax.get_window_extent().width * 110 / figures[-1].dpi  # the axes' width in PNG pixels
+        line = next(ln for ln in ax.get_lines() if ln.get_label() == "FTO")
+        if fmt == "png":
+            assert plots.envelope_buckets(ax, fmt, 110) == int(np.ceil(columns)) < plots.BUCKETS
+            assert len(line.get_xdata()) <= 2 * np.ceil(columns) + 2
+        else:  # a vector figure can be zoomed: the full envelope
+            assert plots.envelope_buckets(ax, fmt, 110) == plots.BUCKETS
+        assert np.max(line.get_ydata()) == np.max(est) and np.min(line.get_ydata()) == np.min(est)

@@ -111,21 +111,25 @@ def run_task(task: LogTask) -> LogOutcome:
 
 
 #: Modules a forkserver imports once for all workers (what a job needs besides this module).
-WORKER_PRELOAD: tuple[str, ...] = ("fto_fmi.analysis", "fto_fmi.logs", "fto_fmi.plots",
-                                   "matplotlib.backends.backend_agg")
+WORKER_PRELOAD: tuple[str, ...] = ("fto_fmi.analysis", "fto_fmi.logs")
+
+#: ...and when the jobs draw figures (matplotlib's import alone is ~0.6–1 s of CPU: not paid without plots).
+FIGURE_PRELOAD: tuple[str, ...] = ("fto_fmi.plots", "matplotlib.figure", "matplotlib.backends.backend_agg")
 
 
-def _pool_context(mp: Any) -> Any:
+def _pool_context(mp: Any, figures: bool = True) -> Any:
     """``fork`` while this process has a single thread (instant workers that share the imports), else a
-    ``forkserver`` with the job's modules preloaded (forking a threaded process is unsafe)."""
+    ``forkserver`` with the job's modules preloaded (forking a threaded process is unsafe); ``figures``:
+    the jobs draw figures, preload matplotlib too."""
     import threading
 
+    preload = [*WORKER_PRELOAD, *(FIGURE_PRELOAD if figures else ())]
     if threading.active_count() == 1 and "fork" in mp.get_all_start_methods():
-        for name in WORKER_PRELOAD:  # imported once here, inherited by every worker
+        for name in preload:  # imported once here, inherited by every worker
             importlib.import_module(name)
         return mp.get_context("fork")
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    ctx.set_forkserver_preload(preload)
     return ctx
 
 
@@ -134,7 +138,8 @@ def run_in_processes(tasks: Sequence[LogTask], jobs: int) -> Iterator[LogOutcome
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=_pool_context(mp)) as pool:
+    figures = any(task.options.plots for task in tasks)
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=_pool_context(mp, figures)) as pool:
         futures = [pool.submit(run_task, task) for task in tasks]
         for fut in as_completed(futures):
             yield fut.result()
