@@ -10,7 +10,8 @@ same run; goal: speed-up >= 1.7x on 2 cores.
    first-call costs; timed apart), then times the same ``analyze_logs`` on it (``scheduler=``): the fair
    comparison of the two sides' per-log work. The speed-up is printed that way and also with the cluster's
    start and the warm-up counted (what a one-off ``--workers`` run of these logs pays).
-5. Prints the walls, the CPU time (user + sys) of this process and of the workers, logs/s and the load
+5. Prints the walls, the CPU time (user + sys) of this process and of the workers, the CPU per log both
+   ways and their ratio (the Dask side's overhead, which the load does not blur), logs/s and the load
    average before and after (other work on the machine's cores lowers the speed-up). The last line is one
    JSON object.
 
@@ -106,6 +107,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{args.workers} Dask workers {wall_dask:.2f} s ({args.logs / wall_dask:.2f} logs/s, workers' CPU "
               f"{cpu_dask:.2f} s, this process with the scheduler {cpu_here:.2f} s); speed-up {speedup:.2f}x "
               f"(goal {GOAL_SPEEDUP}x, ratio {speedup / GOAL_SPEEDUP:.2f})")
+        cpu_dask_total = cpu_dask + cpu_here
+        print(f"  CPU per log: --jobs 1 {cpu_serial / args.logs:.3f} s, Dask {cpu_dask_total / args.logs:.3f} s "
+              f"(workers, scheduler and client; ratio {cpu_dask_total / cpu_serial:.2f}): what the workers' "
+              "parallelism has to pay for, whatever the load")
         print(f"  cluster start {start_s:.2f} s, warm-up (one log per worker) {warm_s:.2f} s; counting both "
               f"the speed-up is {cold:.2f}x; load average {load_before[0]:.2f} before, {load_after[0]:.2f} "
               f"after on {os.cpu_count()} CPUs")
@@ -113,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
                           "workers": args.workers, "plots": args.plots, "jobs1_s": round(wall_serial, 3),
                           "jobs1_cpu_s": round(cpu_serial, 3), "dask_s": round(wall_dask, 3),
                           "dask_workers_cpu_s": round(cpu_dask, 3), "dask_scheduler_process_cpu_s": round(cpu_here, 3),
+                          "cpu_per_log_jobs1_s": round(cpu_serial / args.logs, 4),
+                          "cpu_per_log_dask_s": round(cpu_dask_total / args.logs, 4),
+                          "dask_to_jobs1_cpu_ratio": round(cpu_dask_total / cpu_serial, 3),
                           "cluster_start_s": round(start_s, 3),
                           "warm_up_s": round(warm_s, 3), "speedup": round(speedup, 3),
                           "speedup_with_start_and_warm_up": round(cold, 3), "goal_speedup": GOAL_SPEEDUP,
