@@ -4,18 +4,21 @@ same run; goal: speed-up >= 1.7x on 2 cores.
 1. Makes one log (not timed) with ``tools/make_sample_logs.py --samples N`` (the paper motion at 1 kHz,
    JointState + ground truth) and copies it to ``--logs`` names (the same bytes: a fleet of equal logs).
 2. Analyses one copy here first (not timed: imports and caches warm, as in a long-running process).
-3. Times :func:`fto_fmi.analysis.analyze_logs` over all copies with ``jobs=1``.
-4. Starts a local cluster of ``--workers`` processes (one thread each, 127.0.0.1, as ``--workers`` does;
-   timed apart), warms every worker as step 2 warmed this process (one log analysed on each: imports,
-   first-call costs; timed apart), then times the same ``analyze_logs`` on it (``scheduler=``): the fair
-   comparison of the two sides' per-log work. The speed-up is printed that way and also with the cluster's
-   start and the warm-up counted (what a one-off ``--workers`` run of these logs pays).
+3. Starts a local cluster of ``--workers`` processes (one thread each, 127.0.0.1, as ``--workers`` does;
+   timed apart) and warms every worker as step 2 warmed this process (one log analysed on each: imports,
+   first-call costs; timed apart).
+4. Times :func:`fto_fmi.analysis.analyze_logs` with ``jobs=1`` and on the cluster (``scheduler=``) in
+   ``--rounds`` turns, each side on the same slice of the logs per turn, which side goes first
+   alternating: on a shared machine a burst of other work then falls on both sides alike instead of on
+   whichever ran during it (the idle cluster, ~2 % of a core, is up during the ``--jobs 1`` turns too).
+   The speed-up is the ratio of the summed walls, also printed with the cluster's start and the warm-up
+   counted (what a one-off ``--workers`` run of these logs pays).
 5. Prints the walls, the CPU time (user + sys) of this process and of the workers, the CPU per log both
    ways and their ratio (the Dask side's overhead, which the load does not blur), logs/s and the load
    average before and after (other work on the machine's cores lowers the speed-up). The last line is one
    JSON object.
 
-    .venv/bin/python tools/bench_fleet.py [--logs 40] [--samples 20000] [--workers 2] [--plots]
+    .venv/bin/python tools/bench_fleet.py [--logs 40] [--samples 20000] [--workers 2] [--rounds 4] [--plots]
 """
 
 from __future__ import annotations
@@ -54,9 +57,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=20_000, help="samples per log")
     ap.add_argument("--workers", type=int, default=2, help="Dask worker processes")
     ap.add_argument("--plots", action="store_true", help="also write the per-joint PNGs")
+    ap.add_argument("--rounds", type=int, default=4,
+                    help="both sides take turns on this many equal slices of the logs")
     args = ap.parse_args(argv)
-    if args.logs < 2 or args.samples < 1000 or args.workers < 1:
-        ap.error("need --logs >= 2, --samples >= 1000, --workers >= 1")
+    if args.logs < 2 or args.samples < 1000 or args.workers < 1 or not 1 <= args.rounds <= args.logs:
+        ap.error("need --logs >= 2, --samples >= 1000, --workers >= 1, 1 <= --rounds <= --logs")
     from dask.distributed import Client
 
     from fto_fmi.analysis import AnalyzeOptions, analyze_logs
@@ -78,28 +83,41 @@ def main(argv: list[str] | None = None) -> int:
         return_freed_memory()  # the allocator as `analyze` and the local cluster's workers set it
         analyze_logs(paths[:1], work / "warm", opts)
         load_before = os.getloadavg()
-        t, c = time.perf_counter(), _cpu()
-        serial = analyze_logs(paths, work / "jobs1", opts, jobs=1)
-        wall_serial, cpu_serial = time.perf_counter() - t, _cpu() - c
         t = time.perf_counter()
         cluster = local_cluster(args.workers)  # what --workers starts
         client = Client(cluster)
         start_s = time.perf_counter() - t
+        wall_serial = cpu_serial = wall_dask = cpu_here = cpu_dask = 0.0
+        failed: list[object] = []
+        done = 0
         try:
             t = time.perf_counter()
             client.run(_warm_worker, str(one), str(work / "warm-workers"), opts)
             warm_s = time.perf_counter() - t
-            cpu0 = client.run(_cpu)
-            t, c = time.perf_counter(), _cpu()
-            dask = analyze_logs(paths, work / "dask", opts, scheduler=cluster.scheduler_address)
-            wall_dask, cpu_here = time.perf_counter() - t, _cpu() - c  # here: the scheduler, the client
-            cpu_dask = sum(client.run(_cpu).values()) - sum(cpu0.values())
+            for r in range(args.rounds):  # both sides in turns on equal slices: a burst of load hits both
+                part = paths[r::args.rounds]
+                for side in (("jobs1", "dask") if r % 2 == 0 else ("dask", "jobs1")):
+                    if side == "jobs1":
+                        t, c = time.perf_counter(), _cpu()
+                        serial = analyze_logs(part, work / f"jobs1-{r}", opts, jobs=1)
+                        wall_serial += time.perf_counter() - t
+                        cpu_serial += _cpu() - c
+                        failed += serial.failed
+                    else:
+                        cpu0 = client.run(_cpu)
+                        t, c = time.perf_counter(), _cpu()
+                        dask = analyze_logs(part, work / f"dask-{r}", opts, scheduler=cluster.scheduler_address)
+                        wall_dask += time.perf_counter() - t
+                        cpu_here += _cpu() - c  # here: the scheduler, the client
+                        cpu_dask += sum(client.run(_cpu).values()) - sum(cpu0.values())
+                        failed += dask.failed
+                        done += len(dask.logs)
         finally:
             client.close()
             cluster.close()
         load_after = os.getloadavg()
-        if serial.failed or dask.failed or len(dask.logs) != args.logs:
-            raise SystemExit(f"bench_fleet: failures: {serial.failed or dask.failed}")
+        if failed or done != args.logs:
+            raise SystemExit(f"bench_fleet: failures: {failed}")
         speedup = wall_serial / wall_dask
         cold = wall_serial / (start_s + warm_s + wall_dask)
         print(f"{args.logs} logs of {args.samples} samples (every output{'' if args.plots else ' but plots'}): "
@@ -115,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
               f"the speed-up is {cold:.2f}x; load average {load_before[0]:.2f} before, {load_after[0]:.2f} "
               f"after on {os.cpu_count()} CPUs")
         print(json.dumps({"bench": "fleet", "logs": args.logs, "samples_per_log": args.samples,
-                          "workers": args.workers, "plots": args.plots, "jobs1_s": round(wall_serial, 3),
+                          "workers": args.workers, "rounds": args.rounds, "plots": args.plots,
+                          "jobs1_s": round(wall_serial, 3),
                           "jobs1_cpu_s": round(cpu_serial, 3), "dask_s": round(wall_dask, 3),
                           "dask_workers_cpu_s": round(cpu_dask, 3), "dask_scheduler_process_cpu_s": round(cpu_here, 3),
                           "cpu_per_log_jobs1_s": round(cpu_serial / args.logs, 4),
