@@ -74,7 +74,9 @@ class McapWriter:
     """
 
     def __init__(self, path: str | Path, *, compression: str = "zstd", chunk_size: int = 1 << 20,
-                 profile: str = "ros2") -> None:
+                 profile: str = "ros2", level: int | None = None, crc: bool = True) -> None:
+        """``level``: the zstd level (default 1; negative levels are faster, compress less); ``crc``: the
+        chunks' CRC-32 of their records (0, "not computed" in the MCAP spec, without it)."""
         if compression not in ("zstd", "lz4", ""):
             raise ParameterError(f"mcap writer: compression must be 'zstd', 'lz4' or '', got {compression!r}")
         if chunk_size < 1024:
@@ -82,6 +84,9 @@ class McapWriter:
         self.path = Path(path)
         self.compression = compression
         self.chunk_size = int(chunk_size)
+        self.level = 1 if level is None else int(level)
+        self.crc = bool(crc)
+        self._zstd: Any = None
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         try:
             self._fh = open(self._tmp, "wb")  # noqa: SIM115 - closed in close()/abort()
@@ -141,6 +146,25 @@ class McapWriter:
         rec = _MSG_FIXED.pack(0x05, 22 + len(data), channel_id, sequence, int(log_time_ns), int(pub)) + data
         self._add(np.frombuffer(rec, dtype=np.uint8), np.zeros(1, dtype=np.int64),
                   np.array([channel_id], dtype=np.uint16), np.array([int(log_time_ns)], dtype=np.int64))
+
+    def write_messages(self, channel_id: int, log_times_ns: np.ndarray, payloads: Sequence[bytes]) -> None:
+        """B messages of any sizes on one channel, as one batch: ``payloads`` (encoded data), ``log_times_ns``
+        [B] (also the publish times)."""
+        self._check_open()
+        if channel_id not in self._channels:
+            raise ParameterError(f"mcap writer: unknown channel id {channel_id}")
+        times = np.asarray(log_times_ns, dtype=np.int64).reshape(-1)
+        if times.size != len(payloads):
+            raise ParameterError(f"mcap writer: {times.size} times for {len(payloads)} messages")
+        if times.size == 0:
+            return
+        pack = _MSG_FIXED.pack
+        records = [pack(0x05, 22 + len(d), channel_id, 0, t, t) + d for d, t in zip(payloads, times.tolist(),
+                                                                                  strict=True)]
+        sizes = np.fromiter((len(r) for r in records), dtype=np.int64, count=len(records))
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        self._add(np.frombuffer(b"".join(records), dtype=np.uint8), starts,
+                  np.full(times.size, channel_id, dtype=np.uint16), times)
 
     def write_rows(self, channel_id: int, log_times_ns: np.ndarray, rows: np.ndarray) -> None:
         """B messages of equal size on one channel: ``rows`` [B, size] uint8, ``log_times_ns`` [B]."""
@@ -320,7 +344,7 @@ class McapWriter:
 
     # ----------------------------------------------------------------- chunks
     def _reset_chunk(self) -> None:
-        self._pieces: list[bytes] = []
+        self._pieces: list[np.ndarray] = []
         self._size = 0
         self._index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._c_min: int | None = None
@@ -338,7 +362,7 @@ class McapWriter:
             j = min(max(j, i + 1), n)
             lo = int(starts[i])
             hi = total if j == n else int(starts[j])
-            self._pieces.append(data[lo:hi].tobytes())
+            self._pieces.append(data[lo:hi])  # a view: the callers never change ``data`` afterwards
             for cid in np.unique(channel_ids[i:j]):
                 sel = np.flatnonzero(channel_ids[i:j] == cid) + i
                 self._index.setdefault(int(cid), []).append((times[sel], starts[sel] - lo + self._size))
@@ -355,19 +379,22 @@ class McapWriter:
     def _flush_chunk(self) -> None:
         if not self._pieces:
             return
-        raw = b"".join(self._pieces)
+        raw: Any = self._pieces[0] if len(self._pieces) == 1 else b"".join(self._pieces)
+        size = int(raw.nbytes) if isinstance(raw, np.ndarray) else len(raw)
         if self.compression == "zstd":
-            import zstandard
-            payload = zstandard.ZstdCompressor(level=1).compress(raw)
+            if self._zstd is None:
+                import zstandard
+                self._zstd = zstandard.ZstdCompressor(level=self.level)
+            payload = self._zstd.compress(raw)
         elif self.compression == "lz4":
             import lz4.frame
-            payload = lz4.frame.compress(raw)
+            payload = lz4.frame.compress(raw, block_size=lz4.frame.BLOCKSIZE_MAX4MB, block_linked=False)
         else:
             payload = raw
         assert self._c_min is not None and self._c_max is not None
         start = self._fh.tell()
         comp = self.compression.encode()
-        head = struct.pack("<QQQI", self._c_min, self._c_max, len(raw), zlib.crc32(raw))
+        head = struct.pack("<QQQI", self._c_min, self._c_max, size, zlib.crc32(raw) if self.crc else 0)
         head += struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(payload))
         self._fh.write(struct.pack("<BQ", 0x06, len(head) + len(payload)))
         self._fh.write(head)
@@ -389,7 +416,8 @@ class McapWriter:
             message_start_time=self._c_min, message_end_time=self._c_max, chunk_start_offset=start,
             chunk_length=chunk_length, message_index_offsets=offsets,
             message_index_length=self._fh.tell() - index_start, compression=self.compression,
-            compressed_size=len(payload), uncompressed_size=len(raw)))
+            compressed_size=int(payload.nbytes) if isinstance(payload, np.ndarray) else len(payload),
+            uncompressed_size=size))
         self._t_min = self._c_min if self._t_min is None else min(self._t_min, self._c_min)
         self._t_max = self._c_max if self._t_max is None else max(self._t_max, self._c_max)
         self._reset_chunk()

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import TracebackType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,6 +17,7 @@ from ...samples import JointSamples
 from ..compute import read_report
 
 if TYPE_CHECKING:
+    from ...detect import Event
     from ..compute import Analysis
     from ..options import AnalyzeOptions
     from . import LogJob
@@ -40,14 +43,111 @@ EVENT_SCHEMA: dict[str, object] = {
 #: Topic of the collision events in the overlay.
 EVENTS_TOPIC = "/fto/events"
 
-#: Chunk compression of the overlay: lz4 compresses ~4x faster than zstd here (an overlay is a working
-#: file, written often); Foxglove, PlotJuggler and the mcap libraries read both.
-OVERLAY_COMPRESSION = "lz4"
+#: Chunk compression of the overlay: zstd at a negative ("fast") level compresses these JointState records
+#: as fast as lz4 and 1.4x smaller (fewer bytes to write); Foxglove, PlotJuggler and the mcap libraries
+#: read it.
+OVERLAY_COMPRESSION = "zstd"
+#: zstd level of the overlay's chunks.
+OVERLAY_ZSTD_LEVEL = -3
+#: bytes of records per overlay chunk.
+OVERLAY_CHUNK = 4 << 20
 
 
 def estimate_topic(observer: str) -> str:
     """The overlay topic of an observer's estimate: ``/fto/<observer>/tau_ext``."""
     return f"/fto/{observer}/tau_ext"
+
+
+class OverlayWriter:
+    """``overlay.mcap`` written as the analysis goes (:func:`write_overlay` for what it holds): the input
+    first (:meth:`copy_input` or :meth:`input_samples` chunk by chunk), the estimates chunk by chunk
+    (:meth:`estimates`), the events and the metadata at the end (:meth:`finish`). Chunks: 4 MiB, zstd at
+    level :data:`OVERLAY_ZSTD_LEVEL`, no CRC (an overlay is a working file, rewritten at every analysis).
+    As a context manager: an error inside the block leaves no file."""
+
+    def __init__(self, target: Path) -> None:
+        from ...logs.mcap_io import McapWriter
+
+        self.writer = McapWriter(target, compression=OVERLAY_COMPRESSION, level=OVERLAY_ZSTD_LEVEL,
+                                 chunk_size=OVERLAY_CHUNK, crc=False)
+        self._description_written = False
+
+    def copy_input(self, source: Path, *, allow_truncated: bool, truncated: bool) -> dict[str, int]:
+        """The input MCAP's messages and metadata, raw (an input that is itself an overlay: its old estimates
+        and observer metadata left out); topic → messages copied. ``truncated``: the reader kept the
+        complete records of a cut-off input (with ``allow_truncated``): so does the copy."""
+        try:
+            return self.writer.copy_from(source, skip_prefix="/fto/", skip_metadata=("fto_observers",))
+        except LogError:
+            # the scanner yields every complete record before it reports the cut: keep those
+            if not (allow_truncated and truncated):
+                raise
+            return {}
+
+    def input_samples(self, names: Sequence[str], stamp_ns: np.ndarray, log_ns: np.ndarray, q: np.ndarray,
+                      qd: np.ndarray, tau: np.ndarray, reference: np.ndarray | None,
+                      description: str | None = None) -> None:
+        """Joint states as read (``/joint_states``, ``/ground_truth/tau_ext``) on their stamps and log times
+        (ns); the robot description once, at the first sample's log time."""
+        from ...logs.joint_states import GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC
+
+        w = self.writer
+        w.write_joint_states(JOINT_STATES_TOPIC, stamp_ns, names, q, qd, tau, log_times_ns=log_ns)
+        if reference is not None:
+            w.write_joint_states(GROUND_TRUTH_TOPIC, stamp_ns, names, np.zeros((len(stamp_ns), 0)), None,
+                                 reference, log_times_ns=log_ns)
+        if description is not None and not self._description_written and len(log_ns):
+            w.write_string(ROBOT_DESCRIPTION_TOPIC, int(log_ns[0]), description)
+            self._description_written = True
+
+    def estimates(self, names: Sequence[str], stamp_ns: np.ndarray, log_ns: np.ndarray,
+                  tau_ext: Mapping[str, np.ndarray]) -> None:
+        """``/fto/<observer>/tau_ext`` (JointState, effort = τ̂_ext [m, n] N·m) of the samples at those
+        stamps and log times (ns)."""
+        empty = np.zeros((len(stamp_ns), 0))
+        for name, tau in tau_ext.items():
+            self.writer.write_joint_states(estimate_topic(name), stamp_ns, names, empty, None, tau,
+                                           log_times_ns=log_ns)
+
+    def finish(self, events: Sequence[tuple[str, Event, int, int]], params: Mapping[str, Mapping[str, object]],
+               thresholds: Mapping[str, dict[str, object] | None], backend: str) -> None:
+        """The events (observer, event, stamp and log time of its onset sample in ns; in onset order), one
+        ``/fto/events`` message each, batch-encoded; the metadata ``fto_observers``; close the file."""
+        from ...logs import cdr
+
+        def num(x: float | None) -> float:
+            return math.nan if x is None else float(x)
+
+        w = self.writer
+        if events:
+            cid = w._topic_channel(EVENTS_TOPIC, cdr.COLLISION_EVENT, "ros2msg", cdr.COLLISION_EVENT_MSGDEF.encode(),
+                                   "cdr")
+            payloads = [cdr.encode_collision_event(stamp, name, ev.joint_name, ev.joint, ev.level,
+                                                   (ev.onset, num(ev.end), num(ev.duration), ev.peak, ev.peak_time))
+                        for name, ev, stamp, _log in events]
+            w.write_messages(cid, np.array([log for *_x, log in events], dtype=np.int64), payloads)
+        meta = {name: json.dumps(dict(p), sort_keys=True) for name, p in params.items()}
+        for name, thr in thresholds.items():
+            if thr is not None:
+                meta[f"{name}.thresholds"] = json.dumps(thr)
+        meta["backend"] = backend
+        meta["fto_fmi_version"] = __version__
+        w.add_metadata("fto_observers", meta)
+        w.close()
+
+    def __enter__(self) -> OverlayWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc_type is not None:
+            self.writer.abort()
+
+
+def copies_input(source: Path | None, decompressed: bool) -> bool:
+    """Whether the overlay copies the input raw: a single MCAP file whose messages were not compressed one
+    by one (rosbag2's message compression is decompressed and written as read)."""
+    return source is not None and source.is_file() and source.suffix.lower() == ".mcap" and not decompressed
 
 
 def write_overlay(analysis: Analysis, source: Path | None, target: Path,
@@ -61,10 +161,9 @@ def write_overlay(analysis: Analysis, source: Path | None, target: Path,
     parameters and thresholds as the metadata record ``fto_observers``. Returns topic → messages copied
     from an MCAP input. With ``allow_truncated`` a cut-off input is copied up to its last complete record
     (as the reader read it)."""
-    from ...logs import cdr
     from ...logs.assemble import T0_KEY
-    from ...logs.joint_states import ROBOT_DESCRIPTION_TOPIC, clock_times
-    from ...logs.mcap_io import McapWriter, seconds_to_ns
+    from ...logs.joint_states import clock_times
+    from ...logs.mcap_io import seconds_to_ns
 
     s = analysis.samples
     t0_ns = int(s.meta.get(T0_KEY, 0))  # type: ignore[call-overload]
@@ -73,45 +172,24 @@ def write_overlay(analysis: Analysis, source: Path | None, target: Path,
         log_ns = stamp_ns = seconds_to_ns(s.t, t0_ns)
     else:
         log_ns, stamp_ns = clocks
-    empty = np.zeros((len(s), 0))
     copied: dict[str, int] = {}
     counters = analysis.summary.read_report.counters
-    decompressed = bool(counters.get("messages_decompressed"))
-    with McapWriter(target, compression=OVERLAY_COMPRESSION) as writer:
-        if source is not None and source.is_file() and source.suffix.lower() == ".mcap" and not decompressed:
-            try:
-                # an input that is itself an overlay (or a live recording): its old estimates are replaced
-                copied = writer.copy_from(source, skip_prefix="/fto/", skip_metadata=("fto_observers",))
-            except LogError:
-                # the scanner yields every complete record before it reports the cut: keep those
-                if not (allow_truncated and _was_truncated(s)):
-                    raise
+    with OverlayWriter(target) as out:
+        if copies_input(source, bool(counters.get("messages_decompressed"))):
+            assert source is not None
+            copied = out.copy_input(source, allow_truncated=allow_truncated, truncated=_was_truncated(s))
         else:
-            writer.write_samples(s, t0_ns=t0_ns if clocks is None else None)
             description = s.meta.get("robot_description")
-            if isinstance(description, str):
-                writer.write_string(ROBOT_DESCRIPTION_TOPIC, int(log_ns[0]), description)
-        for name, tau in analysis.estimates.tau_ext.items():
-            writer.write_joint_states(estimate_topic(name), stamp_ns, s.joint_names, empty, None, tau,
-                                      log_times_ns=log_ns)
+            out.input_samples(s.joint_names, stamp_ns, log_ns, s.q, s.qd, s.tau, s.tau_ext_ref,
+                              description if isinstance(description, str) else None)
+        out.estimates(s.joint_names, stamp_ns, log_ns, analysis.estimates.tau_ext)
         events = [(name, ev) for name, det in analysis.detections.items() for ev in det.events]
         events.sort(key=lambda item: (item[1].onset_index, item[0]))
-        for name, ev in events:
-            k = ev.onset_index
-
-            def num(x: float | None) -> float:
-                return math.nan if x is None else float(x)
-            data = cdr.encode_collision_event(int(stamp_ns[k]), name, ev.joint_name, ev.joint, ev.level,
-                                              (ev.onset, num(ev.end), num(ev.duration), ev.peak, ev.peak_time))
-            writer.write_cdr(EVENTS_TOPIC, int(log_ns[k]), cdr.COLLISION_EVENT, cdr.COLLISION_EVENT_MSGDEF, data)
-        meta = {name: json.dumps(params, sort_keys=True)
-                for name, params in analysis.estimates.params.items()}
-        for name, det in analysis.detections.items():
-            if det.thresholds is not None:
-                meta[f"{name}.thresholds"] = json.dumps(det.thresholds.describe(s.joint_names))
-        meta["backend"] = analysis.summary.backend
-        meta["fto_fmi_version"] = __version__
-        writer.add_metadata("fto_observers", meta)
+        out.finish([(name, ev, int(stamp_ns[ev.onset_index]), int(log_ns[ev.onset_index])) for name, ev in events],
+                   analysis.estimates.params,
+                   {name: det.thresholds.describe(s.joint_names) if det.thresholds is not None else None
+                    for name, det in analysis.detections.items()},
+                   analysis.summary.backend)
     return copied
 
 

@@ -1,11 +1,16 @@
 """``estimates.csv`` (and ``estimates.parquet`` when pyarrow is installed): ``t [s]`` and, per observer and
 joint, ``<observer>_tau_ext_<joint> [N*m]``, plus the reference ``tau_ext_<joint> [N*m]`` when the log
-carries one (N for a prismatic joint). Floats round-trip exactly."""
+carries one (N for a prismatic joint). Floats round-trip exactly.
+
+:class:`TableWriter` writes them incrementally (in batches of :data:`TABLE_BATCH` rows): the whole-record
+sink hands it the record at once, the chunked analysis (:mod:`fto_fmi.analysis.chunked`) one chunk at a time.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -17,22 +22,29 @@ if TYPE_CHECKING:
 
 #: Rows per batch when writing estimates.csv / .parquet (bounds the writers' memory; one Parquet row group).
 TABLE_BATCH = 1 << 16
+CSV_FILE = "estimates.csv"
+PARQUET_FILE = "estimates.parquet"
+
+
+def estimate_columns(t: np.ndarray, joint_names: Sequence[str], units: Mapping[str, str],
+                     tau_ext: Mapping[str, np.ndarray], reference: np.ndarray | None) -> dict[str, np.ndarray]:
+    """Column name (with unit) → values: ``t [s]``, every estimate [N, n], the reference [N, n] if any (s,
+    N·m; N for a prismatic joint, ``units[joint] == "N"``)."""
+    unit = {jn: "N" if units.get(jn) == "N" else "N*m" for jn in joint_names}  # prismatic joints: force
+    cols: dict[str, np.ndarray] = {"t [s]": t}
+    for name, tau in tau_ext.items():
+        for j, jn in enumerate(joint_names):
+            cols[f"{name}_tau_ext_{jn} [{unit[jn]}]"] = tau[:, j]
+    if reference is not None:
+        for j, jn in enumerate(joint_names):
+            cols[f"tau_ext_{jn} [{unit[jn]}]"] = reference[:, j]
+    return cols
 
 
 def estimates_table(analysis: Analysis) -> dict[str, np.ndarray]:
-    """Column name (with unit) → values: ``t [s]``, every estimate, the reference if any (s, N·m; N for a
-    prismatic joint)."""
+    """The analysis' columns (:func:`estimate_columns`)."""
     s = analysis.samples
-    units = analysis.summary.units
-    unit = {jn: "N" if units.get(jn) == "N" else "N*m" for jn in s.joint_names}  # prismatic joints: force
-    cols: dict[str, np.ndarray] = {"t [s]": s.t}
-    for name, tau in analysis.estimates.tau_ext.items():
-        for j, jn in enumerate(s.joint_names):
-            cols[f"{name}_tau_ext_{jn} [{unit[jn]}]"] = tau[:, j]
-    if s.tau_ext_ref is not None:
-        for j, jn in enumerate(s.joint_names):
-            cols[f"tau_ext_{jn} [{unit[jn]}]"] = s.tau_ext_ref[:, j]
-    return cols
+    return estimate_columns(s.t, s.joint_names, analysis.summary.units, analysis.estimates.tau_ext, s.tau_ext_ref)
 
 
 def _arrow_f64(pa: Any, values: np.ndarray) -> Any:
@@ -41,53 +53,96 @@ def _arrow_f64(pa: Any, values: np.ndarray) -> Any:
     return pa.Array.from_buffers(pa.float64(), arr.size, [None, pa.py_buffer(arr)])
 
 
-def _batches(pa: Any, cols: dict[str, np.ndarray], schema: Any) -> Iterator[Any]:
-    """The table in record batches of :data:`TABLE_BATCH` rows (each column copied contiguous per batch)."""
-    n = len(next(iter(cols.values())))
-    for start in range(0, n, TABLE_BATCH):
-        yield pa.RecordBatch.from_arrays([_arrow_f64(pa, cols[k][start:start + TABLE_BATCH]) for k in cols],
-                                         schema=schema)
+class TableWriter:
+    """estimates.csv (+ .parquet) in ``folder``, written as columns arrive (:meth:`write`), finished by
+    :meth:`close` (or a ``with`` block; an error inside it leaves the partial files for the caller's staging
+    folder to discard). pyarrow's C++ writers when installed (Parquet: plain encoding, no dictionary — the
+    floats are all distinct — snappy pages, a row group per batch; the CSV and Parquet batches written
+    side by side in two threads, the writers release the GIL), else pandas."""
+
+    def __init__(self, folder: Path, columns: Sequence[str], parquet: bool) -> None:
+        self.folder = folder
+        self.columns = list(columns)
+        self.files = [CSV_FILE]
+        self._rows = 0
+        self._csv: Any = None
+        self._pq: Any = None
+        self._pool: Any = None
+        try:
+            import pyarrow as pa
+            import pyarrow.csv as pacsv
+        except ImportError:
+            self._pa = None
+            return
+        self._pa = pa
+        self._schema = pa.schema([(name, pa.float64()) for name in self.columns])
+        self._csv = pacsv.CSVWriter(str(folder / CSV_FILE), self._schema)
+        if parquet:
+            from concurrent.futures import ThreadPoolExecutor
+
+            import pyarrow.parquet as pq
+
+            self._pq = pq.ParquetWriter(str(folder / PARQUET_FILE), self._schema, use_dictionary=False,
+                                        write_statistics=["t [s]"])
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="fto-parquet")
+            self.files.append(PARQUET_FILE)
+
+    def write(self, cols: Mapping[str, np.ndarray]) -> None:
+        """Append rows: ``cols`` maps every column name (in order) to its values [m]."""
+        if list(cols) != self.columns:
+            raise ValueError(f"table writer: columns {list(cols)} are not {self.columns}")
+        n = len(next(iter(cols.values())))
+        if self._pa is None:
+            import pandas as pd
+
+            pd.DataFrame(dict(cols)).to_csv(self.folder / CSV_FILE, index=False, float_format="%.17g",
+                                            mode="w" if self._rows == 0 else "a", header=self._rows == 0)
+            self._rows += n
+            return
+        pa = self._pa
+        for start in range(0, n, TABLE_BATCH):
+            batch = pa.RecordBatch.from_arrays(
+                [_arrow_f64(pa, cols[k][start:start + TABLE_BATCH]) for k in self.columns], schema=self._schema)
+            done = self._pool.submit(self._pq.write_batch, batch) if self._pq is not None else None
+            self._csv.write_batch(batch)
+            if done is not None:
+                done.result()
+        self._rows += n
+
+    def close(self) -> list[str]:
+        """Finish the files; return their names."""
+        if self._pa is None:
+            if self._rows == 0:
+                import pandas as pd
+
+                pd.DataFrame({k: [] for k in self.columns}).to_csv(self.folder / CSV_FILE, index=False)
+            return self.files
+        try:
+            self._csv.close()
+            if self._pq is not None:
+                self._pq.close()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown()
+            self._pa.default_memory_pool().release_unused()
+        return self.files
+
+    def __enter__(self) -> TableWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc_type is None:
+            self.close()
+        elif self._pool is not None:
+            self._pool.shutdown()
 
 
 def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> list[str]:
-    """estimates.csv (+ .parquet): pyarrow's C++ writers when installed (in batches of
-    :data:`TABLE_BATCH` rows, so memory stays bounded; the two files written side by side in threads, the
-    writers release the GIL), else pandas. Floats round-trip exactly."""
-    written = ["estimates.csv"]
-    try:
-        import pyarrow as pa
-        import pyarrow.csv as pacsv
-    except ImportError:
-        import pandas as pd
-
-        pd.DataFrame(cols).to_csv(folder / "estimates.csv", index=False, float_format="%.17g")
-        return written
-    schema = pa.schema([(name, pa.float64()) for name in cols])
-
-    def write_csv() -> None:
-        with pacsv.CSVWriter(str(folder / "estimates.csv"), schema) as writer:
-            for batch in _batches(pa, cols, schema):
-                writer.write_batch(batch)
-
-    def write_parquet() -> None:
-        import pyarrow.parquet as pq
-
-        with pq.ParquetWriter(str(folder / "estimates.parquet"), schema) as writer:
-            for batch in _batches(pa, cols, schema):
-                writer.write_batch(batch)
-
-    if parquet:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(1, thread_name_prefix="fto-parquet") as pool:
-            pq_done = pool.submit(write_parquet)
-            write_csv()
-            pq_done.result()
-        written.append("estimates.parquet")
-    else:
-        write_csv()
-    pa.default_memory_pool().release_unused()
-    return written
+    """estimates.csv (+ .parquet) of the whole table at once (:class:`TableWriter`)."""
+    with TableWriter(folder, list(cols), parquet) as writer:
+        writer.write(cols)
+    return writer.files
 
 
 def wanted(options: AnalyzeOptions) -> bool:
