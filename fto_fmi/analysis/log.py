@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import FtoError
 from ..samples import JointSamples
+from .chunked import use_chunked
 from .compute import Analysis, read_samples, run_analysis
 from .options import AnalyzeOptions, Progress
 from .progress import StageListener, watch_read
@@ -26,14 +28,23 @@ def write_outputs(analysis: Analysis, source: Path | None, root: OutputRoot | st
 
     ``stages`` hears the ``write`` stage: one unit per writer (the sinks, the report, the summary), each
     announced by name as it ends."""
-    root = root if isinstance(root, OutputRoot) else OutputRoot(root)
-    tmp = root.staging(name)
-    try:
+    def sinks(tmp: Path) -> tuple[list[str], LogSummary]:
         if stages is not None:
             stages.stage("write", float(len(wanted_sinks(options)) + options.report + 1), " writers")
         on_sink = None if stages is None else (lambda sink: stages.advance(1.0, sink))
-        files = write_all(analysis, tmp, LogJob(source, label, options), on_sink=on_sink)
-        summary = analysis.summary
+        return write_all(analysis, tmp, LogJob(source, label, options), on_sink=on_sink), analysis.summary
+    return publish_outputs(root, name, options, sinks, stages)
+
+
+def publish_outputs(root: OutputRoot | str | os.PathLike[str], name: str, options: AnalyzeOptions,
+                    produce: Callable[[Path], tuple[list[str], LogSummary]],
+                    stages: StageListener | None = None) -> LogSummary:
+    """``produce(folder)`` (the outputs written into a staging folder: their names and the summary), then
+    the report and summary.json, the folder published as ``name`` of ``root`` atomically; the summary."""
+    root = root if isinstance(root, OutputRoot) else OutputRoot(root)
+    tmp = root.staging(name)
+    try:
+        files, summary = produce(tmp)
         if options.report:  # the page lists every output, itself and summary.json included
             from ..report import REPORT_NAME, write_report
 
@@ -71,6 +82,8 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
         stages.begin(name)
     stamp = input_stamp(text)
     with local_input(text) as source:
+        if use_chunked(source, options):
+            return _analyze_chunked(source, text, out_root, name, options, progress, on_read, as_log, stamp, stages)
         with watch_read(source, stages):
             samples = read_samples(source, options)
         if on_read is not None:
@@ -85,6 +98,34 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
         analysis.summary.input = stamp
         analysis.summary.options_fingerprint = options.fingerprint()
         return write_outputs(analysis, source, out_root, name, display_name(as_log or text), options, stages)
+
+
+def _analyze_chunked(source: Path, text: str, out_root: str | Path | OutputRoot, name: str, options: AnalyzeOptions,
+                     progress: Progress | None, on_read: Progress | None, as_log: str | None, stamp: object,
+                     stages: StageListener | None) -> LogSummary:
+    """:func:`analyze_log` through :func:`fto_fmi.analysis.chunked.analyze_chunked` (read, estimate and write
+    as one stage, told per chunk)."""
+    from .chunked import analyze_chunked
+
+    def planned(n: int) -> None:
+        if on_read is not None:
+            on_read(n)
+        if stages is not None:
+            stages.stage("estimate", float(n), " samples")
+
+    tell = progress if stages is None else _both(progress, lambda k: stages.advance(float(k)))
+
+    def produce(tmp: Path) -> tuple[list[str], LogSummary]:
+        result, files = analyze_chunked(source, tmp, options, log=as_log or text, name=name, progress=tell,
+                                        on_plan=planned)
+        summary = result.summary
+        if as_log is not None:
+            summary.source = as_log
+            summary.read_report.source = as_log
+        summary.input = stamp  # type: ignore[assignment]
+        summary.options_fingerprint = options.fingerprint()
+        return files, summary
+    return publish_outputs(out_root, name, options, produce, stages)
 
 
 def _both(first: Progress | None, second: Progress) -> Progress:

@@ -70,6 +70,11 @@ class AnalyzeOptions:
     overlay: bool = True
     #: report.html per log (and index.html for the run)
     report: bool = True
+    #: "auto" (an MCAP file of 1 GiB or more is analysed in chunks), "always" or "never"
+    #: (:mod:`fto_fmi.analysis.chunked`)
+    chunked: str = "auto"
+    #: samples per chunk of the chunked analysis
+    chunk_rows: int = 1 << 16
 
     def describe(self) -> dict[str, object]:
         """JSON-ready options (what the summary records about how it was made)."""

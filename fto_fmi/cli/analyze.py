@@ -88,6 +88,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--no-report", action="store_true",
                    help="skip report.html (per log) and index.html (the run)")
     p.add_argument("--no-overlay", action="store_true", help="skip overlay.mcap (input + estimates + events)")
+    big = p.add_argument_group("long logs (analysis in chunks, memory bounded by the chunk)")
+    big.add_argument("--chunked", choices=("auto", "always", "never"), default="auto",
+                     help="analyse an MCAP file chunk by chunk: 'auto' (default) from 1 GiB on (~10^7 samples), "
+                          "'always', or 'never'; same estimates, events and scores as in memory, no figures")
+    big.add_argument("--in-memory", action="store_true", help="the whole log in memory (= --chunked never)")
+    big.add_argument("--chunk-rows", type=int, default=1 << 16, metavar="N",
+                     help="samples per chunk of the chunked analysis (default %(default)s)")
     add_result_options(p, "the combined summary (as OUT/summary.json has it, with the output folder)")
     p.set_defaults(func=run)
 
@@ -138,8 +145,15 @@ def options_from_args(args: argparse.Namespace) -> AnalyzeOptions:
         joint_map=args.joint_map, dbc=args.dbc, rate=args.rate, topic=args.topic, start=args.start, end=args.end,
         backend=args.backend, detection=_detection(args),
         plots=not args.no_plots, overlay=not args.no_overlay, plot_format=args.plot_format,
-        report=not args.no_report,
+        report=not args.no_report, chunked="never" if args.in_memory else args.chunked,
+        chunk_rows=_chunk_rows(args.chunk_rows),
     )
+
+
+def _chunk_rows(rows: int) -> int:
+    if rows < 100:
+        raise ParameterError(f"--chunk-rows must be >= 100 samples, got {rows}")
+    return rows
 
 
 def _ms(x: float | None) -> str:
