@@ -144,20 +144,35 @@ def test_events_and_episodes_span_chunk_boundaries(both: dict[str, Path]) -> Non
     assert sum(s["observers"][o]["events_total"] for o in s["observers"]) == events.size
 
 
-def _messages(path: Path) -> list[tuple[str, int, bytes]]:
-    """Every message of an MCAP file through the mcap library's reader (topic, log time, data), sorted."""
+def _messages(path: Path) -> list[tuple[int, int, bytes]]:
+    """Every message of an MCAP file (channel id, log time, data), sorted."""
+    from fto_fmi.logs.mcap_scan import McapScanner, MessageBatch
+
+    out = []
+    for item in McapScanner(path):
+        if isinstance(item, MessageBatch):
+            out += [(int(c), int(t), item.payload(i)) for i, (c, t) in enumerate(zip(item.channel_ids, item.log_times,
+                                                                                     strict=True))]
+    return sorted(out)
+
+
+def _counts(path: Path) -> dict[str, int]:
+    """Topic → messages, from the summary through the mcap library's reader (it checks the file's index)."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as fh:
-        return sorted((ch.topic, m.log_time, bytes(m.data)) for _s, ch, m in make_reader(fh).iter_messages())
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.statistics is not None
+    return {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
 
 
 def test_chunked_overlay_holds_the_same_messages(both: dict[str, Path], log: Path) -> None:
-    mem, chk = _messages(both["memory"] / "overlay.mcap"), _messages(both["chunks"] / "overlay.mcap")
-    assert mem == chk
-    topics = {m[0] for m in mem}
-    assert {"/fto/FTO/tau_ext", "/fto/events", "/joint_states", "/ground_truth/tau_ext"} <= topics
-    assert sum(1 for m in mem if m[0] == "/joint_states") == N + 1  # the input copied whole, duplicate too
+    mem, chk = both["memory"] / "overlay.mcap", both["chunks"] / "overlay.mcap"
+    assert _counts(mem) == _counts(chk)
+    counts = _counts(chk)
+    assert counts["/joint_states"] == N + 1  # the input copied whole, the duplicate too
+    assert counts["/fto/FTO/tau_ext"] == N and counts["/fto/events"] > 0
+    assert _messages(mem) == _messages(chk)
 
 
 def test_sample_chunks_cover_the_record_once(log: Path) -> None:
@@ -188,7 +203,8 @@ def test_aggregate_findings_equal_record_findings() -> None:
     dt = np.diff(t)
     got = findings_from_aggregates(
         n_rows=n, median_dt=float(np.median(dt)), span=np.ptp(q, axis=0),
-        travel=np.sum(np.abs(qd[1:]) * dt[:, None], axis=0), frozen=tuple(np.all(x == x[:1], axis=0) for x in (q, qd, tau)),
+        travel=np.sum(np.abs(qd[1:]) * dt[:, None], axis=0),
+        frozen=tuple(np.all(x == x[:1], axis=0) for x in (q, qd, tau)),
         first=(q[0], qd[0], tau[0]), peak=np.abs(q).max(axis=0), names=names, velocity_recorded=True)
     want = record_findings(t, q, qd, tau, names)
     assert got == want and {f.key for f in want} == {"position_out_of_range", "position_frozen", "velocity_frozen",
