@@ -279,6 +279,13 @@ class _LastAbove:
         self.idx = np.concatenate([self.idx[keep], k0 + rec])
         self.t_next = np.concatenate([self.t_next[keep], nxt[rec]])
 
+    def prune(self, floor: float) -> None:
+        """Forget the candidates at or below ``floor`` (N·m): the band will not be lower (it is at least
+        ``settle_fraction`` · |episode peak|), so they can never be the last above it."""
+        keep = self.err > floor
+        if not keep.all():
+            self.err, self.idx, self.t_next = self.err[keep], self.idx[keep], self.t_next[keep]
+
     def settling(self, band: float) -> float:
         """:func:`fto_fmi.metrics.settling_time` of the window with this band (N·m)."""
         above = np.flatnonzero(self.err > band)
@@ -296,6 +303,8 @@ class _Episodes:
     n: int
     level: float
     observers: tuple[str, ...]
+    fraction: float  #: settle_fraction: the settling band is at least this times |episode peak|
+    floor: dict[int, float] = field(default_factory=dict)  #: joint → band floor of its last closed episode
     done: list[Episode] = field(default_factory=list)
     open: dict[int, list[float]] = field(default_factory=dict)  # joint → [onset t, onset k, |peak|, peak]
     on: np.ndarray = field(init=False)
@@ -353,6 +362,7 @@ class _Episodes:
             w = self.window.get((name, j))
             if w is not None:
                 w.end = k
+                w.prune(self.floor.get(j, 0.0))  # the release window after the episode before
             settle = _LastAbove(float(t[c]), k)
             self.window[(name, j)] = settle
             self.windows[(name, k, j)] = [settle, None]
@@ -361,8 +371,10 @@ class _Episodes:
         k = k0 + c
         o = self.open.pop(j)
         self.done.append(Episode(j, o[0], float(t[c]), o[3], int(o[1]), k))
+        self.floor[j] = self.fraction * abs(o[3])
         for name in self.observers:
             self.window[(name, j)].end = k
+            self.window[(name, j)].prune(self.floor[j])
             release = _LastAbove(float(t[c]), k)
             self.window[(name, j)] = release
             self.windows[(name, int(o[1]), j)][1] = release
@@ -437,7 +449,7 @@ def analyze_chunked(source: Path, folder: Path, options: AnalyzeOptions, *, rows
     has_ref = plan.reference
     detectors = {nm: _Detector(names, options.detection) for nm in obs_names}
     running = {nm: _Running(robot.n) for nm in obs_names} if has_ref else {}
-    episodes = _Episodes(robot.n, options.ref_level, obs_names) if has_ref else None
+    episodes = _Episodes(robot.n, options.ref_level, obs_names, options.settle_fraction) if has_ref else None
     lead_until: float | None = None
     head: list[tuple[np.ndarray, dict[str, np.ndarray], np.ndarray | None]] = []
     resets_at: list[ResetAt] = []
@@ -452,7 +464,7 @@ def analyze_chunked(source: Path, folder: Path, options: AnalyzeOptions, *, rows
     files: list[str] = []
     pool = ThreadPoolExecutor(len(streams)) if backend == "core" and len(streams) > 1 else None
     try:
-        with TableWriter(folder, list(cols), options.parquet) as tables:
+        with TableWriter(folder, list(cols), options.parquet, options.csv) as tables:
             overlay = OverlayWriter(folder / OVERLAY_FILE) if options.overlay else None
             try:
                 if overlay is not None:

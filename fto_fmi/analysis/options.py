@@ -67,6 +67,8 @@ class AnalyzeOptions:
     #: file format of the figures: png, svg or pdf
     plot_format: str = "png"
     parquet: bool = True
+    #: estimates.csv (a 10⁸-sample log's is ~15 GB: ``--no-csv`` keeps the Parquet file only)
+    csv: bool = True
     overlay: bool = True
     #: report.html per log (and index.html for the run)
     report: bool = True

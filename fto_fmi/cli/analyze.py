@@ -92,6 +92,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     big.add_argument("--chunked", choices=("auto", "always", "never"), default="auto",
                      help="analyse an MCAP file chunk by chunk: 'auto' (default) from 1 GiB on (~10^7 samples), "
                           "'always', or 'never'; same estimates, events and scores as in memory, no figures")
+    big.add_argument("--no-csv", action="store_true",
+                     help="skip estimates.csv (estimates.parquet only: 10^8 samples are ~15 GB of CSV text)")
     big.add_argument("--in-memory", action="store_true", help="the whole log in memory (= --chunked never)")
     big.add_argument("--chunk-rows", type=int, default=1 << 16, metavar="N",
                      help="samples per chunk of the chunked analysis (default %(default)s)")
@@ -145,7 +147,7 @@ def options_from_args(args: argparse.Namespace) -> AnalyzeOptions:
         joint_map=args.joint_map, dbc=args.dbc, rate=args.rate, topic=args.topic, start=args.start, end=args.end,
         backend=args.backend, detection=_detection(args),
         plots=not args.no_plots, overlay=not args.no_overlay, plot_format=args.plot_format,
-        report=not args.no_report, chunked="never" if args.in_memory else args.chunked,
+        report=not args.no_report, csv=not args.no_csv, chunked="never" if args.in_memory else args.chunked,
         chunk_rows=_chunk_rows(args.chunk_rows),
     )
 

@@ -60,10 +60,10 @@ class TableWriter:
     floats are all distinct — snappy pages, a row group per batch; the CSV and Parquet batches written
     side by side in two threads, the writers release the GIL), else pandas."""
 
-    def __init__(self, folder: Path, columns: Sequence[str], parquet: bool) -> None:
+    def __init__(self, folder: Path, columns: Sequence[str], parquet: bool, csv: bool = True) -> None:
         self.folder = folder
         self.columns = list(columns)
-        self.files = [CSV_FILE]
+        self.files = [CSV_FILE] if csv or not parquet else []
         self._rows = 0
         self._csv: Any = None
         self._pq: Any = None
@@ -76,7 +76,8 @@ class TableWriter:
             return
         self._pa = pa
         self._schema = pa.schema([(name, pa.float64()) for name in self.columns])
-        self._csv = pacsv.CSVWriter(str(folder / CSV_FILE), self._schema)
+        if self.files:
+            self._csv = pacsv.CSVWriter(str(folder / CSV_FILE), self._schema)
         if parquet:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -104,7 +105,8 @@ class TableWriter:
             batch = pa.RecordBatch.from_arrays(
                 [_arrow_f64(pa, cols[k][start:start + TABLE_BATCH]) for k in self.columns], schema=self._schema)
             done = self._pool.submit(self._pq.write_batch, batch) if self._pq is not None else None
-            self._csv.write_batch(batch)
+            if self._csv is not None:
+                self._csv.write_batch(batch)
             if done is not None:
                 done.result()
         self._rows += n
@@ -118,7 +120,8 @@ class TableWriter:
                 pd.DataFrame({k: [] for k in self.columns}).to_csv(self.folder / CSV_FILE, index=False)
             return self.files
         try:
-            self._csv.close()
+            if self._csv is not None:
+                self._csv.close()
             if self._pq is not None:
                 self._pq.close()
         finally:
@@ -138,18 +141,20 @@ class TableWriter:
             self._pool.shutdown()
 
 
-def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool) -> list[str]:
-    """estimates.csv (+ .parquet) of the whole table at once (:class:`TableWriter`)."""
-    with TableWriter(folder, list(cols), parquet) as writer:
+def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool, csv: bool = True) -> list[str]:
+    """estimates.csv (+ .parquet) of the whole table at once (:class:`TableWriter`); without ``csv`` (and
+    with ``parquet`` and pyarrow) the Parquet file only."""
+    with TableWriter(folder, list(cols), parquet, csv) as writer:
         writer.write(cols)
     return writer.files
 
 
 def wanted(options: AnalyzeOptions) -> bool:
-    """Always written (the Parquet file only with ``options.parquet`` and pyarrow)."""
+    """Always written (the Parquet file only with ``options.parquet`` and pyarrow; the CSV file unless
+    ``options.csv`` is off and the Parquet file is written)."""
     return True
 
 
 def write(analysis: Analysis, folder: Path, job: LogJob) -> list[str]:
     """Write the estimates table(s); return the file names."""
-    return write_tables(estimates_table(analysis), folder, job.options.parquet)
+    return write_tables(estimates_table(analysis), folder, job.options.parquet, job.options.csv)
