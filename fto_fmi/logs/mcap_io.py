@@ -48,7 +48,7 @@ from .joint_states import (
     clock_times,
     read_joint_states,
 )
-from .mcap_scan import MAGIC, McapScanner, MessageBatch, RawChunk
+from .mcap_scan import MAGIC, MESSAGE_HEADER, McapScanner, MessageBatch, RawChunk
 from .report import ReadReport
 
 __all__ = ["ESTIMATE_PREFIX", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "LIBRARY", "ROBOT_DESCRIPTION_TOPIC",
@@ -63,6 +63,8 @@ def seconds_to_ns(t: np.ndarray | float, t0_ns: int = 0) -> np.ndarray:
 
 # ============================================================================================== writer
 _MSG_FIXED = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
+#: JointState messages built per batch by :meth:`McapWriter.write_joint_states` (bounds its memory).
+JOINT_STATE_BATCH = 1 << 15
 
 
 class McapWriter:
@@ -198,13 +200,35 @@ class McapWriter:
             raise ParameterError(f"mcap writer: {topic}: {log_ns.size} log times for {t_ns.size} stamps")
         if (t_ns < 0).any() or (log_ns < 0).any():
             raise ParameterError(f"mcap writer: {topic}: negative time stamps; pass t0_ns to seconds_to_ns")
-        for start in range(0, t_ns.size, 1 << 16):
-            sl = slice(start, start + (1 << 16))
-            rows = cdr.encode_joint_states(
-                t_ns[sl], tuple(names), np.atleast_2d(position)[sl],
-                None if velocity is None else np.atleast_2d(velocity)[sl],
-                None if effort is None else np.atleast_2d(effort)[sl], frame_id)
-            self.write_rows(cid, log_ns[sl], rows)
+        b = t_ns.size
+        arrays = [np.zeros((b, 0)) if a is None else np.asarray(a, dtype=np.float64).reshape(b, -1)
+                  for a in (position, velocity, effort)]
+        layout = cdr.layout_for(frame_id, tuple(names), tuple(int(a.shape[1]) for a in arrays), True)  # type: ignore[arg-type]
+        for start in range(0, b, JOINT_STATE_BATCH):
+            sl = slice(start, start + JOINT_STATE_BATCH)
+            self._add_joint_states(cid, layout, t_ns[sl], log_ns[sl], [a[sl] for a in arrays])
+
+    def _add_joint_states(self, cid: int, layout: cdr.Layout, t_ns: np.ndarray, log_ns: np.ndarray,
+                          arrays: list[np.ndarray]) -> None:
+        """JointState message records built in place, one [B, 31 + size] uint8 array: the record header and
+        the layout's template broadcast, then the times, stamps and values written as columns (the batched
+        twin of :func:`~fto_fmi.logs.cdr.encode_joint_states`, with the record around each message)."""
+        b = t_ns.size
+        width = MESSAGE_HEADER + layout.size
+        head = _MSG_FIXED.pack(0x05, 22 + layout.size, cid, 0, 0, 0)
+        rec = np.empty((b, width), dtype=np.uint8)
+        rec[:] = np.frombuffer(head + layout.template, dtype=np.uint8)
+        rec[:, 15:23] = log_ns.astype("<u8").view(np.uint8).reshape(b, 8)
+        rec[:, 23:31] = rec[:, 15:23]
+        sec, nsec = np.divmod(t_ns, 1_000_000_000)
+        rec[:, 35:39] = sec.astype("<i4").view(np.uint8).reshape(b, 4)
+        rec[:, 39:43] = nsec.astype("<u4").view(np.uint8).reshape(b, 4)
+        for off, arr in zip(layout.offsets, arrays, strict=True):
+            if arr.shape[1]:
+                o = MESSAGE_HEADER + off
+                rec[:, o:o + 8 * arr.shape[1]] = np.ascontiguousarray(arr, dtype="<f8").view(np.uint8)
+        starts = np.arange(b, dtype=np.int64) * width
+        self._add(rec.reshape(-1), starts, np.full(b, cid, dtype=np.uint16), log_ns)
 
     def write_cdr(self, topic: str, log_time_ns: int, schema_name: str, msgdef: str, data: bytes) -> None:
         """One CDR message of a ros2msg type (``msgdef``: its definition text, as ``ros2 bag`` stores it)."""
