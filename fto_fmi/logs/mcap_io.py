@@ -216,19 +216,25 @@ class McapWriter:
         b = t_ns.size
         width = MESSAGE_HEADER + layout.size
         head = _MSG_FIXED.pack(0x05, 22 + layout.size, cid, 0, 0, 0)
+        names, formats, offsets = ["log", "pub", "sec", "nsec"], ["<u8", "<u8", "<i4", "<u4"], [15, 23, 35, 39]
+        for i, (off, arr) in enumerate(zip(layout.offsets, arrays, strict=True)):
+            if arr.shape[1]:
+                names.append(f"v{i}")
+                formats.append(("<f8", (arr.shape[1],)))  # type: ignore[arg-type]
+                offsets.append(MESSAGE_HEADER + off)
+        fields = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
         rec = np.empty((b, width), dtype=np.uint8)
         rec[:] = np.frombuffer(head + layout.template, dtype=np.uint8)
-        rec[:, 15:23] = log_ns.astype("<u8").view(np.uint8).reshape(b, 8)
-        rec[:, 23:31] = rec[:, 15:23]
+        view = rec.reshape(-1).view(fields)  # the same bytes as fields: one element copy per value
+        view["log"] = log_ns
+        view["pub"] = log_ns
         sec, nsec = np.divmod(t_ns, 1_000_000_000)
-        rec[:, 35:39] = sec.astype("<i4").view(np.uint8).reshape(b, 4)
-        rec[:, 39:43] = nsec.astype("<u4").view(np.uint8).reshape(b, 4)
-        for off, arr in zip(layout.offsets, arrays, strict=True):
-            if arr.shape[1]:
-                o = MESSAGE_HEADER + off
-                rec[:, o:o + 8 * arr.shape[1]] = np.ascontiguousarray(arr, dtype="<f8").view(np.uint8)
+        view["sec"] = sec
+        view["nsec"] = nsec
+        for name, arr in zip([n for n in names if n.startswith("v")], [a for a in arrays if a.shape[1]], strict=True):
+            view[name] = arr
         starts = np.arange(b, dtype=np.int64) * width
-        self._add(rec.reshape(-1), starts, np.full(b, cid, dtype=np.uint16), log_ns)
+        self._add(rec.reshape(-1), starts, np.full(b, cid, dtype=np.uint16), log_ns, channel=cid)
 
     def write_cdr(self, topic: str, log_time_ns: int, schema_name: str, msgdef: str, data: bytes) -> None:
         """One CDR message of a ros2msg type (``msgdef``: its definition text, as ``ros2 bag`` stores it)."""
@@ -374,8 +380,10 @@ class McapWriter:
         self._c_min: int | None = None
         self._c_max: int | None = None
 
-    def _add(self, data: np.ndarray, starts: np.ndarray, channel_ids: np.ndarray, times: np.ndarray) -> None:
-        """Append whole records (``data`` bytes, record ``starts`` in it) to chunks, splitting as they fill."""
+    def _add(self, data: np.ndarray, starts: np.ndarray, channel_ids: np.ndarray, times: np.ndarray,
+             channel: int | None = None) -> None:
+        """Append whole records (``data`` bytes, record ``starts`` in it) to chunks, splitting as they fill;
+        ``channel``: every record is on this channel (no per-chunk grouping by channel)."""
         n = starts.size
         total = data.size
         i = 0
@@ -387,10 +395,14 @@ class McapWriter:
             lo = int(starts[i])
             hi = total if j == n else int(starts[j])
             self._pieces.append(data[lo:hi])  # a view: the callers never change ``data`` afterwards
-            for cid in np.unique(channel_ids[i:j]):
-                sel = np.flatnonzero(channel_ids[i:j] == cid) + i
-                self._index.setdefault(int(cid), []).append((times[sel], starts[sel] - lo + self._size))
-                self._counts[int(cid)] = self._counts.get(int(cid), 0) + sel.size
+            if channel is not None:
+                self._index.setdefault(channel, []).append((times[i:j], starts[i:j] - lo + self._size))
+                self._counts[channel] = self._counts.get(channel, 0) + j - i
+            else:
+                for cid in np.unique(channel_ids[i:j]):
+                    sel = np.flatnonzero(channel_ids[i:j] == cid) + i
+                    self._index.setdefault(int(cid), []).append((times[sel], starts[sel] - lo + self._size))
+                    self._counts[int(cid)] = self._counts.get(int(cid), 0) + sel.size
             t_lo, t_hi = int(times[i:j].min()), int(times[i:j].max())
             self._c_min = t_lo if self._c_min is None else min(self._c_min, t_lo)
             self._c_max = t_hi if self._c_max is None else max(self._c_max, t_hi)
