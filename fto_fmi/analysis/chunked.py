@@ -491,7 +491,8 @@ def analyze_chunked(source: Path, folder: Path, options: AnalyzeOptions, *, rows
                     k0 = chunk.start
                     t = chunk.t
                     n_resets += chunk.resets.size
-                    resets_at += [ResetAt(float(t[i]), int(k0 + i)) for i in chunk.resets.tolist()[:MAX_LISTED]]
+                    if len(resets_at) < MAX_LISTED:
+                        resets_at += [ResetAt(float(t[i]), int(k0 + i)) for i in chunk.resets.tolist()[:MAX_LISTED]]
                     blank, blank_until = _blank(t, chunk.resets, blank_until)
                     for nm in obs_names:
                         detectors[nm].feed(t, est[nm], blank, k0, (chunk.stamp_ns, chunk.log_ns))
