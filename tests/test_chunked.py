@@ -267,3 +267,30 @@ def test_cli_chunked_options(tmp_path: Path, log: Path, capsys: pytest.CaptureFi
     assert summary["samples"] == N
     assert main(["analyze", str(log), "--out", str(tmp_path), "--chunk-rows", "5"]) == 2
     assert "--chunk-rows must be >= 100 samples, got 5" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("case", ["zero_prefix", "backwards_stamps", "all_zero"])
+def test_chunked_clock_rules_equal_in_memory(tmp_path: Path, case: str) -> None:
+    """The clock rules decided on the survey, as the whole-record reader decides them: a prefix of zero
+    stamps dropped (the survey run again without it), stamps going backwards or all zero → the log time."""
+    s = paper_scenario().run(seed=1).samples
+    logs = seconds_to_ns(s.t, T0_NS)
+    stamps = logs.copy()
+    if case == "zero_prefix":
+        stamps[:3] = 0
+    elif case == "backwards_stamps":
+        stamps[1_500:] -= 10**9
+    else:
+        stamps[:] = 0
+    path = tmp_path / "clock.mcap"
+    with McapWriter(path, chunk_size=1 << 16) as w:
+        w.write_joint_states("/joint_states", stamps, s.joint_names, s.q, s.qd, s.tau, log_times_ns=logs)
+    out = {}
+    for mode in ("never", "always"):
+        analyze_log(path, tmp_path / mode, "x", AnalyzeOptions(plots=False, report=False, overlay=False,
+                                                               chunked=mode, chunk_rows=700))
+        out[mode] = _summary(tmp_path / mode / "x"), (tmp_path / mode / "x" / "estimates.csv").read_bytes()
+    _close(out["never"][0], out["always"][0])
+    assert out["never"][1] == out["always"][1]
+    key = "stamp_prefix_dropped" if case == "zero_prefix" else "log_time_used:/joint_states"
+    assert out["always"][0]["read_report"]["counters"][key] == (3 if case == "zero_prefix" else 1)
