@@ -254,46 +254,41 @@ class _Detector:
 
 class _LastAbove:
     """The samples of one window that may be "the last with |error| > band" for some band: a decreasing stack
-    of (|error|, record index, time of the next sample) — :func:`fto_fmi.metrics.settling_time` for any band."""
+    of (|error|, record index, time of the next sample) — :func:`fto_fmi.metrics.settling_time` for any band.
+    One [k, 3] array (indices exact in float64 below 2⁵³), no instance dict: a 10⁸-sample log keeps some
+    10⁵ of them until the noise σ, and so the band, is known."""
 
-    def __init__(self, onset: float, start: int) -> None:
+    __slots__ = ("end", "onset", "pts")
+
+    def __init__(self, onset: float) -> None:
         self.onset = onset
-        self.start = start
         self.end: int | None = None
-        self.err = np.zeros(0)
-        self.idx = np.zeros(0, dtype=np.int64)
-        self.t_next = np.zeros(0)
+        self.pts = np.zeros((0, 3))
 
     def push(self, err: np.ndarray, k0: int, t: np.ndarray, t_after: float) -> None:
         """|error| of samples k0.. at times t; ``t_after``: the time of the sample after the last (NaN: none)."""
         if err.size == 0:
             return
-        if self.t_next.size and np.isnan(self.t_next[-1]) and self.idx[-1] == k0 - 1:
-            self.t_next[-1] = t[0]
         e = np.where(np.isnan(err), -np.inf, err)
         later = np.concatenate([np.maximum.accumulate(e[::-1])[::-1][1:], [-np.inf]])
         rec = np.flatnonzero((e > later) & (e > -np.inf))
-        keep = self.err > e.max()
         nxt = np.concatenate([t[1:], [t_after]])
-        self.err = np.concatenate([self.err[keep], e[rec]])
-        self.idx = np.concatenate([self.idx[keep], k0 + rec])
-        self.t_next = np.concatenate([self.t_next[keep], nxt[rec]])
+        new = np.column_stack([e[rec], (k0 + rec).astype(np.float64), nxt[rec]])
+        self.pts = np.concatenate([self.pts[self.pts[:, 0] > e.max()], new])
 
     def prune(self, floor: float) -> None:
         """Forget the candidates at or below ``floor`` (N·m): the band will not be lower (it is at least
         ``settle_fraction`` · |episode peak|), so they can never be the last above it."""
-        keep = self.err > floor
-        if not keep.all():
-            self.err, self.idx, self.t_next = self.err[keep], self.idx[keep], self.t_next[keep]
+        self.pts = np.ascontiguousarray(self.pts[self.pts[:, 0] > floor])
 
     def settling(self, band: float) -> float:
         """:func:`fto_fmi.metrics.settling_time` of the window with this band (N·m)."""
-        above = np.flatnonzero(self.err > band)
+        above = np.flatnonzero(self.pts[:, 0] > band)
         if above.size == 0:
             return 0.0
-        last = int(above[-1])
+        _err, idx, t_next = self.pts[int(above[-1])]
         assert self.end is not None
-        return float("nan") if self.idx[last] == self.end - 1 else float(self.t_next[last] - self.onset)
+        return float("nan") if int(idx) == self.end - 1 else float(t_next - self.onset)
 
 
 @dataclass
@@ -363,7 +358,7 @@ class _Episodes:
             if w is not None:
                 w.end = k
                 w.prune(self.floor.get(j, 0.0))  # the release window after the episode before
-            settle = _LastAbove(float(t[c]), k)
+            settle = _LastAbove(float(t[c]))
             self.window[(name, j)] = settle
             self.windows[(name, k, j)] = [settle, None]
 
@@ -375,7 +370,7 @@ class _Episodes:
         for name in self.observers:
             self.window[(name, j)].end = k
             self.window[(name, j)].prune(self.floor[j])
-            release = _LastAbove(float(t[c]), k)
+            release = _LastAbove(float(t[c]))
             self.window[(name, j)] = release
             self.windows[(name, int(o[1]), j)][1] = release
 
