@@ -27,11 +27,12 @@ to ~1e-12 relative; estimates, events, episodes, thresholds, counters and warnin
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
@@ -258,12 +259,28 @@ class _LastAbove:
     One [k, 3] array (indices exact in float64 below 2⁵³), no instance dict: a 10⁸-sample log keeps some
     10⁵ of them until the noise σ, and so the band, is known."""
 
-    __slots__ = ("end", "onset", "pts")
+    __slots__ = ("end", "onset", "pts", "spilled")
 
     def __init__(self, onset: float) -> None:
         self.onset = onset
         self.end: int | None = None
         self.pts = np.zeros((0, 3))
+        self.spilled: tuple[int, int] | None = None  #: (byte offset, rows) in the spill file
+
+    def spill(self, fh: BinaryIO) -> None:
+        """Move the candidates of this closed window to ``fh`` (a decaying error makes every sample of the
+        settling a candidate: kept in memory they would grow with the record)."""
+        pos = fh.seek(0, 2)
+        fh.write(np.ascontiguousarray(self.pts, dtype="<f8").tobytes())
+        self.spilled = (pos, int(self.pts.shape[0]))
+        self.pts = np.zeros((0, 3))
+
+    def load(self, fh: BinaryIO) -> None:
+        """The candidates back from ``fh``."""
+        if self.spilled is not None:
+            fh.seek(self.spilled[0])
+            self.pts = np.frombuffer(fh.read(self.spilled[1] * 24), dtype="<f8").reshape(-1, 3)
+            self.spilled = None
 
     def push(self, err: np.ndarray, k0: int, t: np.ndarray, t_after: float) -> None:
         """|error| of samples k0.. at times t; ``t_after``: the time of the sample after the last (NaN: none)."""
@@ -281,12 +298,19 @@ class _LastAbove:
         ``settle_fraction`` · |episode peak|), so they can never be the last above it."""
         self.pts = np.ascontiguousarray(self.pts[self.pts[:, 0] > floor])
 
-    def settling(self, band: float) -> float:
-        """:func:`fto_fmi.metrics.settling_time` of the window with this band (N·m)."""
+    def settling(self, band: float, fh: BinaryIO) -> float:
+        """:func:`fto_fmi.metrics.settling_time` of the window with this band (N·m); candidates spilled to
+        ``fh`` are read back for it and dropped again."""
+        spilled = self.spilled
+        self.load(fh)
         above = np.flatnonzero(self.pts[:, 0] > band)
+        if spilled is not None:
+            pts, self.pts, self.spilled = self.pts, np.zeros((0, 3)), spilled
+        else:
+            pts = self.pts
         if above.size == 0:
             return 0.0
-        _err, idx, t_next = self.pts[int(above[-1])]
+        _err, idx, t_next = pts[int(above[-1])]
         assert self.end is not None
         return float("nan") if int(idx) == self.end - 1 else float(t_next - self.onset)
 
@@ -310,6 +334,7 @@ class _Episodes:
 
     def __post_init__(self) -> None:
         self.on = np.zeros(self.n, dtype=bool)
+        self.spill: BinaryIO = tempfile.TemporaryFile(prefix="fto-settling.")  # noqa: SIM115 - closed in finish
 
     def feed(self, t: np.ndarray, ref: np.ndarray, resets: np.ndarray, k0: int, t_after: float,
              errors: dict[str, np.ndarray]) -> None:
@@ -358,6 +383,7 @@ class _Episodes:
             if w is not None:
                 w.end = k
                 w.prune(self.floor.get(j, 0.0))  # the release window after the episode before
+                w.spill(self.spill)
             settle = _LastAbove(float(t[c]))
             self.window[(name, j)] = settle
             self.windows[(name, k, j)] = [settle, None]
@@ -370,6 +396,7 @@ class _Episodes:
         for name in self.observers:
             self.window[(name, j)].end = k
             self.window[(name, j)].prune(self.floor[j])
+            self.window[(name, j)].spill(self.spill)
             release = _LastAbove(float(t[c]))
             self.window[(name, j)] = release
             self.windows[(name, int(o[1]), j)][1] = release
@@ -588,8 +615,9 @@ def _summary(plan: Plan, options: AnalyzeOptions, robot: object, observers: list
                     assert settle_w is not None
                     release = None
                     if ep.end is not None:
-                        release = 0.0 if release_w is None else _finite(release_w.settling(band))
-                    settles.append(EpisodeSettling(ep.onset, ep.end, ep.peak, _finite(settle_w.settling(band)),
+                        release = 0.0 if release_w is None else _finite(release_w.settling(band, episodes.spill))
+                    settles.append(EpisodeSettling(ep.onset, ep.end, ep.peak,
+                                                   _finite(settle_w.settling(band, episodes.spill)),
                                                    release, band))
                 entry.settling_time_median = _median([x.settling_time for x in settles])
                 entry.release_time_median = _median([x.release_time for x in settles])
@@ -601,6 +629,8 @@ def _summary(plan: Plan, options: AnalyzeOptions, robot: object, observers: list
             thresholds=det.thresholds.describe(names) if det.thresholds is not None else None,
             armed_at=det.armed_at, warnings=det.warnings, joints=joints, events_total=len(det.events),
             events=[e.to_dict() for e in det.events[:MAX_LISTED]])
+    if episodes is not None:
+        episodes.spill.close()
     fit = model_fit(ht, {observers[0].name: hest[observers[0].name]} if observers else {}, href, names,
                     options.detection.lead_in, options.detection.skip)
     report = _final_report(plan, options)
