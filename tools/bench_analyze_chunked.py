@@ -104,9 +104,13 @@ def main(argv: list[str] | None = None) -> int:
     base = my - slope * mx
     biggest = chunked[-1]
     measured = biggest["samples"] >= GOAL_SAMPLES
-    at_goal = float(biggest["peak_rss_mb"]) * 1e6 if measured else base + slope * GOAL_SAMPLES
+    peak = max(ys)
+    # a slope below 0 is noise (the peak does not shrink with the log): then the largest peak measured stands
+    at_goal = float(biggest["peak_rss_mb"]) * 1e6 if measured else max(base + slope * GOAL_SAMPLES, peak)
     how = (f"measured at {biggest['samples']:.0e} samples" if measured else
            f"projected from {len(chunked)} sizes up to {biggest['samples']:.0e} samples (10^8 not run)")
+    if slope <= 0 and not measured:
+        how += "; no growth measured: the largest peak so far stands"
     print(f"chunked: RSS grows {slope:.2f} bytes per sample ({base / 1e6:.0f} MB at 0); {at_goal / 1e9:.2f} GB at "
           f"{GOAL_SAMPLES:.0e} samples, {how}; goal {GOAL_BYTES / 1e9:.0f} GB: ratio {at_goal / GOAL_BYTES:.2f}")
     memory = [r for r in rows if r["path"] == "memory"]
