@@ -48,7 +48,7 @@ from .joint_states import (
     clock_times,
     read_joint_states,
 )
-from .mcap_scan import MAGIC, McapScanner, MessageBatch, RawChunk
+from .mcap_scan import MAGIC, MESSAGE_HEADER, McapScanner, MessageBatch, RawChunk
 from .report import ReadReport
 
 __all__ = ["ESTIMATE_PREFIX", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "LIBRARY", "ROBOT_DESCRIPTION_TOPIC",
@@ -63,6 +63,8 @@ def seconds_to_ns(t: np.ndarray | float, t0_ns: int = 0) -> np.ndarray:
 
 # ============================================================================================== writer
 _MSG_FIXED = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
+#: JointState messages built per batch by :meth:`McapWriter.write_joint_states` (bounds its memory).
+JOINT_STATE_BATCH = 1 << 15
 
 
 class McapWriter:
@@ -74,7 +76,9 @@ class McapWriter:
     """
 
     def __init__(self, path: str | Path, *, compression: str = "zstd", chunk_size: int = 1 << 20,
-                 profile: str = "ros2") -> None:
+                 profile: str = "ros2", level: int | None = None, crc: bool = True) -> None:
+        """``level``: the zstd level (default 1; negative levels are faster, compress less); ``crc``: the
+        chunks' CRC-32 of their records (0, "not computed" in the MCAP spec, without it)."""
         if compression not in ("zstd", "lz4", ""):
             raise ParameterError(f"mcap writer: compression must be 'zstd', 'lz4' or '', got {compression!r}")
         if chunk_size < 1024:
@@ -82,6 +86,9 @@ class McapWriter:
         self.path = Path(path)
         self.compression = compression
         self.chunk_size = int(chunk_size)
+        self.level = 1 if level is None else int(level)
+        self.crc = bool(crc)
+        self._zstd: Any = None
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         try:
             self._fh = open(self._tmp, "wb")  # noqa: SIM115 - closed in close()/abort()
@@ -142,6 +149,25 @@ class McapWriter:
         self._add(np.frombuffer(rec, dtype=np.uint8), np.zeros(1, dtype=np.int64),
                   np.array([channel_id], dtype=np.uint16), np.array([int(log_time_ns)], dtype=np.int64))
 
+    def write_messages(self, channel_id: int, log_times_ns: np.ndarray, payloads: Sequence[bytes]) -> None:
+        """B messages of any sizes on one channel, as one batch: ``payloads`` (encoded data), ``log_times_ns``
+        [B] (also the publish times)."""
+        self._check_open()
+        if channel_id not in self._channels:
+            raise ParameterError(f"mcap writer: unknown channel id {channel_id}")
+        times = np.asarray(log_times_ns, dtype=np.int64).reshape(-1)
+        if times.size != len(payloads):
+            raise ParameterError(f"mcap writer: {times.size} times for {len(payloads)} messages")
+        if times.size == 0:
+            return
+        pack = _MSG_FIXED.pack
+        records = [pack(0x05, 22 + len(d), channel_id, 0, t, t) + d for d, t in zip(payloads, times.tolist(),
+                                                                                  strict=True)]
+        sizes = np.fromiter((len(r) for r in records), dtype=np.int64, count=len(records))
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        self._add(np.frombuffer(b"".join(records), dtype=np.uint8), starts,
+                  np.full(times.size, channel_id, dtype=np.uint16), times)
+
     def write_rows(self, channel_id: int, log_times_ns: np.ndarray, rows: np.ndarray) -> None:
         """B messages of equal size on one channel: ``rows`` [B, size] uint8, ``log_times_ns`` [B]."""
         self._check_open()
@@ -174,13 +200,41 @@ class McapWriter:
             raise ParameterError(f"mcap writer: {topic}: {log_ns.size} log times for {t_ns.size} stamps")
         if (t_ns < 0).any() or (log_ns < 0).any():
             raise ParameterError(f"mcap writer: {topic}: negative time stamps; pass t0_ns to seconds_to_ns")
-        for start in range(0, t_ns.size, 1 << 16):
-            sl = slice(start, start + (1 << 16))
-            rows = cdr.encode_joint_states(
-                t_ns[sl], tuple(names), np.atleast_2d(position)[sl],
-                None if velocity is None else np.atleast_2d(velocity)[sl],
-                None if effort is None else np.atleast_2d(effort)[sl], frame_id)
-            self.write_rows(cid, log_ns[sl], rows)
+        b = t_ns.size
+        arrays = [np.zeros((b, 0)) if a is None else np.asarray(a, dtype=np.float64).reshape(b, -1)
+                  for a in (position, velocity, effort)]
+        layout = cdr.layout_for(frame_id, tuple(names), tuple(int(a.shape[1]) for a in arrays), True)  # type: ignore[arg-type]
+        for start in range(0, b, JOINT_STATE_BATCH):
+            sl = slice(start, start + JOINT_STATE_BATCH)
+            self._add_joint_states(cid, layout, t_ns[sl], log_ns[sl], [a[sl] for a in arrays])
+
+    def _add_joint_states(self, cid: int, layout: cdr.Layout, t_ns: np.ndarray, log_ns: np.ndarray,
+                          arrays: list[np.ndarray]) -> None:
+        """JointState message records built in place, one [B, 31 + size] uint8 array: the record header and
+        the layout's template broadcast, then the times, stamps and values written as columns (the batched
+        twin of :func:`~fto_fmi.logs.cdr.encode_joint_states`, with the record around each message)."""
+        b = t_ns.size
+        width = MESSAGE_HEADER + layout.size
+        head = _MSG_FIXED.pack(0x05, 22 + layout.size, cid, 0, 0, 0)
+        names, formats, offsets = ["log", "pub", "sec", "nsec"], ["<u8", "<u8", "<i4", "<u4"], [15, 23, 35, 39]
+        for i, (off, arr) in enumerate(zip(layout.offsets, arrays, strict=True)):
+            if arr.shape[1]:
+                names.append(f"v{i}")
+                formats.append(("<f8", (arr.shape[1],)))  # type: ignore[arg-type]
+                offsets.append(MESSAGE_HEADER + off)
+        fields = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
+        rec = np.empty((b, width), dtype=np.uint8)
+        rec[:] = np.frombuffer(head + layout.template, dtype=np.uint8)
+        view = rec.reshape(-1).view(fields)  # the same bytes as fields: one element copy per value
+        view["log"] = log_ns
+        view["pub"] = log_ns
+        sec, nsec = np.divmod(t_ns, 1_000_000_000)
+        view["sec"] = sec
+        view["nsec"] = nsec
+        for name, arr in zip([n for n in names if n.startswith("v")], [a for a in arrays if a.shape[1]], strict=True):
+            view[name] = arr
+        starts = np.arange(b, dtype=np.int64) * width
+        self._add(rec.reshape(-1), starts, np.full(b, cid, dtype=np.uint16), log_ns, channel=cid)
 
     def write_cdr(self, topic: str, log_time_ns: int, schema_name: str, msgdef: str, data: bytes) -> None:
         """One CDR message of a ros2msg type (``msgdef``: its definition text, as ``ros2 bag`` stores it)."""
@@ -320,14 +374,16 @@ class McapWriter:
 
     # ----------------------------------------------------------------- chunks
     def _reset_chunk(self) -> None:
-        self._pieces: list[bytes] = []
+        self._pieces: list[np.ndarray] = []
         self._size = 0
         self._index: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._c_min: int | None = None
         self._c_max: int | None = None
 
-    def _add(self, data: np.ndarray, starts: np.ndarray, channel_ids: np.ndarray, times: np.ndarray) -> None:
-        """Append whole records (``data`` bytes, record ``starts`` in it) to chunks, splitting as they fill."""
+    def _add(self, data: np.ndarray, starts: np.ndarray, channel_ids: np.ndarray, times: np.ndarray,
+             channel: int | None = None) -> None:
+        """Append whole records (``data`` bytes, record ``starts`` in it) to chunks, splitting as they fill;
+        ``channel``: every record is on this channel (no per-chunk grouping by channel)."""
         n = starts.size
         total = data.size
         i = 0
@@ -338,11 +394,15 @@ class McapWriter:
             j = min(max(j, i + 1), n)
             lo = int(starts[i])
             hi = total if j == n else int(starts[j])
-            self._pieces.append(data[lo:hi].tobytes())
-            for cid in np.unique(channel_ids[i:j]):
-                sel = np.flatnonzero(channel_ids[i:j] == cid) + i
-                self._index.setdefault(int(cid), []).append((times[sel], starts[sel] - lo + self._size))
-                self._counts[int(cid)] = self._counts.get(int(cid), 0) + sel.size
+            self._pieces.append(data[lo:hi])  # a view: the callers never change ``data`` afterwards
+            if channel is not None:
+                self._index.setdefault(channel, []).append((times[i:j], starts[i:j] - lo + self._size))
+                self._counts[channel] = self._counts.get(channel, 0) + j - i
+            else:
+                for cid in np.unique(channel_ids[i:j]):
+                    sel = np.flatnonzero(channel_ids[i:j] == cid) + i
+                    self._index.setdefault(int(cid), []).append((times[sel], starts[sel] - lo + self._size))
+                    self._counts[int(cid)] = self._counts.get(int(cid), 0) + sel.size
             t_lo, t_hi = int(times[i:j].min()), int(times[i:j].max())
             self._c_min = t_lo if self._c_min is None else min(self._c_min, t_lo)
             self._c_max = t_hi if self._c_max is None else max(self._c_max, t_hi)
@@ -355,19 +415,22 @@ class McapWriter:
     def _flush_chunk(self) -> None:
         if not self._pieces:
             return
-        raw = b"".join(self._pieces)
+        raw: Any = self._pieces[0] if len(self._pieces) == 1 else b"".join(self._pieces)
+        size = int(raw.nbytes) if isinstance(raw, np.ndarray) else len(raw)
         if self.compression == "zstd":
-            import zstandard
-            payload = zstandard.ZstdCompressor(level=1).compress(raw)
+            if self._zstd is None:
+                import zstandard
+                self._zstd = zstandard.ZstdCompressor(level=self.level)
+            payload = self._zstd.compress(raw)
         elif self.compression == "lz4":
             import lz4.frame
-            payload = lz4.frame.compress(raw)
+            payload = lz4.frame.compress(raw, block_size=lz4.frame.BLOCKSIZE_MAX4MB, block_linked=False)
         else:
             payload = raw
         assert self._c_min is not None and self._c_max is not None
         start = self._fh.tell()
         comp = self.compression.encode()
-        head = struct.pack("<QQQI", self._c_min, self._c_max, len(raw), zlib.crc32(raw))
+        head = struct.pack("<QQQI", self._c_min, self._c_max, size, zlib.crc32(raw) if self.crc else 0)
         head += struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(payload))
         self._fh.write(struct.pack("<BQ", 0x06, len(head) + len(payload)))
         self._fh.write(head)
@@ -389,7 +452,8 @@ class McapWriter:
             message_start_time=self._c_min, message_end_time=self._c_max, chunk_start_offset=start,
             chunk_length=chunk_length, message_index_offsets=offsets,
             message_index_length=self._fh.tell() - index_start, compression=self.compression,
-            compressed_size=len(payload), uncompressed_size=len(raw)))
+            compressed_size=int(payload.nbytes) if isinstance(payload, np.ndarray) else len(payload),
+            uncompressed_size=size))
         self._t_min = self._c_min if self._t_min is None else min(self._t_min, self._c_min)
         self._t_max = self._c_max if self._t_max is None else max(self._t_max, self._c_max)
         self._reset_chunk()
