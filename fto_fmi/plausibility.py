@@ -78,6 +78,26 @@ def _frozen(x: np.ndarray) -> np.ndarray:
     return np.all(x == x[:1], axis=0) if x.shape[0] > 1 else np.zeros(x.shape[1], dtype=bool)
 
 
+def _column_range(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per column of x [N, n] (N >= 1): (min, max), one strided pass per column and bound."""
+    cols = range(x.shape[1])
+    return (np.array([np.min(x[:, j]) for j in cols], dtype=np.float64),
+            np.array([np.max(x[:, j]) for j in cols], dtype=np.float64))
+
+
+def _frozen_of(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """:func:`_frozen` from the columns' range: a column of finite values is all equal to its first value
+    exactly when its min equals its max (0.0 and -0.0 compare equal both ways); a column holding NaN/Inf
+    is compared value by value."""
+    if x.shape[0] <= 1:
+        return np.zeros(x.shape[1], dtype=bool)
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    out = lo == hi
+    if not finite.all():
+        out[~finite] = _frozen(x[:, ~finite])
+    return out
+
+
 def _value(x: float) -> str:
     return "0" if x == 0 else f"{x:.4g}"
 
@@ -100,12 +120,20 @@ def record_findings(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarra
         out.append(Finding("implausible_interval", message=(
             f"median sample interval {step:.3g} s ({1 / step:.3g} Hz) is implausibly short for a robot "
             "joint-state log: are the times in another unit than s?")))
-    span = np.ptp(q, axis=0)
+    q_lo, q_hi = _column_range(q)
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = q_hi - q_lo  # np.ptp
     moving = span > MOVING
     arm_moves = bool(moving.any())
-    with np.errstate(over="ignore", invalid="ignore"):
-        travel = np.sum(np.abs(qd[1:]) * dt[:, None], axis=0)  # rad the recorded velocity says it moved
-    frozen_q, frozen_qd, frozen_tau = _frozen(q), _frozen(qd), _frozen(tau)
+    frozen_q = _frozen_of(q, q_lo, q_hi)
+    frozen_qd = _frozen_of(qd, *_column_range(qd))
+    frozen_tau = _frozen_of(tau, *_column_range(tau))
+    travel = np.zeros(len(names))
+    if velocity_recorded and frozen_q.any():
+        with np.errstate(over="ignore", invalid="ignore"):
+            travel = np.sum(np.abs(qd[1:]) * dt[:, None], axis=0)  # rad the recorded velocity says it moved
+    with np.errstate(invalid="ignore"):
+        peaks = np.maximum(np.abs(q_lo), np.abs(q_hi))  # max |q| per joint
     for j, name in enumerate(names):
         if velocity_recorded and frozen_qd[j] and moving[j]:
             out.append(Finding("velocity_frozen", joint=j, message=(
@@ -116,7 +144,7 @@ def record_findings(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarra
                 f"position of {name} is frozen at {_value(float(q[0, j]))} rad over all {n_rows} samples "
                 f"while its velocity says it moves {travel[j]:.3g} rad: a stuck or unrecorded signal; its "
                 "estimate is not meaningful")))
-        peak = float(np.max(np.abs(q[:, j])))
+        peak = float(peaks[j]) if np.isfinite(peaks[j]) else float(np.max(np.abs(q[:, j])))
         if peak > POSITION_RANGE:
             out.append(Finding("position_out_of_range", joint=j, message=(
                 f"position of {name} reaches {peak:.4g} rad ({math.degrees(peak):.4g}°), beyond any arm "
@@ -165,7 +193,7 @@ def check_record(samples: JointSamples, report: ReadReport | None = None) -> Joi
     frozen = [f.joint for f in found if f.key == "velocity_frozen" and f.joint is not None]
     meta = dict(samples.meta) | {"read_report": rep}
     if not frozen:
-        return replace(samples, meta=meta)
+        return samples.with_meta(meta)
     qd = samples.qd.copy()
     qd[:, frozen] = backward_difference(samples.t, samples.q[:, frozen])
     rep.info["velocity_replaced"] = [samples.joint_names[j] for j in frozen]

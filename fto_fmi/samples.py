@@ -36,7 +36,19 @@ def _as_matrix(name: str, value: object, n_rows: int, source: str) -> FloatArray
     return arr
 
 
+def all_finite(arr: np.ndarray) -> bool:
+    """True if every value of ``arr`` is finite: one pass (a sum of finite values is finite or, when
+    huge, overflows to ±Inf — then the values are looked at one by one; NaN and ±Inf always make the sum
+    non-finite)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(np.sum(arr)):
+            return True
+    return bool(np.isfinite(arr).all())
+
+
 def _check_finite(name: str, arr: FloatArray, source: str) -> None:
+    if all_finite(arr):
+        return
     bad = ~np.isfinite(arr)
     if bad.any():
         idx = int(np.argwhere(bad)[0][0])
@@ -66,7 +78,7 @@ class JointSamples:
             raise SampleError(f"{src}: t must be a non-empty 1-D array, got shape {t.shape}")
         _check_finite("t", t, src)
         dt = np.diff(t)
-        if (dt <= 0).any():
+        if dt.size and not dt.min() > 0:
             idx = int(np.argmax(dt <= 0)) + 1
             kind = "duplicate" if dt[idx - 1] == 0 else "decreasing"
             raise SampleError(
@@ -139,8 +151,24 @@ class JointSamples:
     def take(self, index: np.ndarray | slice) -> JointSamples:
         """Samples at ``index`` (a slice or integer array along time)."""
         ref = None if self.tau_ext_ref is None else self.tau_ext_ref[index]
-        return replace(self, t=self.t[index], q=self.q[index], qd=self.qd[index], tau=self.tau[index],
-                       tau_ext_ref=ref)
+        fields = {"t": self.t[index], "q": self.q[index], "qd": self.qd[index], "tau": self.tau[index],
+                  "tau_ext_ref": ref}
+        if isinstance(index, slice) and (index.step is None or index.step > 0) and fields["t"].size:
+            return self._derived(**fields)  # a forward slice of checked rows: nothing new to check
+        return replace(self, **fields)
+
+    def with_meta(self, meta: dict[str, object]) -> JointSamples:
+        """The same samples (the same arrays, not checked again) with ``meta`` instead."""
+        return self._derived(meta=meta)
+
+    def _derived(self, **changes: object) -> JointSamples:
+        """A copy with ``changes`` whose arrays need no new checks: forward slices or column selections
+        of this record's checked arrays, or only other metadata (``dataclasses.replace`` would run every
+        check of ``__post_init__`` again, with the same result)."""
+        new = object.__new__(JointSamples)
+        for name in ("t", "q", "qd", "tau", "joint_names", "tau_ext_ref", "source", "meta"):
+            object.__setattr__(new, name, changes[name] if name in changes else getattr(self, name))
+        return new
 
     def reorder(self, names: Sequence[str]) -> JointSamples:
         """The same samples with joints in the order ``names`` (every name must be present)."""

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import LogError, SampleError
 from ..samples import JointSamples
-from .guard import check_magnitude
+from .guard import HARD_LIMITS, check_magnitude
 from .report import ReadReport
 from .velocity import derive_velocity
 
@@ -32,7 +32,9 @@ def relative_seconds(t_ns: np.ndarray) -> tuple[np.ndarray, int]:
     if t_ns.size == 0:
         return np.zeros(0), 0
     t0 = int(t_ns[0])
-    return (t_ns - t0).astype(np.float64) / 1e9, t0
+    t = (t_ns - t0).astype(np.float64)
+    t /= 1e9
+    return t, t0
 
 
 def _first_nonfinite(arrays: Sequence[tuple[str, np.ndarray | None]]) -> tuple[int, str] | None:
@@ -50,6 +52,14 @@ def _first_nonfinite(arrays: Sequence[tuple[str, np.ndarray | None]]) -> tuple[i
     return best
 
 
+def _within(arr: np.ndarray | None, limit: float) -> bool:
+    """True if every value of ``arr`` is finite with |value| <= ``limit`` (None: nothing to check): two
+    passes, min and max, no temporary array (NaN makes both comparisons false)."""
+    if arr is None or arr.size == 0:
+        return True
+    return bool(-limit <= np.min(arr) and np.max(arr) <= limit)
+
+
 def finish_samples(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, tau: np.ndarray,
                    names: Sequence[str], *, source: str, report: ReadReport,
                    ref: np.ndarray | None = None, meta: dict[str, object] | None = None,
@@ -62,20 +72,23 @@ def finish_samples(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, tau: np.
     t = np.asarray(t, dtype=np.float64)
     if t.size == 0:
         raise LogError(f"{source}: no joint samples found; check the topic / joint map / columns")
-    bad = _first_nonfinite([("t", t), ("position", q), ("velocity", qd), ("effort", tau),
-                            ("reference torque", ref)])
-    if bad is not None:
-        raise SampleError(f"{source}: non-finite {bad[1]} (NaN or Inf) at {record} {bad[0]}; "
-                          "clean or crop the record")
-    for quantity, arr in (("time", t), ("position", q), ("velocity", qd), ("effort", tau),
-                          ("reference torque", ref)):
-        check_magnitude(quantity, arr, source=source, record=record)
+    checked = (("time", t), ("position", q), ("velocity", qd), ("effort", tau), ("reference torque", ref))
+    if not all(_within(arr, HARD_LIMITS[quantity][0]) for quantity, arr in checked):
+        # something is wrong: the checks one by one, in their order, name the first problem
+        bad = _first_nonfinite([("t", t), ("position", q), ("velocity", qd), ("effort", tau),
+                                ("reference torque", ref)])
+        if bad is not None:
+            raise SampleError(f"{source}: non-finite {bad[1]} (NaN or Inf) at {record} {bad[0]}; "
+                              "clean or crop the record")
+        for quantity, arr in checked:
+            check_magnitude(quantity, arr, source=source, record=record)
     dt = np.diff(t)
-    if (dt < 0).any():
+    increasing = dt.size == 0 or bool(dt.min() > 0)  # (t is finite here) then no decrease, no duplicate
+    if not increasing and (dt < 0).any():
         k = int(np.argmax(dt < 0)) + 1
         raise LogError(f"{source}: time goes backwards at {record} {k} (t={t[k]:.9f} s after "
                        f"{t[k - 1]:.9f} s); fix the clock or crop the log")
-    dup = np.flatnonzero(dt == 0) + 1
+    dup = np.zeros(0, dtype=np.int64) if increasing else np.flatnonzero(dt == 0) + 1
     if dup.size:
         report.count("duplicate_timestamps", int(dup.size),
                      f"{dup.size} {record}(s) repeat the previous timestamp (first at {record} {dup[0]}, "

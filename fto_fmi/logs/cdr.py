@@ -19,6 +19,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..errors import LogError
+from .strided import even_runs, strided
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 STRING = "std_msgs/msg/String"
@@ -206,25 +207,78 @@ def _runs(structural: np.ndarray) -> tuple[tuple[int, int], ...]:
     return _runs_cached(np.asarray(structural, dtype=np.int64).tobytes())
 
 
+@lru_cache(maxsize=64)
+def _template_words(template: bytes, runs: tuple[tuple[int, int], ...]
+                    ) -> tuple[tuple[int, np.dtype, np.unsignedinteger], ...]:
+    """The structural bytes of a template as (offset, dtype, value) words of 8, 4, 2 or 1 bytes that cover
+    every structural byte (a run's last word may overlap the one before it)."""
+    words = []
+    for lo, hi in runs:
+        width = next(w for w in (8, 4, 2, 1) if w <= hi - lo)
+        offsets = list(range(lo, hi - width + 1, width))
+        if offsets[-1] + width < hi:
+            offsets.append(hi - width)  # overlapping the previous word: still every byte compared
+        for off in offsets:
+            dtype = np.dtype(f"<u{width}")
+            words.append((off, dtype, dtype.type(int.from_bytes(template[off:off + width], "little"))))
+    return tuple(words)
+
+
+def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout
+              ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Decode the B messages of ``layout``'s byte length that start at byte ``starts`` [B] (increasing)
+    of ``buf`` (uint8).
+
+    Returns (match [B] bool: the message has exactly this shape — every structural byte equals the
+    template's, stamps_ns [B] int64, [position, velocity, effort] each [B, count] float64); stamps and
+    values are meaningful only where ``match``. Evenly spaced runs of messages (how a recorder writes a
+    chunk) are read through strided views: the structural bytes as words XOR-ed with the template's and
+    OR-ed together per message (0: the shape matches), the stamp words and each array copied straight
+    into the results; an irregular layout is gathered into rows first.
+    """
+    starts = np.asarray(starts, dtype=np.int64)
+    b = int(starts.size)
+    runs = even_runs(starts)
+    if runs is None:  # irregular: gather rows [B, size] (one copy), then they are one even run
+        rows = np.ascontiguousarray(buf[starts[:, None] + np.arange(layout.size)])
+        return decode_at(rows.reshape(-1), np.arange(b, dtype=np.int64) * layout.size, layout)
+    end = "<" if layout.little_endian else ">"
+    words = _template_words(layout.template, _runs(layout.structural))
+    differ = np.zeros(b, dtype=np.uint64)
+    scratch = np.empty(b, dtype=np.uint64)
+    sec = np.empty(b, dtype=np.int64)
+    nsec = np.empty(b, dtype=np.int64)
+    values = [np.empty((b, count), dtype=np.float64) for count in layout.counts]
+    raw = [v.view(f"V{8 * v.shape[1]}").reshape(b) if v.shape[1] else None for v in values]
+    for first, count, stride in runs:
+        base = int(starts[first])
+        rows = slice(first, first + count)
+        acc, tmp = differ[rows], scratch[rows]
+        for off, dtype, value in words:
+            np.bitwise_xor(strided(buf, base + off, count, stride, dtype), value, out=tmp, casting="unsafe")
+            acc |= tmp
+        sec[rows] = strided(buf, base + 4, count, stride, end + "i4")
+        nsec[rows] = strided(buf, base + 8, count, stride, end + "u4")
+        for out, off, width in zip(raw, layout.offsets, layout.counts, strict=True):
+            if out is not None:  # the 8·width bytes as they are (no per-element float work)
+                out[rows] = strided(buf, base + off, count, stride, f"V{8 * width}")
+    if not layout.little_endian:  # copied as they are: to native byte order
+        for v in values:
+            v.byteswap(inplace=True)
+    sec *= 1_000_000_000
+    sec += nsec
+    return differ == 0, sec, values
+
+
 def decode_batch(rows: np.ndarray, layout: Layout
                  ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Decode a batch [B, size] uint8 of messages of ``layout``'s byte length.
+    """Decode a batch [B, size] uint8 of messages of ``layout``'s byte length (see :func:`decode_at`).
 
     Returns (match [B] bool: row has exactly this shape, stamps_ns [B] int64, [position, velocity, effort]
     each [B, count] float64); stamps and values are meaningful only where ``match``.
     """
-    tmpl = np.frombuffer(layout.template, dtype=np.uint8)
-    match = np.ones(rows.shape[0], dtype=bool)
-    for lo, hi in _runs(layout.structural):  # contiguous runs: slices, not a fancy index per byte
-        match &= (rows[:, lo:hi] == tmpl[lo:hi]).all(axis=1)
-    end = "<" if layout.little_endian else ">"
-    sec = rows[:, 4:8].copy().view(end + "i4")[:, 0].astype(np.int64)
-    nsec = rows[:, 8:12].copy().view(end + "u4")[:, 0].astype(np.int64)
-    values = []
-    for off, count in zip(layout.offsets, layout.counts, strict=True):
-        block = rows[:, off:off + 8 * count].copy()
-        values.append(block.view(end + "f8").astype(np.float64, copy=False).reshape(len(rows), count))
-    return match, sec * 1_000_000_000 + nsec, values
+    rows = np.ascontiguousarray(rows, dtype=np.uint8)
+    return decode_at(rows.reshape(-1), np.arange(rows.shape[0], dtype=np.int64) * rows.shape[1], layout)
 
 
 def encode_joint_states(stamps_ns: np.ndarray, names: tuple[str, ...], position: np.ndarray,

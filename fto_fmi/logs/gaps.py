@@ -19,7 +19,6 @@ CLI ``--max-gap``) sets it explicitly.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 
@@ -57,10 +56,16 @@ def mark_gaps(samples: JointSamples, max_gap: float | None = None) -> JointSampl
     """The samples with a reset after every interval longer than the threshold (counted ``gaps`` in the
     read report, the longest named in its warning); resets the source already marked are kept, not
     counted twice."""
-    limit = gap_threshold(samples.t, max_gap)
-    if limit is None:
-        return samples
+    max_gap = check_max_gap(max_gap)
     dt = np.diff(samples.t)
+    if dt.size == 0:
+        return samples
+    median: float | None = None
+    if max_gap is None:  # gap_threshold's default, on the intervals at hand
+        median = float(np.median(dt))
+        limit = GAP_PERIODS * median
+    else:
+        limit = max_gap
     idx = np.flatnonzero(dt > limit) + 1
     if idx.size == 0:
         return samples
@@ -71,7 +76,7 @@ def mark_gaps(samples: JointSamples, max_gap: float | None = None) -> JointSampl
     report = samples.meta.get("read_report")
     if not isinstance(report, ReadReport):
         report = ReadReport(samples.source)
-    period = float(np.median(dt))
+    period = float(np.median(dt)) if median is None else median
     named = sorted(new, key=lambda i: -dt[i - 1])[:NAMED]
     listing = ", ".join(f"{dt[i - 1]:.3f} s at t={samples.t[i]:.3f} s (sample {i})" for i in sorted(named))
     more = f" and {len(new) - len(named)} more" if len(new) > len(named) else ""
@@ -81,7 +86,7 @@ def mark_gaps(samples: JointSamples, max_gap: float | None = None) -> JointSampl
     resets = list(samples.meta.get(RESETS_KEY) or [])  # type: ignore[call-overload]
     resets += [(float(samples.t[i]), "gap") for i in new]
     resets.sort(key=lambda r: r[0])
-    return replace(samples, meta=dict(samples.meta) | {RESETS_KEY: resets, "read_report": report})
+    return samples.with_meta(dict(samples.meta) | {RESETS_KEY: resets, "read_report": report})
 
 
 __all__ = ["GAP_PERIODS", "check_max_gap", "gap_threshold", "mark_gaps"]

@@ -35,13 +35,14 @@ import numpy as np
 from mcap.records import Channel, Metadata, Schema
 
 from ..errors import LogError
-from ..samples import JointSamples
+from ..samples import JointSamples, all_finite
 from . import cdr
 from .assemble import T0_KEY, finish_samples, relative_seconds
 from .clock import Clock, check_clock, choose_times
 from .json_guard import load_json
-from .mcap_scan import MessageBatch
+from .mcap_scan import MESSAGE_HEADER, MessageBatch
 from .report import ReadReport
+from .strided import gather
 
 JOINT_STATES_TOPIC = "/joint_states"
 GROUND_TRUTH_TOPIC = "/ground_truth/tau_ext"
@@ -53,6 +54,7 @@ NSEC_RANGE = (0, 1 << 32)
 #: Message shapes (joint names, array lengths) given a NumPy layout; more shapes decode one by one.
 MAX_LAYOUTS = 64
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+ZSTD_WORD = int.from_bytes(ZSTD_MAGIC, "big")
 
 
 #: Parts of a record: (name for messages, a function giving its items in file order). The function is
@@ -79,14 +81,13 @@ def decompress_messages(batch: MessageBatch, where: str, report: ReadReport) -> 
     with 0x00, a zstd frame with 28 B5 2F FD, so the two cannot be confused."""
     if len(batch) == 0:
         return batch
-    starts = batch.offsets + 31
     long_enough = batch.sizes >= 4
     if not long_enough.any():
         return batch
-    heads = np.zeros((len(batch), 4), dtype=np.uint8)
-    idx = np.flatnonzero(long_enough)
-    heads[idx] = batch.buf[starts[idx, None] + np.arange(4)]
-    packed = (heads == np.frombuffer(ZSTD_MAGIC, dtype=np.uint8)).all(axis=1)
+    # the first 4 payload bytes of every message as one big-endian word (a message too short: 0)
+    heads = gather(batch.buf, batch.offsets[long_enough], MESSAGE_HEADER, ">u4")
+    packed = np.zeros(len(batch), dtype=bool)
+    packed[long_enough] = heads == ZSTD_WORD
     if not packed.any():
         return batch
     import zstandard
@@ -253,10 +254,13 @@ class JointStateCollector:
             return
         k0 = self.seen
         todo = np.ones(b, dtype=bool)
+        parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]] = []
         if self.kind == "fast":
-            for size in np.unique(batch.sizes).tolist():
+            sizes = batch.sizes
+            lo, hi = int(sizes.min()), int(sizes.max())
+            for size in ([lo] if lo == hi else np.unique(sizes).tolist()):
                 for layout in self.layouts.get(int(size), []):
-                    self._fast(batch, todo, layout, k0)
+                    self._fast(batch, todo, layout, k0, parts)
         slow: dict[tuple[tuple[str, ...], tuple[int, int, int]], list[tuple[int, cdr.JointStateMessage]]] = {}
         for i in np.flatnonzero(todo).tolist():
             if not todo[i]:
@@ -270,25 +274,35 @@ class JointStateCollector:
                 known = self.layouts.setdefault(layout.size, [])
                 if layout not in known:
                     known.append(layout)
-                    self._fast(batch, todo, layout, k0)
+                    self._fast(batch, todo, layout, k0, parts)
         for (names, counts), msgs in slow.items():  # one part per shape and batch, not per message
             rows = np.array([i for i, _m in msgs])
-            self._store(names, counts, rows + k0, np.array([m.stamp_ns for _i, m in msgs], dtype=np.int64),
-                        batch.log_times[rows].astype(np.int64),
-                        *(np.stack([getattr(m, f) for _i, m in msgs]).reshape(len(msgs), c)
-                          for f, c in zip(("position", "velocity", "effort"), counts, strict=True)))
+            parts.append((names, counts, (
+                rows + k0, np.array([m.stamp_ns for _i, m in msgs], dtype=np.int64),
+                batch.log_times[rows].astype(np.int64),
+                *(np.stack([getattr(m, f) for _i, m in msgs]).reshape(len(msgs), c)
+                  for f, c in zip(("position", "velocity", "effort"), counts, strict=True)))))
+        # stored in message order (a message decoded one by one before the layout learnt from it decoded
+        # the rest of its batch comes first), so a record of one shape needs no sorting at the end
+        for names, counts, arrays in sorted(parts, key=lambda p: int(p[2][0][0])):
+            self._store(names, counts, *arrays)
         self.seen += b
 
-    def _fast(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int) -> None:
+    def _fast(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int,
+              parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
         idx = np.flatnonzero(todo & (batch.sizes == layout.size))
         if idx.size == 0:
             return
-        match, st, (p, v, e) = cdr.decode_batch(batch.payload_rows(idx, layout.size), layout)
-        if not match.any():
+        match, st, (p, v, e) = cdr.decode_at(batch.buf, batch.offsets[idx] + MESSAGE_HEADER, layout)
+        if match.all():
+            good = idx
+        elif match.any():
+            good = idx[match]
+            st, p, v, e = st[match], p[match], v[match], e[match]
+        else:
             return
-        good = idx[match]
-        self._store(layout.names, layout.counts, good + k0, st[match], batch.log_times[good].astype(np.int64),
-                    p[match], v[match], e[match])
+        parts.append((layout.names, layout.counts, (good + k0, st, batch.log_times[good].astype(np.int64),
+                                                     p, v, e)))
         todo[good] = False
 
     # ---------------------------------------------------------------- the record
@@ -367,7 +381,7 @@ class JointStateCollector:
         if joints is None and drop_nonfinite and not self.truth:
             dead = np.zeros(len(chosen), dtype=bool)
             for arr in (pos, vel, eff):
-                if arr is not None and arr.shape[1] == len(chosen) and len(arr):
+                if arr is not None and arr.shape[1] == len(chosen) and len(arr) and not all_finite(arr):
                     dead |= (~np.isfinite(arr)).all(axis=0)
             if dead.any() and not dead.all():
                 keep = np.flatnonzero(~dead)
@@ -488,7 +502,7 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
             elif isinstance(item, Metadata):
                 metadata[item.name] = dict(item.metadata)
             elif isinstance(item, MessageBatch):
-                for cid in np.unique(item.channel_ids).tolist():
+                for cid in np.flatnonzero(np.bincount(item.channel_ids)).tolist():
                     if cid in by_channel:
                         by_channel[cid].add(item.select(cid), report)
                     elif cid in strings:
@@ -519,8 +533,12 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
     samples = finish_samples(t, q, qd, tau, names, source=f"{where} {main}", report=report, ref=ref,
                              meta=full_meta, record=f"message of {main}, index", cutoff_hz=cutoff_hz)
     # per kept sample, both clocks (ns): the first message of each run of equal times was kept
-    first = np.searchsorted(t, samples.t, side="left")
-    samples.meta["clock"] = {"t": samples.t, "stamp_ns": stamps[first], "log_ns": log_times[first],
+    if samples.t.size == t.size:  # none dropped: sample k is message k
+        stamp_k, log_k = stamps, log_times
+    else:
+        first = np.searchsorted(t, samples.t, side="left")
+        stamp_k, log_k = stamps[first], log_times[first]
+    samples.meta["clock"] = {"t": samples.t, "stamp_ns": stamp_k, "log_ns": log_k,
                              "source": "log" if t_ns is log_times or np.array_equal(t_ns, log_times) else "stamp"}
     return samples
 
@@ -553,6 +571,8 @@ def clock_times(samples: JointSamples) -> tuple[np.ndarray, np.ndarray] | None:
     if not isinstance(clock, dict):
         return None
     t_all = np.asarray(clock["t"])
+    if t_all is samples.t or (t_all.size == samples.t.size and np.array_equal(t_all, samples.t)):
+        return np.asarray(clock["log_ns"]), np.asarray(clock["stamp_ns"])  # not cropped: every sample
     idx = np.searchsorted(t_all, samples.t)
     if idx.size == 0 or idx.max() >= t_all.size or not np.array_equal(t_all[idx], samples.t):
         return None

@@ -26,6 +26,7 @@ from mcap.records import Channel, Metadata, Schema
 
 from ..errors import LogError
 from .report import ReadReport
+from .strided import gather
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -57,6 +58,8 @@ class MessageBatch:
     def select(self, channel_id: int) -> MessageBatch:
         """The messages of one channel, in file order."""
         keep = self.channel_ids == channel_id
+        if keep.all():
+            return self
         return MessageBatch(self.buf, self.offsets[keep], self.channel_ids[keep], self.log_times[keep],
                             self.sizes[keep], self.file_offset)
 
@@ -104,14 +107,6 @@ class MessageBatch:
         return self.buf[gather], starts
 
 
-def _gather(buf: np.ndarray, offsets: np.ndarray, width: int) -> np.ndarray:
-    """Little-endian unsigned integers of ``width`` bytes at byte ``offsets`` of ``buf`` (as uint64)."""
-    out = np.zeros(offsets.size, dtype=np.uint64)
-    for i in range(width):
-        out |= buf[offsets + i].astype(np.uint64) << np.uint64(8 * i)
-    return out
-
-
 def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
            log_times: np.ndarray | None = None) -> MessageBatch:
     off = np.asarray(offsets, dtype=np.int64)
@@ -119,9 +114,9 @@ def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
         empty = np.zeros(0, dtype=np.int64)
         return MessageBatch(buf, empty, np.zeros(0, dtype=np.uint16), empty, empty, file_offset)
     # a record inside a chunk (or one top-level message) is < RECORD_LIMIT bytes: its length fits 4 bytes
-    length = _gather(buf, off + 1, 4).astype(np.int64)
-    chan = _gather(buf, off + 9, 2).astype(np.uint16)
-    log_time = _gather(buf, off + 15, 8).astype(np.int64) if log_times is None else log_times
+    length = gather(buf, off, 1, "<u4").astype(np.int64)
+    chan = gather(buf, off, 9, "<u2")
+    log_time = gather(buf, off, 15, "<i8") if log_times is None else log_times
     return MessageBatch(buf, off, chan, log_time, length - 22, file_offset)
 
 
@@ -243,6 +238,8 @@ class McapScanner:
             if opcode in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                 yield self._small(opcode, content, pos)
             elif opcode == OP_MESSAGE:
+                if length < 22:
+                    raise LogError(f"{self.path}: message record at byte {pos} too short; the file is damaged")
                 buf = np.frombuffer(head + content, dtype=np.uint8)
                 self.messages_seen += 1
                 yield _batch(buf, [0], pos)
