@@ -173,7 +173,7 @@ class McapScanner:
     """Iterate an MCAP file's schemas, channels, metadata and message batches in file order."""
 
     def __init__(self, path: str | Path, report: ReadReport | None = None, *,
-                 allow_truncated: bool = False, raw_chunks: bool = False) -> None:
+                 allow_truncated: bool = False, raw_chunks: bool = False, reuse_buffer: bool = False) -> None:
         self.path = Path(path)
         self.raw_chunks = raw_chunks  #: yield indexed chunks of known channels as RawChunk, undecoded
         self.report = report or ReadReport(str(path))
@@ -182,6 +182,10 @@ class McapScanner:
         self.complete = False  #: True once the footer was reached
         self.indexed_chunks = 0  #: chunks located through their message indexes (no record walk)
         self._known: set[int] = set()
+        #: decompress every zstd chunk into one buffer, overwritten by the next chunk: for a reader that
+        #: is done with a chunk's batches (copies out what it keeps) before it asks for the next item
+        self.reuse_buffer = reuse_buffer
+        self._buffer: bytearray | None = None
 
     def _truncated(self, where: int, what: str) -> None:
         msg = (f"{self.path}: file ends inside {what} at byte {where} (after {self.messages_seen} "
@@ -271,7 +275,7 @@ class McapScanner:
             self._known.add(record.id)
         return record  # type: ignore[return-value]
 
-    def _indexed(self, raw: bytes, indexes: list[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
+    def _indexed(self, raw: bytes | memoryview, indexes: list[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
         """(record offsets in file order, log times) from the chunk's message indexes, or None when they
         cannot be trusted (a channel not yet defined, an offset that is not a message record)."""
         offs, times = [], []
@@ -306,7 +310,11 @@ class McapScanner:
         data_start = 40 + clen
         if size > RECORD_LIMIT or data_start + dlen > len(content):
             raise LogError(f"{where}: malformed chunk header; the file is damaged")
-        raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
+        raw: bytes | memoryview | None = None
+        if self.reuse_buffer and compression == "zstd":
+            raw = self._into_buffer(memoryview(content)[data_start:data_start + dlen], size)
+        if raw is None:
+            raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
         if len(raw) != size:
             raise LogError(f"{where}: decompressed to {len(raw)} bytes, header says {size}; damaged")
         if crc and zlib.crc32(raw) != crc:
@@ -344,6 +352,29 @@ class McapScanner:
         if offsets:
             yield self._emit(raw, offsets, pos)
 
-    def _emit(self, raw: bytes, offsets: list[int], pos: int) -> MessageBatch:
+    def _into_buffer(self, data: memoryview, size: int) -> memoryview | None:
+        """A zstd chunk decompressed into the reused buffer (no fresh pages per chunk), or None when it does
+        not decompress to exactly ``size`` bytes — then :func:`_decompress` decompresses it again and names
+        the problem as it always has."""
+        import zstandard
+
+        if self._buffer is None or len(self._buffer) < size:
+            self._buffer = bytearray(max(size, 1))
+        out = memoryview(self._buffer)[:size]
+        try:
+            with zstandard.ZstdDecompressor().stream_reader(data, read_size=max(len(data), 1)) as reader:
+                done = 0
+                while done < size:
+                    got = reader.readinto(out[done:])
+                    if not got:
+                        return None
+                    done += got
+                if reader.read(1):
+                    return None  # more than the header says
+        except Exception:  # noqa: BLE001 - zstandard raises its own and ValueError; the fallback names it
+            return None
+        return out
+
+    def _emit(self, raw: bytes | memoryview, offsets: list[int], pos: int) -> MessageBatch:
         self.messages_seen += len(offsets)
         return _batch(np.frombuffer(raw, dtype=np.uint8), offsets, pos)

@@ -257,7 +257,7 @@ def _part_items(file: Path, layout: BagLayout, report: ReadReport, allow_truncat
         if _storage_of(file) == "sqlite3":
             yield from scan_db3(file, report, wanted)
         else:
-            yield from McapScanner(file, report, allow_truncated=allow_truncated)
+            yield from McapScanner(file, report, allow_truncated=allow_truncated, reuse_buffer=True)
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
