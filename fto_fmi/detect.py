@@ -219,6 +219,30 @@ def hysteresis_state(x: np.ndarray, lower: float, upper: float) -> np.ndarray:
     return (idx >= 0) & (code[np.maximum(idx, 0)] == 1)
 
 
+def hysteresis_episodes(x: np.ndarray, lower: float, upper: float) -> tuple[np.ndarray, np.ndarray]:
+    """Onset and end indices of the on-periods of :func:`hysteresis_state` (end = len(x) if still on),
+    without the [N] state: the comparator is off after every sample below ``lower``, so each on-period
+    starts at the first sample above ``upper`` of a run of samples not below ``lower`` (NaN holds the
+    state, as there) and lasts to that run's end. ``lower > upper`` takes the state path."""
+    x = np.asarray(x)
+    if not lower <= upper:
+        return _episodes(hysteresis_state(x, lower, upper))
+    low = x < lower
+    # runs of samples not below lower: [run_start, run_end)
+    edges = np.diff(low.view(np.int8), prepend=np.int8(1), append=np.int8(1))
+    run_start, run_end = np.flatnonzero(edges == -1), np.flatnonzero(edges == 1)
+    high = np.flatnonzero(x > upper)
+    if high.size == 0 or run_start.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    first_high = np.searchsorted(high, run_start, side="left")  # the first sample above upper in or after each run
+    found = first_high < high.size
+    onset = np.full(run_start.size, x.size, dtype=np.int64)
+    onset[found] = high[first_high[found]]
+    on = onset < run_end
+    return onset[on], run_end[on]
+
+
 def _episodes(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Onset and end indices of the on-periods of a boolean array (end = len(state) if still on)."""
     d = np.diff(state.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
@@ -282,16 +306,16 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
             return Detection([], None, None, warnings)
         thr = thresholds_from_noise(lead, config)
     thr = thr.for_joints(len(names))
-    ax = np.abs(x[arm:])
     events: list[Event] = []
     for j, name in enumerate(names):
-        col, raw = ax[:, j], x[arm:, j]
-        safe = np.where(np.isnan(col), -np.inf, col)
+        raw = x[arm:, j]
+        col = np.abs(raw)
         for level in LEVELS:
             lo, hi = thr.pair(level)
-            onsets, ends = _episodes(hysteresis_state(col, lo[j], hi[j]))
+            onsets, ends = hysteresis_episodes(col, lo[j], hi[j])
             for k0, k1 in zip(onsets.tolist(), ends.tolist(), strict=True):
-                kp = k0 + int(np.argmax(safe[k0:k1]))
+                seg = col[k0:k1]
+                kp = k0 + int(np.argmax(np.where(np.isnan(seg), -np.inf, seg)))
                 closed = k1 < col.size
                 events.append(Event(j, name, level, float(t[arm + k0]), arm + k0, float(raw[kp]),
                                     float(t[arm + kp]), float(t[arm + k1]) if closed else None,

@@ -12,25 +12,36 @@ def window_mask(t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray
     return (t >= window[0]) & (t <= window[1])
 
 
+def _masked(err: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """``err[mask]`` (rows), or ``err`` itself when the mask keeps every row (no copy)."""
+    if mask is None or mask.all():
+        return err
+    return err[mask]
+
+
 def rmse(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Root-mean-square error per joint, N·m."""
-    err = estimate - reference
-    if mask is not None:
-        err = err[mask]
-    return np.sqrt(np.mean(err**2, axis=0))
+    err = _masked(np.subtract(estimate, reference), mask)
+    np.multiply(err, err, out=err)  # err**2, in place (err is a fresh array either way)
+    return np.sqrt(np.mean(err, axis=0))
 
 
 def peak_error(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Largest absolute error per joint, N·m."""
-    err = np.abs(estimate - reference)
-    if mask is not None:
-        err = err[mask]
-    return err.max(axis=0)
+    err = np.subtract(estimate, reference)
+    np.abs(err, out=err)
+    return _masked(err, mask).max(axis=0)
 
 
 def quiet_mask(reference: np.ndarray, t: np.ndarray, settle: float = 0.1) -> np.ndarray:
     """Samples where no joint has had a disturbance for ``settle`` s (and none acts now)."""
-    active = np.any(reference != 0.0, axis=1)
+    reference = np.asarray(reference)
+    if reference.ndim == 2:  # np.any(reference != 0.0, axis=1), one column at a time
+        active = np.zeros(reference.shape[0], dtype=bool)
+        for j in range(reference.shape[1]):
+            active |= reference[:, j] != 0.0
+    else:
+        active = np.any(reference != 0.0, axis=1)
     quiet = ~active
     if active.any() and settle > 0:
         last_on = np.where(active, t, -np.inf)
@@ -45,7 +56,7 @@ def residual_noise_std(estimate: np.ndarray, reference: np.ndarray, t: np.ndarra
     mask = quiet_mask(reference, t) & (t >= t[0] + start)
     if not mask.any():
         return np.full(estimate.shape[1], np.nan)
-    return np.std(estimate[mask] - reference[mask], axis=0)
+    return np.std(_masked(np.subtract(estimate, reference), mask), axis=0)
 
 
 def settling_time(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, onset: float,

@@ -238,3 +238,24 @@ def test_one_value_in_a_list_is_every_joints_threshold() -> None:
     """``--contact 1.5`` parses to [1.5]: one value for every joint, as the help says (not "needs 1, got 1")."""
     thr = Thresholds.explicit(3, [1.5], [3.0])
     assert thr.contact_upper.tolist() == [1.5] * 3 and thr.collision_upper.tolist() == [3.0] * 3
+
+
+def test_hysteresis_episodes_equal_the_state_path_on_random_signals() -> None:
+    """The on-periods found from the runs above the lower threshold are those of the full [N] state
+    (NaN holding the state, lower == upper, a lower above the upper taking the state path)."""
+    from fto_fmi.detect import _episodes, hysteresis_episodes, hysteresis_state
+
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        n = int(rng.integers(1, 400))
+        x = np.abs(rng.normal(0.0, 1.0, n)) * rng.choice([0.5, 1.0, 3.0])
+        if trial % 3 == 0:
+            x[rng.random(n) < 0.1] = np.nan
+        lo, hi = sorted(rng.uniform(0.0, 2.5, 2))
+        if trial % 7 == 0:
+            lo = hi
+        if trial % 11 == 0:
+            lo, hi = hi + 0.5, lo  # lower above upper
+        want = _episodes(hysteresis_state(x, lo, hi))
+        got = hysteresis_episodes(x, lo, hi)
+        assert got[0].tolist() == want[0].tolist() and got[1].tolist() == want[1].tolist(), trial
