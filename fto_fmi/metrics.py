@@ -19,18 +19,56 @@ def _masked(err: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return err[mask]
 
 
+def column_sums(x: np.ndarray) -> np.ndarray:
+    """``np.sum(x, axis=0)`` of x [N, n], N·m or any unit, several times faster on long, narrow arrays.
+
+    NumPy reduces a C-contiguous [N, n > 1] float64 array over its rows one row after another (no pairwise
+    summation across rows: the inner loop runs along a row), which is what ``np.cumsum`` does along one
+    column, without the per-row loop overhead; so each column's sum is taken that way (the same additions
+    in the same order). Other arrays go to ``np.sum``."""
+    x = np.asarray(x)
+    if x.ndim != 2 or x.shape[1] < 2 or x.shape[0] == 0 or x.dtype != np.float64 or not x.flags.c_contiguous:
+        return np.sum(x, axis=0)
+    scratch = np.empty(x.shape[0])
+    return np.array([np.cumsum(x[:, j], out=scratch)[-1] for j in range(x.shape[1])])
+
+
+def column_max(x: np.ndarray) -> np.ndarray:
+    """``x.max(axis=0)`` of x [N, n] (N >= 1), one column at a time (a maximum does not depend on order;
+    NaN propagates alike)."""
+    x = np.asarray(x)
+    if x.ndim != 2 or x.shape[0] == 0:
+        return x.max(axis=0)
+    return np.array([np.max(x[:, j]) for j in range(x.shape[1])], dtype=x.dtype)
+
+
+def column_std(x: np.ndarray) -> np.ndarray:
+    """``np.std(x, axis=0)`` of x [N, n] (N >= 1) by NumPy's own steps — mean = sum / N, then the mean of
+    the squared deviations, then the square root — with the sums of :func:`column_sums`."""
+    x = np.asarray(x)
+    if x.ndim != 2 or x.shape[0] == 0 or x.dtype != np.float64:
+        return np.std(x, axis=0)
+    n = x.shape[0]
+    mean = column_sums(x) / n
+    dev = np.subtract(x, mean)
+    np.square(dev, out=dev)
+    return np.sqrt(column_sums(dev) / n)
+
+
 def rmse(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Root-mean-square error per joint, N·m."""
     err = _masked(np.subtract(estimate, reference), mask)
     np.multiply(err, err, out=err)  # err**2, in place (err is a fresh array either way)
-    return np.sqrt(np.mean(err, axis=0))
+    if err.shape[0] == 0:
+        return np.sqrt(np.mean(err, axis=0))  # NaN with NumPy's warning, as before
+    return np.sqrt(column_sums(err) / err.shape[0])  # np.mean(err, axis=0)
 
 
 def peak_error(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Largest absolute error per joint, N·m."""
     err = np.subtract(estimate, reference)
     np.abs(err, out=err)
-    return _masked(err, mask).max(axis=0)
+    return column_max(_masked(err, mask))
 
 
 def quiet_mask(reference: np.ndarray, t: np.ndarray, settle: float = 0.1) -> np.ndarray:
@@ -56,7 +94,7 @@ def residual_noise_std(estimate: np.ndarray, reference: np.ndarray, t: np.ndarra
     mask = quiet_mask(reference, t) & (t >= t[0] + start)
     if not mask.any():
         return np.full(estimate.shape[1], np.nan)
-    return np.std(_masked(np.subtract(estimate, reference), mask), axis=0)
+    return column_std(_masked(np.subtract(estimate, reference), mask))
 
 
 def settling_time(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, onset: float,

@@ -259,3 +259,19 @@ def test_hysteresis_episodes_equal_the_state_path_on_random_signals() -> None:
         want = _episodes(hysteresis_state(x, lo, hi))
         got = hysteresis_episodes(x, lo, hi)
         assert got[0].tolist() == want[0].tolist() and got[1].tolist() == want[1].tolist(), trial
+
+
+def test_column_reductions_equal_numpys() -> None:
+    """The per-column sums, maxima and standard deviations the scores use equal NumPy's axis-0 results
+    (to 1e-13 relative: the same additions, in the same order, on this NumPy; any order is that close)."""
+    from fto_fmi.metrics import column_max, column_std, column_sums
+
+    rng = np.random.default_rng(5)
+    for n_rows, n_cols in ((1, 3), (2, 2), (1000, 1), (12345, 2), (5000, 7)):
+        x = rng.normal(3.0, 2.0, (n_rows, n_cols)) * 10.0 ** rng.integers(-3, 4, n_cols)
+        np.testing.assert_allclose(column_sums(x), np.sum(x, axis=0), rtol=1e-13)
+        np.testing.assert_array_equal(column_max(x), x.max(axis=0))
+        np.testing.assert_allclose(column_std(x), np.std(x, axis=0), rtol=1e-13)
+    x = rng.normal(size=(100, 2))
+    x[7, 1] = np.nan
+    assert np.isnan(column_max(x)[1]) and np.isnan(column_std(x)[1]) and np.isfinite(column_std(x)[0])
