@@ -224,7 +224,8 @@ def _template_words(template: bytes, runs: tuple[tuple[int, int], ...]
     return tuple(words)
 
 
-def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout
+def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
+              runs: list[tuple[int, int, int]] | None | bool = True
               ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """Decode the B messages of ``layout``'s byte length that start at byte ``starts`` [B] (increasing)
     of ``buf`` (uint8).
@@ -234,11 +235,13 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout
     values are meaningful only where ``match``. Evenly spaced runs of messages (how a recorder writes a
     chunk) are read through strided views: the structural bytes as words XOR-ed with the template's and
     OR-ed together per message (0: the shape matches), the stamp words and each array copied straight
-    into the results; an irregular layout is gathered into rows first.
+    into the results; an irregular layout is gathered into rows first. ``runs``: ``even_runs(starts)``
+    when the caller has it (None: irregular), True to compute it here.
     """
     starts = np.asarray(starts, dtype=np.int64)
     b = int(starts.size)
-    runs = even_runs(starts)
+    if runs is True:
+        runs = even_runs(starts)
     if runs is None:  # irregular: gather rows [B, size] (one copy), then they are one even run
         rows = np.ascontiguousarray(buf[starts[:, None] + np.arange(layout.size)])
         return decode_at(rows.reshape(-1), np.arange(b, dtype=np.int64) * layout.size, layout)

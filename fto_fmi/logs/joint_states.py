@@ -85,7 +85,9 @@ def decompress_messages(batch: MessageBatch, where: str, report: ReadReport) -> 
     if not long_enough.any():
         return batch
     # the first 4 payload bytes of every message as one big-endian word (a message too short: 0)
-    heads = gather(batch.buf, batch.offsets[long_enough], MESSAGE_HEADER, ">u4")
+    every = bool(long_enough.all())
+    heads = gather(batch.buf, batch.offsets if every else batch.offsets[long_enough], MESSAGE_HEADER, ">u4",
+                   batch.runs() if every else True)
     packed = np.zeros(len(batch), dtype=bool)
     packed[long_enough] = heads == ZSTD_WORD
     if not packed.any():
@@ -293,7 +295,9 @@ class JointStateCollector:
         idx = np.flatnonzero(todo & (batch.sizes == layout.size))
         if idx.size == 0:
             return
-        match, st, (p, v, e) = cdr.decode_at(batch.buf, batch.offsets[idx] + MESSAGE_HEADER, layout)
+        every = idx.size == len(batch)
+        match, st, (p, v, e) = cdr.decode_at(batch.buf, batch.offsets[idx] + MESSAGE_HEADER, layout,
+                                             batch.runs() if every else True)
         if match.all():
             good = idx
         elif match.any():

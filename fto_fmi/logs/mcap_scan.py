@@ -15,10 +15,10 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -26,7 +26,7 @@ from mcap.records import Channel, Metadata, Schema
 
 from ..errors import LogError
 from .report import ReadReport
-from .strided import gather
+from .strided import even_runs, gather
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -37,6 +37,7 @@ MESSAGE_HEADER = 31
 RECORD_LIMIT = 1 << 30
 
 _BQ = struct.Struct("<BQ")
+_UNKNOWN: Any = object()  #: MessageBatch.runs_cache before it is computed
 
 
 @dataclass
@@ -51,9 +52,18 @@ class MessageBatch:
     log_times: np.ndarray    #: int64 [B], ns
     sizes: np.ndarray        #: int64 [B], payload (message data) bytes
     file_offset: int         #: where the chunk record starts in the file, bytes
+    #: :func:`~fto_fmi.logs.strided.even_runs` of ``offsets`` once known (None: irregular)
+    runs_cache: Any = field(default=_UNKNOWN, repr=False, compare=False)
 
     def __len__(self) -> int:
         return int(self.offsets.size)
+
+    def runs(self) -> list[tuple[int, int, int]] | None:
+        """The records as evenly spaced runs (:func:`~fto_fmi.logs.strided.even_runs`; None: irregular),
+        computed once per batch."""
+        if self.runs_cache is _UNKNOWN:
+            self.runs_cache = even_runs(self.offsets)
+        return self.runs_cache  # type: ignore[no-any-return]
 
     def select(self, channel_id: int) -> MessageBatch:
         """The messages of one channel, in file order."""
@@ -114,10 +124,11 @@ def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
         empty = np.zeros(0, dtype=np.int64)
         return MessageBatch(buf, empty, np.zeros(0, dtype=np.uint16), empty, empty, file_offset)
     # a record inside a chunk (or one top-level message) is < RECORD_LIMIT bytes: its length fits 4 bytes
-    length = gather(buf, off, 1, "<u4").astype(np.int64)
-    chan = gather(buf, off, 9, "<u2")
-    log_time = gather(buf, off, 15, "<i8") if log_times is None else log_times
-    return MessageBatch(buf, off, chan, log_time, length - 22, file_offset)
+    runs = even_runs(off)
+    length = gather(buf, off, 1, "<u4", runs).astype(np.int64)
+    chan = gather(buf, off, 9, "<u2", runs)
+    log_time = gather(buf, off, 15, "<i8", runs) if log_times is None else log_times
+    return MessageBatch(buf, off, chan, log_time, length - 22, file_offset, runs)
 
 
 def _parse(cls: type, content: bytes | memoryview) -> object:

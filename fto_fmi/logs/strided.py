@@ -48,12 +48,15 @@ def strided(buf: np.ndarray, offset: int, count: int, stride: int, dtype: str | 
     return np.ndarray((count, width), dtype=dtype, buffer=buf, offset=offset, strides=(stride, itemsize))
 
 
-def gather(buf: np.ndarray, starts: np.ndarray, offset: int, dtype: str | np.dtype) -> np.ndarray:
+def gather(buf: np.ndarray, starts: np.ndarray, offset: int, dtype: str | np.dtype,
+           runs: list[tuple[int, int, int]] | None | bool = True) -> np.ndarray:
     """The ``dtype`` item at byte ``starts + offset`` of ``buf`` for every record (a copy, native byte
-    order): strided views per even run, or a byte gather when the records are irregular."""
+    order): strided views per even run, or a byte gather when the records are irregular. ``runs``:
+    ``even_runs(starts)`` if the caller has it (None: irregular), True to compute it here."""
     dt = np.dtype(dtype)
     out = np.empty(starts.size, dtype=dt.newbyteorder("="))
-    runs = even_runs(starts)
+    if runs is True:
+        runs = even_runs(starts)
     if runs is None:
         raw = buf[(starts + offset)[:, None] + np.arange(dt.itemsize)]
         out[:] = np.ascontiguousarray(raw).view(dt).reshape(-1)
