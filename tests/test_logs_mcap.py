@@ -347,3 +347,49 @@ def test_the_one_joint_state_topic_is_the_default(tmp_path: Path) -> None:
     back = read_mcap(path)
     assert back.meta["topic"] == "/arm/joint_states"
     assert_same(back, s)
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+def test_a_chunk_that_fails_its_crc_or_size_is_an_error(tmp_path: Path, compression: str) -> None:
+    """A byte changed inside a chunk (the reference writer's, with CRCs): uncompressed, the CRC check names
+    it; zstd-compressed, a frame that no longer decompresses to the header's size is named as damaged —
+    with the reused decompression buffer as without it."""
+    from mcap.writer import CompressionType
+
+    s = record(400)
+    path = tmp_path / "crc.mcap"
+    with open(path, "wb") as fh:
+        w = Ros2Writer(fh, chunk_size=4096, compression=CompressionType.NONE if compression == "none"
+                       else CompressionType.ZSTD)
+        schema = w.register_msgdef(JOINT_STATE, JOINT_STATE_MSGDEF)
+        for k, t_ns in enumerate(seconds_to_ns(s.t, T0)):
+            sec, nsec = divmod(int(t_ns), 10**9)
+            w.write_message("/joint_states", schema, {
+                "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": "base"}, "name": list(s.joint_names),
+                "position": s.q[k].tolist(), "velocity": s.qd[k].tolist(), "effort": s.tau[k].tolist()},
+                log_time=int(t_ns))
+        w.finish()
+    assert read_mcap(path).t.size == 400
+    data = bytearray(path.read_bytes())
+    if compression == "none":
+        at = data.index(s.joint_names[0].encode(), len(data) // 3)  # a joint name inside a later chunk
+        data[at] ^= 0x01
+        path.write_bytes(bytes(data))
+        with pytest.raises(LogError, match="CRC mismatch; the file is damaged"):
+            read_mcap(path)
+    else:
+        import struct
+
+        pos, chunks = 8, []
+        while pos + 9 <= len(data):  # the file's records: opcode u8, length u64
+            opcode, length = struct.unpack_from("<BQ", data, pos)
+            if opcode == 0x06:
+                clen = struct.unpack_from("<I", data, pos + 9 + 28)[0]
+                chunks.append(pos + 9 + 40 + clen)  # where its compressed records start
+            pos += 9 + length
+        at = chunks[len(chunks) // 2]
+        for k in range(16, 80):  # damage a compressed chunk's data
+            data[at + k] ^= 0x5A
+        path.write_bytes(bytes(data))
+        with pytest.raises(LogError, match="damaged"):
+            read_mcap(path)

@@ -130,3 +130,15 @@ def test_gather_reads_unaligned_words() -> None:
         assert got.tolist() == want
         assert gather(raw, starts, 0, ">u2").tolist() == [int.from_bytes(raw[s:s + 2].tobytes(), "big")
                                                           for s in starts.tolist()]
+
+
+def test_chunk_crc_is_zlibs_crc32() -> None:
+    """The chunk CRC the scanner checks is the CRC-32 MCAP specifies (zlib's), on bytes and on views."""
+    import os
+    import zlib
+
+    from fto_fmi.logs.mcap_scan import crc32
+
+    data = bytearray(os.urandom(200_003))
+    for view in (bytes(data), memoryview(data)[7:150_001], b""):
+        assert crc32(view) == zlib.crc32(view)

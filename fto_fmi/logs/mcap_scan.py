@@ -13,7 +13,6 @@ Damage: bad magic → :class:`LogError`; a file that ends inside a record (a rec
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -35,6 +34,11 @@ OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 0x07, 0x0C, 0x0F
 MESSAGE_HEADER = 31
 #: Largest record this reader loads (a corrupt length field must not allocate the machine away).
 RECORD_LIMIT = 1 << 30
+
+try:  # the same CRC-32 as zlib's (IEEE 802.3, as MCAP specifies), several times faster
+    from isal.isal_zlib import crc32
+except ImportError:  # pragma: no cover - isal is a dependency; a platform without its wheel
+    from zlib import crc32
 
 _BQ = struct.Struct("<BQ")
 _UNKNOWN: Any = object()  #: MessageBatch.runs_cache before it is computed
@@ -328,7 +332,7 @@ class McapScanner:
             raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
         if len(raw) != size:
             raise LogError(f"{where}: decompressed to {len(raw)} bytes, header says {size}; damaged")
-        if crc and zlib.crc32(raw) != crc:
+        if crc and crc32(raw) != crc:
             raise LogError(f"{where}: CRC mismatch; the file is damaged")
         located = self._indexed(raw, indexes) if indexes else None
         if located is not None:
