@@ -250,19 +250,23 @@ class JointStateCollector:
     # ---------------------------------------------------------------- batches
     def add(self, batch: MessageBatch, report: ReadReport) -> None:
         """Decode one batch of this topic's messages."""
-        batch = decompress_messages(batch, self.where, report)
         b = len(batch)
         if b == 0:
             return
         k0 = self.seen
         todo = np.ones(b, dtype=bool)
         parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]] = []
-        if self.kind == "fast":
-            sizes = batch.sizes
-            lo, hi = int(sizes.min()), int(sizes.max())
-            for size in ([lo] if lo == hi else np.unique(sizes).tolist()):
-                for layout in self.layouts.get(int(size), []):
-                    self._fast(batch, todo, layout, k0, parts)
+        if self.kind == "fast" and self.layouts:
+            # a message a layout matches starts with the CDR header, not a zstd frame: only the others can
+            # need decompressing (decompress_messages keeps every message at its index)
+            self._fast_all(batch, todo, k0, parts)
+            if todo.any():
+                unpacked = decompress_messages(batch, self.where, report)
+                if unpacked is not batch:
+                    batch = unpacked
+                    self._fast_all(batch, todo, k0, parts)
+        else:
+            batch = decompress_messages(batch, self.where, report)
         slow: dict[tuple[tuple[str, ...], tuple[int, int, int]], list[tuple[int, cdr.JointStateMessage]]] = {}
         for i in np.flatnonzero(todo).tolist():
             if not todo[i]:
@@ -289,6 +293,15 @@ class JointStateCollector:
         for names, counts, arrays in sorted(parts, key=lambda p: int(p[2][0][0])):
             self._store(names, counts, *arrays)
         self.seen += b
+
+    def _fast_all(self, batch: MessageBatch, todo: np.ndarray, k0: int,
+                  parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
+        """Decode the messages still ``todo`` with every layout known for their byte length."""
+        sizes = batch.sizes if todo.all() else batch.sizes[todo]
+        lo, hi = int(sizes.min()), int(sizes.max())
+        for size in ([lo] if lo == hi else np.unique(sizes).tolist()):
+            for layout in self.layouts.get(int(size), []):
+                self._fast(batch, todo, layout, k0, parts)
 
     def _fast(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int,
               parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
@@ -433,7 +446,8 @@ def _align_reference(where: str, t_ns: np.ndarray, names: tuple[str, ...], gt: J
         return None
     _names, g_st, g_lt, _pos, _vel, g_eff = gt.select(names, report, log_time_order=log_time_order)
     kept, g_t = choose_times(g_st, g_lt, clock, ReadReport(gt.topic), gt.topic)
-    g_eff = g_eff[kept]
+    if kept.size != g_eff.shape[0]:
+        g_eff = g_eff[kept]
     if g_t.size == t_ns.size and np.array_equal(g_t, t_ns):
         return g_eff
     if (np.diff(g_t) < 0).any():

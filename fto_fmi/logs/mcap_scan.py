@@ -305,13 +305,13 @@ class McapScanner:
             offs.append(pairs[:, 1])
         if not offs:
             return None
-        off = np.concatenate(offs).astype(np.int64)
+        off = np.concatenate(offs).view(np.int64)  # (a fresh array: viewed, not copied; < 0 is refused)
         order = np.argsort(off, kind="stable")
         off = off[order]
         buf = np.frombuffer(raw, dtype=np.uint8)
-        if off.size and (off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
+        if off.size and (off[0] < 0 or off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
             return None
-        return off, np.concatenate(times).astype(np.int64)[order]
+        return off, np.concatenate(times).view(np.int64)[order]
 
     def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None) -> Iterator[Item]:
         where = f"{self.path}: chunk at byte {pos}"
