@@ -142,3 +142,40 @@ def test_chunk_crc_is_zlibs_crc32() -> None:
     data = bytearray(os.urandom(200_003))
     for view in (bytes(data), memoryview(data)[7:150_001], b""):
         assert crc32(view) == zlib.crc32(view)
+
+
+def test_summary_counts_size_the_arrays_and_a_wrong_summary_changes_nothing(tmp_path) -> None:  # noqa: ANN001
+    """The reader reserves the messages the MCAP summary announces (the reference writer's statistics);
+    a summary announcing fewer messages than the file holds (edited) gives the same samples."""
+    import struct
+
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    from fto_fmi.logs import read_mcap
+    from fto_fmi.logs.cdr import JOINT_STATE, JOINT_STATE_MSGDEF
+    from fto_fmi.logs.mcap_scan import McapScanner, MessageCounts
+
+    path = tmp_path / "counts.mcap"
+    n = 3000
+    with open(path, "wb") as fh:
+        w = Ros2Writer(fh, chunk_size=8192)
+        schema = w.register_msgdef(JOINT_STATE, JOINT_STATE_MSGDEF)
+        for k in range(n):
+            t_ns = 1_000_000_000 + k * 1_000_000
+            w.write_message("/joint_states", schema, {
+                "header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9}, "frame_id": ""},
+                "name": ["a", "b"], "position": [0.001 * k, 0.0], "velocity": [1.0, 0.0],
+                "effort": [0.5, np.sin(k / 50.0)]}, log_time=t_ns)
+        w.finish()
+    first = next(iter(McapScanner(path, counts=True)))
+    assert isinstance(first, MessageCounts) and sorted(first.by_channel.values()) == [n]
+    good = read_mcap(path)
+    data = bytearray(path.read_bytes())
+    at = data.index(struct.pack("<HQ", next(iter(first.by_channel)), n))  # the channel's count in Statistics
+    data[at + 2:at + 10] = struct.pack("<Q", 100)
+    (tmp_path / "fewer.mcap").write_bytes(bytes(data))
+    assert next(iter(McapScanner(tmp_path / "fewer.mcap", counts=True))).by_channel  # the edited hint is read
+    fewer = read_mcap(tmp_path / "fewer.mcap")
+    for name in ("t", "q", "qd", "tau"):
+        np.testing.assert_array_equal(getattr(fewer, name), getattr(good, name))
+    assert good.t.size == n

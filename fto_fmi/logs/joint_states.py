@@ -40,7 +40,7 @@ from . import cdr
 from .assemble import T0_KEY, finish_samples, relative_seconds
 from .clock import Clock, check_clock, choose_times
 from .json_guard import load_json
-from .mcap_scan import MESSAGE_HEADER, MessageBatch
+from .mcap_scan import MESSAGE_HEADER, MessageBatch, MessageCounts
 from .report import ReadReport
 from .strided import gather
 
@@ -141,6 +141,30 @@ class _Group:
     counts: tuple[int, int, int]
     first: int
     parts: list[tuple[np.ndarray, ...]]
+    #: rows reserved for this shape (the file's summary says how many messages come): batches are then
+    #: copied into one set of arrays as they come, not kept and concatenated at the end
+    reserve: int = 0
+    _columns: tuple[np.ndarray, ...] | None = None
+    _rows: int = 0
+
+    def add(self, arrays: tuple[np.ndarray, ...]) -> None:
+        """Append one part (index, stamps, log times, position, velocity, effort) of m messages."""
+        m = int(arrays[0].shape[0])
+        if self._columns is None and not self.parts and self.reserve >= m:
+            try:  # (address space only: pages are touched as rows are written)
+                self._columns = tuple(np.empty((self.reserve, *a.shape[1:]), dtype=a.dtype) for a in arrays)
+            except MemoryError:  # a summary announcing more than the machine can map: no reservation
+                self.reserve = 0
+        cols = self._columns
+        if cols is not None and self._rows + m <= cols[0].shape[0] and all(
+                c.dtype == a.dtype and c.shape[1:] == a.shape[1:] for c, a in zip(cols, arrays, strict=True)):
+            for c, a in zip(cols, arrays, strict=True):
+                c[self._rows:self._rows + m] = a
+            self._rows += m
+            self.parts = [tuple(c[:self._rows] for c in cols)]
+            return
+        self._columns = None  # more than reserved: the rest as parts (the reserved rows stay the first)
+        self.parts.append(arrays)
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(message index, stamp ns, log time ns, position, velocity, effort), in the order added (file
@@ -149,6 +173,7 @@ class _Group:
             return self.parts[0]
         out = tuple(np.concatenate([p[i] for p in self.parts]) for i in range(6))
         self.parts = [out]
+        self._columns = None
         return out
 
 
@@ -162,6 +187,8 @@ class JointStateCollector:
         self.kind = kind
         self.schema_name = schema.name if schema is not None else ""
         self.seen = 0
+        #: messages the file's summary announces for this topic (a sizing hint; 0: unknown)
+        self.expected = 0
         self.groups: dict[tuple[tuple[str, ...], tuple[int, int, int]], _Group] = {}
         self.layouts: dict[int, list[cdr.Layout]] = {}
         self._decoder: Callable[[bytes], Any] | None = None
@@ -243,9 +270,10 @@ class JointStateCollector:
         key = (names, counts)
         group = self.groups.get(key)
         if group is None:
-            group = self.groups[key] = _Group(names, counts, int(index.min()), [])
+            reserve = self.expected - self.seen if not self.groups else 0  # the first shape: most messages
+            group = self.groups[key] = _Group(names, counts, int(index.min()), [], max(reserve, 0))
         group.first = min(group.first, int(index.min()))
-        group.parts.append((index, stamps, log_times, pos, vel, eff))
+        group.add((index, stamps, log_times, pos, vel, eff))
 
     # ---------------------------------------------------------------- batches
     def add(self, batch: MessageBatch, report: ReadReport) -> None:
@@ -487,6 +515,7 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
         by_channel: dict[int, JointStateCollector] = {}
         strings: dict[int, str] = {}
         keep_ids: set[int] = set()
+        hints: dict[int, int] = {}  # channel id → messages the summary announces
         for item in make_items(keep_ids):
             if isinstance(item, Schema):
                 schemas[item.id] = item
@@ -516,9 +545,12 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
                     coll = collectors[item.topic] = JointStateCollector(
                         str(where), item.topic, kind, schema, truth=item.topic == ground_truth_topic)
                 by_channel[item.id] = coll
+                coll.expected += hints.get(item.id, 0)
                 keep_ids.add(item.id)
             elif isinstance(item, Metadata):
                 metadata[item.name] = dict(item.metadata)
+            elif isinstance(item, MessageCounts):
+                hints = item.by_channel
             elif isinstance(item, MessageBatch):
                 for cid in np.flatnonzero(np.bincount(item.channel_ids)).tolist():
                     if cid in by_channel:

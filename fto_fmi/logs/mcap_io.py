@@ -484,7 +484,7 @@ def read_mcap(path: str | Path, *, topic: str | None = None, ground_truth_topic:
     """
     path = Path(path)
     report = report or ReadReport(str(path))
-    scanner = McapScanner(path, report, allow_truncated=allow_truncated, reuse_buffer=True)
+    scanner = McapScanner(path, report, allow_truncated=allow_truncated, reuse_buffer=True, counts=True)
     return read_joint_states(path, [(str(path), lambda _keep: scanner)], topic=topic,
                              ground_truth_topic=ground_truth_topic, joints=joints, clock=clock,
                              cutoff_hz=cutoff_hz, report=report, fmt="mcap", complete=lambda: scanner.complete)

@@ -135,6 +135,40 @@ def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
     return MessageBatch(buf, off, chan, log_time, length - 22, file_offset, runs)
 
 
+def _summary_counts(fh: BinaryIO) -> MessageCounts | None:
+    """The Statistics record's messages per channel from the summary section the footer points to (the
+    file position is restored); None without a footer, summary or statistics, or on any damage there."""
+    from mcap.records import Statistics
+
+    try:
+        size = fh.seek(0, 2)
+        if size < 8 + 9 + 20 + 8:
+            return None
+        fh.seek(size - 8 - 20 - 9)
+        tail = fh.read(9 + 20 + 8)
+        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+            return None
+        summary_start = struct.unpack_from("<Q", tail, 9)[0]
+        if not 8 <= summary_start < size - len(tail) or size - len(tail) - summary_start > RECORD_LIMIT:
+            return None
+        fh.seek(summary_start)
+        summary = fh.read(size - len(tail) - summary_start)
+        pos = 0
+        while pos + 9 <= len(summary):
+            opcode, length = _BQ.unpack_from(summary, pos)
+            if opcode == 0x0B:  # Statistics
+                stats = _parse(Statistics, memoryview(summary)[pos + 9:pos + 9 + length])
+                counts = {int(k): int(v) for k, v in stats.channel_message_counts.items()  # type: ignore[attr-defined]
+                          if 0 < int(v) <= HINT_LIMIT}
+                return MessageCounts(counts)
+            pos += 9 + length
+        return None
+    except Exception:  # noqa: BLE001 - a damaged summary is no hint; the records are read as always
+        return None
+    finally:
+        fh.seek(0)
+
+
 def _parse(cls: type, content: bytes | memoryview) -> object:
     return cls.read(ReadDataStream(BytesIO(bytes(content))))  # type: ignore[attr-defined]
 
@@ -181,14 +215,26 @@ class RawChunk:
         return start, end, size, compression, dlen
 
 
-Item = Schema | Channel | Metadata | MessageBatch | RawChunk
+@dataclass
+class MessageCounts:
+    """Messages per channel id as the file's summary (Statistics record) states them: a hint for sizing
+    arrays, never trusted as data (a reader still counts what it reads)."""
+
+    by_channel: dict[int, int]
+
+
+#: Largest per-channel count taken from a summary as a sizing hint (beyond it: no hint).
+HINT_LIMIT = 1 << 26
+
+Item = Schema | Channel | Metadata | MessageBatch | RawChunk | MessageCounts
 
 
 class McapScanner:
     """Iterate an MCAP file's schemas, channels, metadata and message batches in file order."""
 
     def __init__(self, path: str | Path, report: ReadReport | None = None, *,
-                 allow_truncated: bool = False, raw_chunks: bool = False, reuse_buffer: bool = False) -> None:
+                 allow_truncated: bool = False, raw_chunks: bool = False, reuse_buffer: bool = False,
+                 counts: bool = False) -> None:
         self.path = Path(path)
         self.raw_chunks = raw_chunks  #: yield indexed chunks of known channels as RawChunk, undecoded
         self.report = report or ReadReport(str(path))
@@ -200,6 +246,7 @@ class McapScanner:
         #: decompress every zstd chunk into one buffer, overwritten by the next chunk: for a reader that
         #: is done with a chunk's batches (copies out what it keeps) before it asks for the next item
         self.reuse_buffer = reuse_buffer
+        self.counts = counts  #: first yield the summary's :class:`MessageCounts`, when the file has one
         self._buffer: bytearray | None = None
 
     def _truncated(self, where: int, what: str) -> None:
@@ -215,6 +262,10 @@ class McapScanner:
         except OSError as exc:
             raise LogError(f"{self.path}: cannot open ({exc.strerror})") from None
         try:
+            if self.counts:
+                hint = _summary_counts(fh)
+                if hint is not None:
+                    yield hint
             yield from self._scan(fh)
         finally:
             fh.close()
