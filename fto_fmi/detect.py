@@ -19,7 +19,7 @@ detector only from ``t0 + lead_in`` on (no events before: the lead-in must be qu
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -188,10 +188,13 @@ class Event:
         return None if self.end is None else self.end - self.onset
 
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready form."""
-        out = asdict(self)
+        """JSON-ready form (``dataclasses.asdict``'s, built directly: every field is a plain value)."""
+        out = {name: getattr(self, name) for name in _EVENT_FIELDS}
         out["duration"] = self.duration
         return out
+
+
+_EVENT_FIELDS = tuple(f.name for f in fields(Event))
 
 
 def sort_key(event: Event) -> tuple[int, int, int]:
@@ -228,9 +231,17 @@ def hysteresis_episodes(x: np.ndarray, lower: float, upper: float) -> tuple[np.n
     if not lower <= upper:
         return _episodes(hysteresis_state(x, lower, upper))
     low = x < lower
-    # runs of samples not below lower: [run_start, run_end)
-    edges = np.diff(low.view(np.int8), prepend=np.int8(1), append=np.int8(1))
-    run_start, run_end = np.flatnonzero(edges == -1), np.flatnonzero(edges == 1)
+    if low.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    # runs of samples not below lower, [run_start, run_end): cut where ``low`` changes
+    change = np.flatnonzero(low[1:] != low[:-1]) + 1
+    into = ~low[change]  # a change into a run (else out of one)
+    run_start, run_end = change[into], change[~into]
+    if not low[0]:
+        run_start = np.concatenate([[0], run_start])
+    if not low[-1]:
+        run_end = np.concatenate([run_end, [low.size]])
     high = np.flatnonzero(x > upper)
     if high.size == 0 or run_start.size == 0:
         empty = np.zeros(0, dtype=np.int64)
@@ -310,12 +321,13 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
     for j, name in enumerate(names):
         raw = x[arm:, j]
         col = np.abs(raw)
+        has_nan = bool(np.isnan(col).any())
         for level in LEVELS:
             lo, hi = thr.pair(level)
             onsets, ends = hysteresis_episodes(col, lo[j], hi[j])
             for k0, k1 in zip(onsets.tolist(), ends.tolist(), strict=True):
-                seg = col[k0:k1]
-                kp = k0 + int(np.argmax(np.where(np.isnan(seg), -np.inf, seg)))
+                seg = col[k0:k1]  # the peak: largest |τ̂| (a NaN never is)
+                kp = k0 + int(np.argmax(np.where(np.isnan(seg), -np.inf, seg) if has_nan else seg))
                 closed = k1 < col.size
                 events.append(Event(j, name, level, float(t[arm + k0]), arm + k0, float(raw[kp]),
                                     float(t[arm + kp]), float(t[arm + k1]) if closed else None,

@@ -101,8 +101,11 @@ def settling_time(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, on
                   band: float) -> float:
     """Time after ``onset`` (s) until |error| stays within ``band`` N·m for good (NaN if never)."""
     err = np.abs(estimate - reference)
-    after = t >= onset
-    outside = np.flatnonzero(after & (err > band))
+    t = np.asarray(t)
+    if t.size and t[0] >= onset:  # every sample is after the onset (t increases)
+        outside = np.flatnonzero(err > band)
+    else:
+        outside = np.flatnonzero((t >= onset) & (err > band))
     if outside.size == 0:
         return 0.0
     last = outside[-1]

@@ -122,6 +122,9 @@ def lead_in_noise(t: np.ndarray, tau: np.ndarray, options: AnalyzeOptions) -> li
 
 
 def _level_score(d: dict[str, object]) -> LevelScore:
+    delays = d.get("delays")
+    if isinstance(delays, list):  # only the listed ones are converted (the figures cover all)
+        d = {**d, "delays": delays[:MAX_LISTED]}
     score = from_json_data(LevelScore, d)
     score.delays = score.delays[:MAX_LISTED]
     return score
