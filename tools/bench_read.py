@@ -48,7 +48,8 @@ c = cpu(); s = an.read_samples(sys.argv[1], opts); read = cpu() - c
 c = cpu(); r = an.run_analysis(s, opts, name="bench"); eds = cpu() - c
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 report = s.meta["read_report"]
-out = {"cpu": {"read": read, "estimate_detect_score": eds}, "rss": rss,
+import fto_fmi
+out = {"cpu": {"read": read, "estimate_detect_score": eds}, "rss": rss, "package": fto_fmi.__file__,
        "arrays": {k: getattr(s, k) for k in ("t", "q", "qd", "tau", "tau_ext_ref")},
        "estimates": dict(r.estimates.tau_ext), "summary": r.summary.to_json(),
        "report": (dict(report.counters), list(report.warnings))}
@@ -129,8 +130,9 @@ def main(argv: list[str] | None = None) -> int:
             b, t = best["baseline"][stage], best["this"][stage]
             print(f"  {stage:<22s} baseline {b:6.2f} s   this {t:6.2f} s   {b / t:5.2f}x faster   "
                   f"goal {goal:.1f} s (ratio {t / goal:.2f})")
+        this_rss = ", ".join(f"{int(r['rss']) / 1e6:.0f}" for r in runs["this"])  # type: ignore[call-overload]
         print(f"  peak RSS (read + analysis) baseline {rss['baseline'] / 1e6:.0f} MB, this "
-              f"{rss['this'] / 1e6:.0f} MB")
+              f"{rss['this'] / 1e6:.0f} MB (runs: {this_rss} MB; package {runs['this'][0]['package']})")
         print("  results: " + ("identical (samples, estimates, summary, read report)" if not differ
                                else f"DIFFER in {', '.join(differ)}"))
         result = {"bench": "read", "log": str(log), "baseline": args.baseline, "repeat": args.repeat,
