@@ -19,7 +19,7 @@ detector only from ``t0 + lead_in`` on (no events before: the lead-in must be qu
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -188,10 +188,13 @@ class Event:
         return None if self.end is None else self.end - self.onset
 
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready form."""
-        out = asdict(self)
+        """JSON-ready form (``dataclasses.asdict``'s, built directly: every field is a plain value)."""
+        out = {name: getattr(self, name) for name in _EVENT_FIELDS}
         out["duration"] = self.duration
         return out
+
+
+_EVENT_FIELDS = tuple(f.name for f in fields(Event))
 
 
 def sort_key(event: Event) -> tuple[int, int, int]:
@@ -217,6 +220,38 @@ def hysteresis_state(x: np.ndarray, lower: float, upper: float) -> np.ndarray:
     idx = np.where(code >= 0, np.arange(x.size), -1)
     np.maximum.accumulate(idx, out=idx)
     return (idx >= 0) & (code[np.maximum(idx, 0)] == 1)
+
+
+def hysteresis_episodes(x: np.ndarray, lower: float, upper: float) -> tuple[np.ndarray, np.ndarray]:
+    """Onset and end indices of the on-periods of :func:`hysteresis_state` (end = len(x) if still on),
+    without the [N] state: the comparator is off after every sample below ``lower``, so each on-period
+    starts at the first sample above ``upper`` of a run of samples not below ``lower`` (NaN holds the
+    state, as there) and lasts to that run's end. ``lower > upper`` takes the state path."""
+    x = np.asarray(x)
+    if not lower <= upper:
+        return _episodes(hysteresis_state(x, lower, upper))
+    low = x < lower
+    if low.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    # runs of samples not below lower, [run_start, run_end): cut where ``low`` changes
+    change = np.flatnonzero(low[1:] != low[:-1]) + 1
+    into = ~low[change]  # a change into a run (else out of one)
+    run_start, run_end = change[into], change[~into]
+    if not low[0]:
+        run_start = np.concatenate([[0], run_start])
+    if not low[-1]:
+        run_end = np.concatenate([run_end, [low.size]])
+    high = np.flatnonzero(x > upper)
+    if high.size == 0 or run_start.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    first_high = np.searchsorted(high, run_start, side="left")  # the first sample above upper in or after each run
+    found = first_high < high.size
+    onset = np.full(run_start.size, x.size, dtype=np.int64)
+    onset[found] = high[first_high[found]]
+    on = onset < run_end
+    return onset[on], run_end[on]
 
 
 def _episodes(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -282,16 +317,17 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
             return Detection([], None, None, warnings)
         thr = thresholds_from_noise(lead, config)
     thr = thr.for_joints(len(names))
-    ax = np.abs(x[arm:])
     events: list[Event] = []
     for j, name in enumerate(names):
-        col, raw = ax[:, j], x[arm:, j]
-        safe = np.where(np.isnan(col), -np.inf, col)
+        raw = x[arm:, j]
+        col = np.abs(raw)
+        has_nan = bool(np.isnan(col).any())
         for level in LEVELS:
             lo, hi = thr.pair(level)
-            onsets, ends = _episodes(hysteresis_state(col, lo[j], hi[j]))
+            onsets, ends = hysteresis_episodes(col, lo[j], hi[j])
             for k0, k1 in zip(onsets.tolist(), ends.tolist(), strict=True):
-                kp = k0 + int(np.argmax(safe[k0:k1]))
+                seg = col[k0:k1]  # the peak: largest |τ̂| (a NaN never is)
+                kp = k0 + int(np.argmax(np.where(np.isnan(seg), -np.inf, seg) if has_nan else seg))
                 closed = k1 < col.size
                 events.append(Event(j, name, level, float(t[arm + k0]), arm + k0, float(raw[kp]),
                                     float(t[arm + kp]), float(t[arm + k1]) if closed else None,

@@ -35,13 +35,14 @@ import numpy as np
 from mcap.records import Channel, Metadata, Schema
 
 from ..errors import LogError
-from ..samples import JointSamples
+from ..samples import JointSamples, all_finite
 from . import cdr
 from .assemble import T0_KEY, finish_samples, relative_seconds
 from .clock import Clock, check_clock, choose_times
 from .json_guard import load_json
-from .mcap_scan import MessageBatch
+from .mcap_scan import MESSAGE_HEADER, MessageBatch, MessageCounts
 from .report import ReadReport
+from .strided import gather
 
 JOINT_STATES_TOPIC = "/joint_states"
 GROUND_TRUTH_TOPIC = "/ground_truth/tau_ext"
@@ -53,6 +54,7 @@ NSEC_RANGE = (0, 1 << 32)
 #: Message shapes (joint names, array lengths) given a NumPy layout; more shapes decode one by one.
 MAX_LAYOUTS = 64
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+ZSTD_WORD = int.from_bytes(ZSTD_MAGIC, "big")
 
 
 #: Parts of a record: (name for messages, a function giving its items in file order). The function is
@@ -79,14 +81,15 @@ def decompress_messages(batch: MessageBatch, where: str, report: ReadReport) -> 
     with 0x00, a zstd frame with 28 B5 2F FD, so the two cannot be confused."""
     if len(batch) == 0:
         return batch
-    starts = batch.offsets + 31
     long_enough = batch.sizes >= 4
     if not long_enough.any():
         return batch
-    heads = np.zeros((len(batch), 4), dtype=np.uint8)
-    idx = np.flatnonzero(long_enough)
-    heads[idx] = batch.buf[starts[idx, None] + np.arange(4)]
-    packed = (heads == np.frombuffer(ZSTD_MAGIC, dtype=np.uint8)).all(axis=1)
+    # the first 4 payload bytes of every message as one big-endian word (a message too short: 0)
+    every = bool(long_enough.all())
+    heads = gather(batch.buf, batch.offsets if every else batch.offsets[long_enough], MESSAGE_HEADER, ">u4",
+                   batch.runs() if every else True)
+    packed = np.zeros(len(batch), dtype=bool)
+    packed[long_enough] = heads == ZSTD_WORD
     if not packed.any():
         return batch
     import zstandard
@@ -138,6 +141,30 @@ class _Group:
     counts: tuple[int, int, int]
     first: int
     parts: list[tuple[np.ndarray, ...]]
+    #: rows reserved for this shape (the file's summary says how many messages come): batches are then
+    #: copied into one set of arrays as they come, not kept and concatenated at the end
+    reserve: int = 0
+    _columns: tuple[np.ndarray, ...] | None = None
+    _rows: int = 0
+
+    def add(self, arrays: tuple[np.ndarray, ...]) -> None:
+        """Append one part (index, stamps, log times, position, velocity, effort) of m messages."""
+        m = int(arrays[0].shape[0])
+        if self._columns is None and not self.parts and self.reserve >= m:
+            try:  # (address space only: pages are touched as rows are written)
+                self._columns = tuple(np.empty((self.reserve, *a.shape[1:]), dtype=a.dtype) for a in arrays)
+            except MemoryError:  # a summary announcing more than the machine can map: no reservation
+                self.reserve = 0
+        cols = self._columns
+        if cols is not None and self._rows + m <= cols[0].shape[0] and all(
+                c.dtype == a.dtype and c.shape[1:] == a.shape[1:] for c, a in zip(cols, arrays, strict=True)):
+            for c, a in zip(cols, arrays, strict=True):
+                c[self._rows:self._rows + m] = a
+            self._rows += m
+            self.parts = [tuple(c[:self._rows] for c in cols)]
+            return
+        self._columns = None  # more than reserved: the rest as parts (the reserved rows stay the first)
+        self.parts.append(arrays)
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(message index, stamp ns, log time ns, position, velocity, effort), in the order added (file
@@ -146,6 +173,7 @@ class _Group:
             return self.parts[0]
         out = tuple(np.concatenate([p[i] for p in self.parts]) for i in range(6))
         self.parts = [out]
+        self._columns = None
         return out
 
 
@@ -159,6 +187,8 @@ class JointStateCollector:
         self.kind = kind
         self.schema_name = schema.name if schema is not None else ""
         self.seen = 0
+        #: messages the file's summary announces for this topic (a sizing hint; 0: unknown)
+        self.expected = 0
         self.groups: dict[tuple[tuple[str, ...], tuple[int, int, int]], _Group] = {}
         self.layouts: dict[int, list[cdr.Layout]] = {}
         self._decoder: Callable[[bytes], Any] | None = None
@@ -240,23 +270,31 @@ class JointStateCollector:
         key = (names, counts)
         group = self.groups.get(key)
         if group is None:
-            group = self.groups[key] = _Group(names, counts, int(index.min()), [])
+            reserve = self.expected - self.seen if not self.groups else 0  # the first shape: most messages
+            group = self.groups[key] = _Group(names, counts, int(index.min()), [], max(reserve, 0))
         group.first = min(group.first, int(index.min()))
-        group.parts.append((index, stamps, log_times, pos, vel, eff))
+        group.add((index, stamps, log_times, pos, vel, eff))
 
     # ---------------------------------------------------------------- batches
     def add(self, batch: MessageBatch, report: ReadReport) -> None:
         """Decode one batch of this topic's messages."""
-        batch = decompress_messages(batch, self.where, report)
         b = len(batch)
         if b == 0:
             return
         k0 = self.seen
         todo = np.ones(b, dtype=bool)
-        if self.kind == "fast":
-            for size in np.unique(batch.sizes).tolist():
-                for layout in self.layouts.get(int(size), []):
-                    self._fast(batch, todo, layout, k0)
+        parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]] = []
+        if self.kind == "fast" and self.layouts:
+            # a message a layout matches starts with the CDR header, not a zstd frame: only the others can
+            # need decompressing (decompress_messages keeps every message at its index)
+            self._fast_all(batch, todo, k0, parts)
+            if todo.any():
+                unpacked = decompress_messages(batch, self.where, report)
+                if unpacked is not batch:
+                    batch = unpacked
+                    self._fast_all(batch, todo, k0, parts)
+        else:
+            batch = decompress_messages(batch, self.where, report)
         slow: dict[tuple[tuple[str, ...], tuple[int, int, int]], list[tuple[int, cdr.JointStateMessage]]] = {}
         for i in np.flatnonzero(todo).tolist():
             if not todo[i]:
@@ -270,25 +308,46 @@ class JointStateCollector:
                 known = self.layouts.setdefault(layout.size, [])
                 if layout not in known:
                     known.append(layout)
-                    self._fast(batch, todo, layout, k0)
+                    self._fast(batch, todo, layout, k0, parts)
         for (names, counts), msgs in slow.items():  # one part per shape and batch, not per message
             rows = np.array([i for i, _m in msgs])
-            self._store(names, counts, rows + k0, np.array([m.stamp_ns for _i, m in msgs], dtype=np.int64),
-                        batch.log_times[rows].astype(np.int64),
-                        *(np.stack([getattr(m, f) for _i, m in msgs]).reshape(len(msgs), c)
-                          for f, c in zip(("position", "velocity", "effort"), counts, strict=True)))
+            parts.append((names, counts, (
+                rows + k0, np.array([m.stamp_ns for _i, m in msgs], dtype=np.int64),
+                batch.log_times[rows].astype(np.int64),
+                *(np.stack([getattr(m, f) for _i, m in msgs]).reshape(len(msgs), c)
+                  for f, c in zip(("position", "velocity", "effort"), counts, strict=True)))))
+        # stored in message order (a message decoded one by one before the layout learnt from it decoded
+        # the rest of its batch comes first), so a record of one shape needs no sorting at the end
+        for names, counts, arrays in sorted(parts, key=lambda p: int(p[2][0][0])):
+            self._store(names, counts, *arrays)
         self.seen += b
 
-    def _fast(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int) -> None:
+    def _fast_all(self, batch: MessageBatch, todo: np.ndarray, k0: int,
+                  parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
+        """Decode the messages still ``todo`` with every layout known for their byte length."""
+        sizes = batch.sizes if todo.all() else batch.sizes[todo]
+        lo, hi = int(sizes.min()), int(sizes.max())
+        for size in ([lo] if lo == hi else np.unique(sizes).tolist()):
+            for layout in self.layouts.get(int(size), []):
+                self._fast(batch, todo, layout, k0, parts)
+
+    def _fast(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int,
+              parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
         idx = np.flatnonzero(todo & (batch.sizes == layout.size))
         if idx.size == 0:
             return
-        match, st, (p, v, e) = cdr.decode_batch(batch.payload_rows(idx, layout.size), layout)
-        if not match.any():
+        every = idx.size == len(batch)
+        match, st, (p, v, e) = cdr.decode_at(batch.buf, batch.offsets[idx] + MESSAGE_HEADER, layout,
+                                             batch.runs() if every else True)
+        if match.all():
+            good = idx
+        elif match.any():
+            good = idx[match]
+            st, p, v, e = st[match], p[match], v[match], e[match]
+        else:
             return
-        good = idx[match]
-        self._store(layout.names, layout.counts, good + k0, st[match], batch.log_times[good].astype(np.int64),
-                    p[match], v[match], e[match])
+        parts.append((layout.names, layout.counts, (good + k0, st, batch.log_times[good].astype(np.int64),
+                                                     p, v, e)))
         todo[good] = False
 
     # ---------------------------------------------------------------- the record
@@ -367,7 +426,7 @@ class JointStateCollector:
         if joints is None and drop_nonfinite and not self.truth:
             dead = np.zeros(len(chosen), dtype=bool)
             for arr in (pos, vel, eff):
-                if arr is not None and arr.shape[1] == len(chosen) and len(arr):
+                if arr is not None and arr.shape[1] == len(chosen) and len(arr) and not all_finite(arr):
                     dead |= (~np.isfinite(arr)).all(axis=0)
             if dead.any() and not dead.all():
                 keep = np.flatnonzero(~dead)
@@ -415,7 +474,8 @@ def _align_reference(where: str, t_ns: np.ndarray, names: tuple[str, ...], gt: J
         return None
     _names, g_st, g_lt, _pos, _vel, g_eff = gt.select(names, report, log_time_order=log_time_order)
     kept, g_t = choose_times(g_st, g_lt, clock, ReadReport(gt.topic), gt.topic)
-    g_eff = g_eff[kept]
+    if kept.size != g_eff.shape[0]:
+        g_eff = g_eff[kept]
     if g_t.size == t_ns.size and np.array_equal(g_t, t_ns):
         return g_eff
     if (np.diff(g_t) < 0).any():
@@ -455,6 +515,7 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
         by_channel: dict[int, JointStateCollector] = {}
         strings: dict[int, str] = {}
         keep_ids: set[int] = set()
+        hints: dict[int, int] = {}  # channel id → messages the summary announces
         for item in make_items(keep_ids):
             if isinstance(item, Schema):
                 schemas[item.id] = item
@@ -484,11 +545,14 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
                     coll = collectors[item.topic] = JointStateCollector(
                         str(where), item.topic, kind, schema, truth=item.topic == ground_truth_topic)
                 by_channel[item.id] = coll
+                coll.expected += hints.get(item.id, 0)
                 keep_ids.add(item.id)
             elif isinstance(item, Metadata):
                 metadata[item.name] = dict(item.metadata)
+            elif isinstance(item, MessageCounts):
+                hints = item.by_channel
             elif isinstance(item, MessageBatch):
-                for cid in np.unique(item.channel_ids).tolist():
+                for cid in np.flatnonzero(np.bincount(item.channel_ids)).tolist():
                     if cid in by_channel:
                         by_channel[cid].add(item.select(cid), report)
                     elif cid in strings:
@@ -519,8 +583,12 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
     samples = finish_samples(t, q, qd, tau, names, source=f"{where} {main}", report=report, ref=ref,
                              meta=full_meta, record=f"message of {main}, index", cutoff_hz=cutoff_hz)
     # per kept sample, both clocks (ns): the first message of each run of equal times was kept
-    first = np.searchsorted(t, samples.t, side="left")
-    samples.meta["clock"] = {"t": samples.t, "stamp_ns": stamps[first], "log_ns": log_times[first],
+    if samples.t.size == t.size:  # none dropped: sample k is message k
+        stamp_k, log_k = stamps, log_times
+    else:
+        first = np.searchsorted(t, samples.t, side="left")
+        stamp_k, log_k = stamps[first], log_times[first]
+    samples.meta["clock"] = {"t": samples.t, "stamp_ns": stamp_k, "log_ns": log_k,
                              "source": "log" if t_ns is log_times or np.array_equal(t_ns, log_times) else "stamp"}
     return samples
 
@@ -553,6 +621,8 @@ def clock_times(samples: JointSamples) -> tuple[np.ndarray, np.ndarray] | None:
     if not isinstance(clock, dict):
         return None
     t_all = np.asarray(clock["t"])
+    if t_all is samples.t or (t_all.size == samples.t.size and np.array_equal(t_all, samples.t)):
+        return np.asarray(clock["log_ns"]), np.asarray(clock["stamp_ns"])  # not cropped: every sample
     idx = np.searchsorted(t_all, samples.t)
     if idx.size == 0 or idx.max() >= t_all.size or not np.array_equal(t_all[idx], samples.t):
         return None

@@ -13,12 +13,11 @@ Damage: bad magic → :class:`LogError`; a file that ends inside a record (a rec
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -26,6 +25,7 @@ from mcap.records import Channel, Metadata, Schema
 
 from ..errors import LogError
 from .report import ReadReport
+from .strided import even_runs, gather
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -35,7 +35,13 @@ MESSAGE_HEADER = 31
 #: Largest record this reader loads (a corrupt length field must not allocate the machine away).
 RECORD_LIMIT = 1 << 30
 
+try:  # the same CRC-32 as zlib's (IEEE 802.3, as MCAP specifies), several times faster
+    from isal.isal_zlib import crc32
+except ImportError:  # pragma: no cover - isal is a dependency; a platform without its wheel
+    from zlib import crc32
+
 _BQ = struct.Struct("<BQ")
+_UNKNOWN: Any = object()  #: MessageBatch.runs_cache before it is computed
 
 
 @dataclass
@@ -50,13 +56,24 @@ class MessageBatch:
     log_times: np.ndarray    #: int64 [B], ns
     sizes: np.ndarray        #: int64 [B], payload (message data) bytes
     file_offset: int         #: where the chunk record starts in the file, bytes
+    #: :func:`~fto_fmi.logs.strided.even_runs` of ``offsets`` once known (None: irregular)
+    runs_cache: Any = field(default=_UNKNOWN, repr=False, compare=False)
 
     def __len__(self) -> int:
         return int(self.offsets.size)
 
+    def runs(self) -> list[tuple[int, int, int]] | None:
+        """The records as evenly spaced runs (:func:`~fto_fmi.logs.strided.even_runs`; None: irregular),
+        computed once per batch."""
+        if self.runs_cache is _UNKNOWN:
+            self.runs_cache = even_runs(self.offsets)
+        return self.runs_cache  # type: ignore[no-any-return]
+
     def select(self, channel_id: int) -> MessageBatch:
         """The messages of one channel, in file order."""
         keep = self.channel_ids == channel_id
+        if keep.all():
+            return self
         return MessageBatch(self.buf, self.offsets[keep], self.channel_ids[keep], self.log_times[keep],
                             self.sizes[keep], self.file_offset)
 
@@ -104,14 +121,6 @@ class MessageBatch:
         return self.buf[gather], starts
 
 
-def _gather(buf: np.ndarray, offsets: np.ndarray, width: int) -> np.ndarray:
-    """Little-endian unsigned integers of ``width`` bytes at byte ``offsets`` of ``buf`` (as uint64)."""
-    out = np.zeros(offsets.size, dtype=np.uint64)
-    for i in range(width):
-        out |= buf[offsets + i].astype(np.uint64) << np.uint64(8 * i)
-    return out
-
-
 def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
            log_times: np.ndarray | None = None) -> MessageBatch:
     off = np.asarray(offsets, dtype=np.int64)
@@ -119,10 +128,45 @@ def _batch(buf: np.ndarray, offsets: list[int] | np.ndarray, file_offset: int,
         empty = np.zeros(0, dtype=np.int64)
         return MessageBatch(buf, empty, np.zeros(0, dtype=np.uint16), empty, empty, file_offset)
     # a record inside a chunk (or one top-level message) is < RECORD_LIMIT bytes: its length fits 4 bytes
-    length = _gather(buf, off + 1, 4).astype(np.int64)
-    chan = _gather(buf, off + 9, 2).astype(np.uint16)
-    log_time = _gather(buf, off + 15, 8).astype(np.int64) if log_times is None else log_times
-    return MessageBatch(buf, off, chan, log_time, length - 22, file_offset)
+    runs = even_runs(off)
+    length = gather(buf, off, 1, "<u4", runs).astype(np.int64)
+    chan = gather(buf, off, 9, "<u2", runs)
+    log_time = gather(buf, off, 15, "<i8", runs) if log_times is None else log_times
+    return MessageBatch(buf, off, chan, log_time, length - 22, file_offset, runs)
+
+
+def _summary_counts(fh: BinaryIO) -> MessageCounts | None:
+    """The Statistics record's messages per channel from the summary section the footer points to (the
+    file position is restored); None without a footer, summary or statistics, or on any damage there."""
+    from mcap.records import Statistics
+
+    try:
+        size = fh.seek(0, 2)
+        if size < 8 + 9 + 20 + 8:
+            return None
+        fh.seek(size - 8 - 20 - 9)
+        tail = fh.read(9 + 20 + 8)
+        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+            return None
+        summary_start = struct.unpack_from("<Q", tail, 9)[0]
+        if not 8 <= summary_start < size - len(tail) or size - len(tail) - summary_start > RECORD_LIMIT:
+            return None
+        fh.seek(summary_start)
+        summary = fh.read(size - len(tail) - summary_start)
+        pos = 0
+        while pos + 9 <= len(summary):
+            opcode, length = _BQ.unpack_from(summary, pos)
+            if opcode == 0x0B:  # Statistics
+                stats = _parse(Statistics, memoryview(summary)[pos + 9:pos + 9 + length])
+                counts = {int(k): int(v) for k, v in stats.channel_message_counts.items()  # type: ignore[attr-defined]
+                          if 0 < int(v) <= HINT_LIMIT}
+                return MessageCounts(counts)
+            pos += 9 + length
+        return None
+    except Exception:  # noqa: BLE001 - a damaged summary is no hint; the records are read as always
+        return None
+    finally:
+        fh.seek(0)
 
 
 def _parse(cls: type, content: bytes | memoryview) -> object:
@@ -171,14 +215,26 @@ class RawChunk:
         return start, end, size, compression, dlen
 
 
-Item = Schema | Channel | Metadata | MessageBatch | RawChunk
+@dataclass
+class MessageCounts:
+    """Messages per channel id as the file's summary (Statistics record) states them: a hint for sizing
+    arrays, never trusted as data (a reader still counts what it reads)."""
+
+    by_channel: dict[int, int]
+
+
+#: Largest per-channel count taken from a summary as a sizing hint (beyond it: no hint).
+HINT_LIMIT = 1 << 26
+
+Item = Schema | Channel | Metadata | MessageBatch | RawChunk | MessageCounts
 
 
 class McapScanner:
     """Iterate an MCAP file's schemas, channels, metadata and message batches in file order."""
 
     def __init__(self, path: str | Path, report: ReadReport | None = None, *,
-                 allow_truncated: bool = False, raw_chunks: bool = False) -> None:
+                 allow_truncated: bool = False, raw_chunks: bool = False, reuse_buffer: bool = False,
+                 counts: bool = False) -> None:
         self.path = Path(path)
         self.raw_chunks = raw_chunks  #: yield indexed chunks of known channels as RawChunk, undecoded
         self.report = report or ReadReport(str(path))
@@ -187,6 +243,11 @@ class McapScanner:
         self.complete = False  #: True once the footer was reached
         self.indexed_chunks = 0  #: chunks located through their message indexes (no record walk)
         self._known: set[int] = set()
+        #: decompress every zstd chunk into one buffer, overwritten by the next chunk: for a reader that
+        #: is done with a chunk's batches (copies out what it keeps) before it asks for the next item
+        self.reuse_buffer = reuse_buffer
+        self.counts = counts  #: first yield the summary's :class:`MessageCounts`, when the file has one
+        self._buffer: bytearray | None = None
 
     def _truncated(self, where: int, what: str) -> None:
         msg = (f"{self.path}: file ends inside {what} at byte {where} (after {self.messages_seen} "
@@ -201,6 +262,10 @@ class McapScanner:
         except OSError as exc:
             raise LogError(f"{self.path}: cannot open ({exc.strerror})") from None
         try:
+            if self.counts:
+                hint = _summary_counts(fh)
+                if hint is not None:
+                    yield hint
             yield from self._scan(fh)
         finally:
             fh.close()
@@ -243,6 +308,8 @@ class McapScanner:
             if opcode in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                 yield self._small(opcode, content, pos)
             elif opcode == OP_MESSAGE:
+                if length < 22:
+                    raise LogError(f"{self.path}: message record at byte {pos} too short; the file is damaged")
                 buf = np.frombuffer(head + content, dtype=np.uint8)
                 self.messages_seen += 1
                 yield _batch(buf, [0], pos)
@@ -274,7 +341,7 @@ class McapScanner:
             self._known.add(record.id)
         return record  # type: ignore[return-value]
 
-    def _indexed(self, raw: bytes, indexes: list[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
+    def _indexed(self, raw: bytes | memoryview, indexes: list[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
         """(record offsets in file order, log times) from the chunk's message indexes, or None when they
         cannot be trusted (a channel not yet defined, an offset that is not a message record)."""
         offs, times = [], []
@@ -289,13 +356,13 @@ class McapScanner:
             offs.append(pairs[:, 1])
         if not offs:
             return None
-        off = np.concatenate(offs).astype(np.int64)
+        off = np.concatenate(offs).view(np.int64)  # (a fresh array: viewed, not copied; < 0 is refused)
         order = np.argsort(off, kind="stable")
         off = off[order]
         buf = np.frombuffer(raw, dtype=np.uint8)
-        if off.size and (off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
+        if off.size and (off[0] < 0 or off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
             return None
-        return off, np.concatenate(times).astype(np.int64)[order]
+        return off, np.concatenate(times).view(np.int64)[order]
 
     def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None) -> Iterator[Item]:
         where = f"{self.path}: chunk at byte {pos}"
@@ -309,10 +376,14 @@ class McapScanner:
         data_start = 40 + clen
         if size > RECORD_LIMIT or data_start + dlen > len(content):
             raise LogError(f"{where}: malformed chunk header; the file is damaged")
-        raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
+        raw: bytes | memoryview | None = None
+        if self.reuse_buffer and compression == "zstd":
+            raw = self._into_buffer(memoryview(content)[data_start:data_start + dlen], size)
+        if raw is None:
+            raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
         if len(raw) != size:
             raise LogError(f"{where}: decompressed to {len(raw)} bytes, header says {size}; damaged")
-        if crc and zlib.crc32(raw) != crc:
+        if crc and crc32(raw) != crc:
             raise LogError(f"{where}: CRC mismatch; the file is damaged")
         located = self._indexed(raw, indexes) if indexes else None
         if located is not None:
@@ -347,6 +418,29 @@ class McapScanner:
         if offsets:
             yield self._emit(raw, offsets, pos)
 
-    def _emit(self, raw: bytes, offsets: list[int], pos: int) -> MessageBatch:
+    def _into_buffer(self, data: memoryview, size: int) -> memoryview | None:
+        """A zstd chunk decompressed into the reused buffer (no fresh pages per chunk), or None when it does
+        not decompress to exactly ``size`` bytes — then :func:`_decompress` decompresses it again and names
+        the problem as it always has."""
+        import zstandard
+
+        if self._buffer is None or len(self._buffer) < size:
+            self._buffer = bytearray(max(size, 1))
+        out = memoryview(self._buffer)[:size]
+        try:
+            with zstandard.ZstdDecompressor().stream_reader(data, read_size=max(len(data), 1)) as reader:
+                done = 0
+                while done < size:
+                    got = reader.readinto(out[done:])
+                    if not got:
+                        return None
+                    done += got
+                if reader.read(1):
+                    return None  # more than the header says
+        except Exception:  # noqa: BLE001 - zstandard raises its own and ValueError; the fallback names it
+            return None
+        return out
+
+    def _emit(self, raw: bytes | memoryview, offsets: list[int], pos: int) -> MessageBatch:
         self.messages_seen += len(offsets)
         return _batch(np.frombuffer(raw, dtype=np.uint8), offsets, pos)
