@@ -40,6 +40,17 @@ def _spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
                                 cwd=log.parent)
 
 
+def _scheduler_address(sched_file: Path, deadline: float) -> str | None:
+    """The address in the scheduler's file once the scheduler has written it whole (it creates the file
+    before it writes the JSON), or None at the deadline (time.monotonic())."""
+    while time.monotonic() < deadline:
+        try:
+            return str(json.loads(sched_file.read_text())["address"])
+        except (OSError, ValueError, KeyError):
+            time.sleep(0.2)
+    return None
+
+
 @pytest.fixture
 def cluster(tmp_path: Path):  # noqa: ANN201
     """(scheduler address, {worker address: Popen}) of a scheduler and two single-threaded workers."""
@@ -47,15 +58,12 @@ def cluster(tmp_path: Path):  # noqa: ANN201
     procs = [_spawn(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                      "--scheduler-file", str(sched_file)], tmp_path / "scheduler.log")]
     try:
-        deadline = time.monotonic() + START_TIMEOUT
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert sched_file.exists(), (tmp_path / "scheduler.log").read_text()
+        address = _scheduler_address(sched_file, time.monotonic() + START_TIMEOUT)
+        assert address, (tmp_path / "scheduler.log").read_text()
         for k in range(2):
             procs.append(_spawn(["distributed.cli.dask_worker", "--scheduler-file", str(sched_file), "--host",
                                  "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", f"w{k}"],
                                 tmp_path / f"worker{k}.log"))
-        address = json.loads(sched_file.read_text())["address"]
         with distributed.Client(address, timeout=START_TIMEOUT) as client:
             client.wait_for_workers(2, timeout=START_TIMEOUT)
             pids = client.run(os.getpid)
