@@ -132,6 +132,7 @@ def test_listener_reconnects_when_the_bridge_goes_away(tmp_path: Path) -> None:
     try:
         _wait_for_text(listen_out, "listen: FTO on", listener, 30)
         send_cycles(bridge.url)
+        time.sleep(1.0)          # the frames still in the bridge reach the listener (a loaded machine)
         bridge.stop()            # the bus goes away
         time.sleep(1.0)          # the listener retries with back-off meanwhile
         second = Bridge(channel="arm", port=port).start()
