@@ -11,7 +11,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..analysis import DEFAULT_OBSERVERS
 from ..errors import ParameterError
 from ..observers import canonical_name
 
@@ -30,9 +29,14 @@ def progress_bar(total: int | None, desc: str, unit: str = "it", stream: Any = N
                 dynamic_ncols=True, leave=False, unit_scale=scale)
 
 
-def parse_observers(text: str | None, default: Sequence[str] = DEFAULT_OBSERVERS) -> tuple[str, ...]:
-    """``"fto,eso,gmo"`` → canonical names, in the given order, duplicates dropped."""
+def parse_observers(text: str | None, default: Sequence[str] | None = None) -> tuple[str, ...]:
+    """``"fto,eso,gmo"`` → canonical names, in the given order, duplicates dropped (``text`` None: ``default``,
+    by default the analysis' observers)."""
     if text is None:
+        if default is None:
+            from ..analysis.options import DEFAULT_OBSERVERS  # imported on use: keeps other commands' start light
+
+            default = DEFAULT_OBSERVERS
         return tuple(default)
     names: list[str] = []
     for part in text.split(","):

@@ -130,6 +130,23 @@ class LinkPayload:
                          point=self.point)
 
 
+class _TablesRobot:
+    """A robot known by its C tables only (:class:`fto_fmi.rbd.RobotTables`): joint names, joint count and
+    the link Jacobians of the C terms — what the C plant and the link forces need."""
+
+    def __init__(self, tables: Any) -> None:
+        from ..rbd import CRobot
+
+        self.tables = tables
+        self.joint_names: tuple[str, ...] = tuple(tables.joint_names)
+        self.n = len(self.joint_names)
+        self._c = CRobot(tables)
+
+    def point_jacobian(self, q: np.ndarray, link: str, point: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+        """Linear Jacobian [3, n] (m/rad) of a point (m, link frame) of ``link``, world axes."""
+        return self._c.point_jacobian(q, link, point)  # type: ignore[no-any-return]
+
+
 @dataclass
 class ComputedTorque:
     """``τ = M(q) (q̈_ff + Kp e + Kd ė) + C(q, q̇) q̇ + G(q) + τ_f(q̇)`` on the measured state, per joint gains
@@ -185,6 +202,9 @@ class NLinkScenario:
     noise: Noise = Noise(q_var=1e-12, tau_var=0.01)  #: encoder σ 1 µrad, torque σ 0.1 N·m
     #: profiles taking the built robot: (robot) -> Profile (collisions need the robot's Jacobian)
     disturbances: tuple[Callable[[RobotModel], Profile | LinkCollision | LinkPayload], ...] = ()
+    #: the robot's C tables without building the robot (a preset's shipped tables, :mod:`fto_fmi.robots.
+    #: shipped`): the C plant then starts without pinocchio; None: the tables of ``robot()``
+    tables: Callable[[], Any] | None = None
 
     def run(self, seed: int | None = 0, robot: RobotModel | None = None, plant: Plant = "c") -> SimRun:
         """Simulate with noise seed ``seed`` (on ``robot``, default a fresh one from the factory) on the C
@@ -234,9 +254,16 @@ class NLinkScenario:
         sample k equals sample k of :meth:`run` with the same seed), on a fresh robot."""
         from ..robot_plant import SteppedRobotPlant
 
-        robot = self.robot()
+        robot = self._tables_robot()
         _, params = self.c_plant(robot, [make(robot) for make in self.disturbances], seed)
         return SteppedRobotPlant(params)
+
+    def _tables_robot(self) -> Any:
+        """What the C plant needs of the robot (its tables, joint count, link Jacobians): the C terms over
+        :attr:`tables` when given (no pinocchio), else a fresh robot from the factory."""
+        if self.tables is None:
+            return self.robot()
+        return _TablesRobot(self.tables())
 
     def _controller(self, robot: RobotModel) -> ComputedTorque | PID:
         if self.controller == "pid":
@@ -305,6 +332,12 @@ def _panda() -> RobotModel:
     return load_preset("panda")  # type: ignore[no-any-return]
 
 
+def _panda_tables() -> Any:
+    from ..robots.shipped import shipped_tables
+
+    return shipped_tables("panda")
+
+
 def panda_collision_scenario() -> NLinkScenario:
     """The Panda's 7 joints moving 2 s from the ready pose; collisions on link 5 (1.2 s, 40 N peak) and
     link 3 (2.3 s, 30 N peak), 50 ms half-sine pulses; encoder noise 1e-6 rad, torque noise 0.1 N·m."""
@@ -312,6 +345,7 @@ def panda_collision_scenario() -> NLinkScenario:
     return NLinkScenario(
         name="panda_collision",
         robot=_panda,
+        tables=_panda_tables,
         q_start=tuple(float(x) for x in PANDA_READY),
         q_end=q_end,
         disturbances=(
