@@ -114,10 +114,12 @@ def time_per_step(fn: Callable[[], object], n_samples: int, repeat: int = 3) -> 
 def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *, backend: Backend = "core",
               time_core: bool = True, progress: Callable[[int], None] | None = None,
               params: Mapping[str, Mapping[str, object]] | None = None,
-              on_stage: Callable[[str, int], None] | None = None) -> Study:
+              on_stage: Callable[[str, int], None] | None = None,
+              on_first: Callable[[SimRun, dict[str, np.ndarray]], None] | None = None) -> Study:
     """Simulate ``seeds`` and score the observers ``names`` (``params`` over the scenario's); times measured
     on the first seed. ``progress(1)`` after each seed, then (after ``on_stage("timing", observers)``)
-    after each observer timed."""
+    after each observer timed. ``on_first(run, estimates)`` as soon as the first seed is scored (its run and
+    τ̂_ext per observer, N·m: e.g. to start drawing its figures while the other seeds simulate)."""
     robot = scenario.robot()
     observers = scenario_observers(scenario, names, robot.n, params)
     rmse: dict[str, list[np.ndarray]] = {o.name: [] for o in observers}
@@ -133,6 +135,8 @@ def run_study(scenario: Scenario, seeds: Sequence[int], names: Sequence[str], *,
             noise[obs.name].append(np.asarray(est.metrics[obs.name]["noise_std"]))
         if first_run is None:
             first_run, first_est = run, est.tau_ext
+            if on_first is not None:
+                on_first(run, first_est)
         if progress is not None:
             progress(1)
     if first_run is None:

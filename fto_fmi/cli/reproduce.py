@@ -5,14 +5,22 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..atomic import write_text_atomic
+from ..forked_call import ForkedCall, start
 from ..observers import DEFAULT_SCHEME, PAPER_OBSERVERS, SCHEMES, canonical_name
 from ..plots_paper import FORMATS, paper_figures
 from ..sim.scenarios import get_scenario
 from ..study import format_table, run_study
 from ._common import add_result_options, emit, output_dir, progress_bar
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from ..sim.arm import SimRun
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -73,20 +81,28 @@ def run(args: argparse.Namespace) -> int:
         bar.unit = unit
         bar.reset(total=total)
 
+    figures: list[ForkedCall[tuple[Path, Path]]] = []
+
+    def draw_figures(run0: SimRun, estimates: dict[str, np.ndarray]) -> None:
+        # Figures 3-4 show the first seed: drawn in a child process while the other seeds simulate
+        figures.append(start(partial(paper_figures, run0.samples.t, run0.tau_d, estimates, out,
+                                     seed=0, fmt=args.plot_format)))  # the seeds are 0 … N − 1
+
     try:
         study = run_study(scenario, range(args.seeds), names, backend=args.backend,
-                          time_core=args.backend == "core", progress=bar.update, params=params, on_stage=stage)
+                          time_core=args.backend == "core", progress=bar.update, params=params, on_stage=stage,
+                          on_first=draw_figures)
         stage("writing table, figures", 2, " file")
         table = format_table(study)
         write_text_atomic(out / "table.json", json.dumps(study.to_dict(), indent=2) + "\n")
         write_text_atomic(out / "table.md", f"# Table 1 — scenario `{scenario.name}`, {args.seeds} seed(s)\n\n"
                           + table)
         bar.update(1)
-        run0 = study.first_run
-        fig3, fig4 = paper_figures(run0.samples.t, run0.tau_d, study.first_estimates, out, seed=study.seeds[0],
-                                   fmt=args.plot_format)
+        fig3, fig4 = figures.pop().result()
         bar.update(1)
     finally:
+        for pending in figures:  # the study failed or was interrupted: stop the figures' child
+            pending.cancel()
         bar.close()
     files = [out / "table.json", out / "table.md", fig3, fig4]
     emit(args, f"{table}\nwrote {', '.join(map(str, files))}", {**study.to_dict(), "files": files})

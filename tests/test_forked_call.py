@@ -1,0 +1,63 @@
+"""A call in a forked child (fto_fmi.forked_call, reproduce's figures drawn while the seeds simulate): its
+result and its exception come back whole, a cancelled child is gone, and with another thread running the call
+runs in this process instead."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from fto_fmi.errors import ParameterError
+from fto_fmi.forked_call import can_fork, start
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+
+
+def test_the_child_returns_its_result_and_runs_in_another_process() -> None:
+    big = np.arange(300_000, dtype=float)  # shared copy-on-write, the result comes back through the pipe
+    call = start(lambda: (os.getpid(), big * 2))
+    assert call.pid is not None
+    pid, doubled = call.result()
+    assert pid != os.getpid() and call.pid is None
+    np.testing.assert_array_equal(doubled, big * 2)
+
+
+def test_the_child_s_exception_is_raised_in_the_parent() -> None:
+    def fail() -> None:
+        raise ParameterError("plot format 'bmp': choose from png, svg, pdf")
+
+    with pytest.raises(ParameterError, match="^plot format 'bmp': choose from png, svg, pdf$"):
+        start(fail).result()
+
+
+def test_a_child_that_dies_without_a_result_is_an_error() -> None:
+    with pytest.raises(RuntimeError, match="ended with status 3 and no result"):
+        start(lambda: os._exit(3)).result()
+
+
+def test_cancel_stops_the_child() -> None:
+    call = start(lambda: time.sleep(30))
+    pid = call.pid
+    assert pid is not None
+    t0 = time.monotonic()
+    call.cancel()
+    assert time.monotonic() - t0 < 10
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # reaped: no such child any more
+
+
+def test_with_another_thread_running_the_call_runs_here_when_asked() -> None:
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, args=(10,))
+    other.start()
+    try:
+        assert not can_fork()
+        call = start(os.getpid)
+        assert call.pid is None and call.result() == os.getpid()
+    finally:
+        stop.set()
+        other.join()
