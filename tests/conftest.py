@@ -5,13 +5,16 @@
 - a test that uses a fixture of module, class or package scope runs on the same worker as the other tests of
   its module (an ``xdist_group`` named after the module, added here unless the test names a group itself),
   so such a fixture (a booted guest, generated logs, a cluster) is made once, not once per worker;
-- artefacts every worker needs (the FMU builds) are made once per run in a folder shared by the workers
-  (:mod:`run_cache`);
+- artefacts every worker needs (the FMU builds) are made once per run in a folder shared by the workers, and
+  compiled ones (the Panda's FMUs, the sanitizer builds) are kept between runs keyed by the hash of their
+  sources (:mod:`run_cache`);
 - a test writes only below its ``tmp_path`` / ``tmp_path_factory`` and binds only ports the OS chose
   (port 0, ``free_port()``), never a fixed one.
 """
 
 from __future__ import annotations
+
+import os
 
 import pytest
 import run_cache
@@ -29,6 +32,9 @@ SLOW_FIRST = ("test_socketcan_uml.py", "test_robot_arm_fmu.py", "test_fmu_hostil
 
 def pytest_configure(config: pytest.Config) -> None:
     run_cache.start_run()  # the controller's folder; its xdist workers inherit it through the environment
+    cache = getattr(config, "cache", None)  # pytest's cache folder keeps compiled artefacts between runs
+    if cache is not None and not os.environ.get(run_cache.BUILD_ENV):
+        os.environ[run_cache.BUILD_ENV] = str(cache.mkdir("fto-builds"))
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

@@ -2,9 +2,9 @@
 
 ``built_fmus()`` reuses ``fmu/dist`` when it is up to date with the sources (``make test`` builds it first),
 otherwise builds once per test run into the run's shared folder; ``robot_fmus()`` builds the Panda's four
-(FtoObserver_panda, Arm_panda) once per test run (:mod:`run_cache`: one build for all pytest-xdist
-workers). :class:`Slave` drives one FMU instance by the variable table's names (FMI 3 names; for FMI 2 the
-element scalars ``q[1]`` … are mapped), collecting log messages.
+(FtoObserver_panda, Arm_panda) once for all pytest-xdist workers and keeps them for later runs while the
+sources stay the same (:mod:`run_cache`). :class:`Slave` drives one FMU instance by the variable table's
+names (FMI 3 names; for FMI 2 the element scalars ``q[1]`` … are mapped), collecting log messages.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from run_cache import made_once
+from run_cache import built_once, made_once
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("FtoObserver", "TwoLinkArm")
@@ -64,14 +64,15 @@ def robot_models() -> dict[str, Any]:
 
 @lru_cache(maxsize=1)
 def robot_fmus() -> dict[tuple[str, int], Path]:
-    """(FtoObserver_panda | Arm_panda, FMI version) → .fmu path, built once per test run through the CLI, as
-    a user builds them (``fto-fmi fmu build --robot panda --out DIR``)."""
+    """(FtoObserver_panda | Arm_panda, FMI version) → .fmu path, built through the CLI as a user builds them
+    (``fto-fmi fmu build --robot panda --out DIR``), once for as long as the sources stay the same
+    (:func:`run_cache.built_once`)."""
     from fto_fmi.cli import main
 
     def build(d: Path) -> None:
         assert main(["fmu", "build", "--robot", ROBOT, "--out", str(d)]) == 0
 
-    d = made_once(f"robot-fmus-{ROBOT}", build)
+    d = built_once(f"robot-fmus-{ROBOT}", ["fmu", "build", "--robot", ROBOT], build)
     return {(m, v): d / f"{m}-fmi{v}.fmu" for m in ROBOT_MODELS for v in VERSIONS}
 
 

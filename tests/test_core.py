@@ -427,18 +427,24 @@ def test_c_sources_under_sanitizers(tmp_path) -> None:  # noqa: ANN001
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         pytest.skip("no C compiler")
+    from run_cache import built_once
+
     src = Path(__file__).resolve().parents[1] / "fmu" / "src"
-    driver = tmp_path / "driver.c"
-    driver.write_text(SANITIZER_DRIVER)
-    exe = tmp_path / "driver"
     flags = ["-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-ffp-contract=off",
              "-fsanitize=address,undefined", "-fno-sanitize-recover=all", f"-I{src}"]
-    build = subprocess.run([cc, *flags, "-o", str(exe), str(driver), str(src / "fto_core.c"),
-                            str(src / "fto_arm.c"), str(src / "fto_rng.c"), "-lm"],
-                           capture_output=True, text=True, timeout=120)
-    if build.returncode != 0 and "sanitize" in build.stderr and "cannot find" in build.stderr:
-        pytest.skip("sanitizer runtime not installed")
-    assert build.returncode == 0, build.stderr
+
+    def compile_driver(d: Path) -> None:
+        driver = d / "driver.c"
+        driver.write_text(SANITIZER_DRIVER)
+        build = subprocess.run([cc, *flags, "-o", str(d / "driver"), str(driver), str(src / "fto_core.c"),
+                                str(src / "fto_arm.c"), str(src / "fto_rng.c"), "-lm"],
+                               capture_output=True, text=True, timeout=120)
+        if build.returncode != 0 and "sanitize" in build.stderr and "cannot find" in build.stderr:
+            pytest.skip("sanitizer runtime not installed")
+        assert build.returncode == 0, build.stderr
+
+    # compiled once while the sources, this driver, the flags and the compiler stay the same
+    exe = built_once("asan-core-driver", [cc, *flags, SANITIZER_DRIVER], compile_driver) / "driver"
     res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120,
                          env={"ASAN_OPTIONS": "detect_leaks=1", "UBSAN_OPTIONS": "print_stacktrace=1"})
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stdout + res.stderr

@@ -6,11 +6,13 @@ from __future__ import annotations
 import os
 import subprocess
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmu_support import ROOT, Slave, built_fmus, load_tool
+from run_cache import built_once
 
 
 @pytest.fixture(scope="module")
@@ -103,16 +105,19 @@ def test_a_state_from_another_model_is_refused(fmus, version):
     obs.close()
 
 
-def _sanitizers_work(tmp: Path) -> bool:
-    src = tmp / "probe.c"
-    src.write_text("int main(void) { return 0; }\n")
+@lru_cache(maxsize=1)
+def _sanitizers_work() -> bool:
     cc = os.environ.get("CC", "gcc")
-    try:
-        res = subprocess.run([cc, "-fsanitize=address,undefined", str(src), "-o", str(tmp / "probe")],
-                             capture_output=True, timeout=120, check=False)
-        return res.returncode == 0 and subprocess.run([str(tmp / "probe")], timeout=60).returncode == 0
-    except (OSError, subprocess.TimeoutExpired):
-        return False
+    with tempfile.TemporaryDirectory(prefix="fto-asan-probe-") as tmp_name:
+        tmp = Path(tmp_name)
+        src = tmp / "probe.c"
+        src.write_text("int main(void) { return 0; }\n")
+        try:
+            res = subprocess.run([cc, "-fsanitize=address,undefined", str(src), "-o", str(tmp / "probe")],
+                                 capture_output=True, timeout=120, check=False)
+            return res.returncode == 0 and subprocess.run([str(tmp / "probe")], timeout=60).returncode == 0
+        except (OSError, subprocess.TimeoutExpired):
+            return False
 
 
 @pytest.mark.parametrize(("model", "version"),
@@ -120,18 +125,21 @@ def _sanitizers_work(tmp: Path) -> bool:
 def test_hostile_driver_under_address_and_undefined_sanitizers(model, version):
     build = load_tool("build_fmu")
     gen = load_tool("gen_fmu_sources")
-    with tempfile.TemporaryDirectory(prefix="fto-asan-") as tmp_name:
-        tmp = Path(tmp_name)
-        if not _sanitizers_work(tmp):
-            pytest.skip("the C compiler has no working -fsanitize=address,undefined")
-        gen.generate(tmp / "gen")
-        flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g",
-                 "-O1", f"-DDRIVER_FMI={version}"] + (["-DDRIVER_ARM"] if model == "TwoLinkArm" else [])
-        exe = build.compile_library(model, version, tmp / "gen", tmp / "driver", extra_flags=flags, shared=False,
-                                    extra_sources=[ROOT / "tests" / "test_fmu_asan_driver.c"])
-        env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
-                   UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
-        res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300, env=env, check=False)
+    if not _sanitizers_work():
+        pytest.skip("the C compiler has no working -fsanitize=address,undefined")
+    flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g",
+             "-O1", f"-DDRIVER_FMI={version}"] + (["-DDRIVER_ARM"] if model == "TwoLinkArm" else [])
+
+    def compile_driver(d: Path) -> None:
+        gen.generate(d / "gen")
+        build.compile_library(model, version, d / "gen", d / "driver", extra_flags=flags, shared=False,
+                              extra_sources=[ROOT / "tests" / "test_fmu_asan_driver.c"])
+
+    # compiled once while the sources, the flags and the compiler stay the same (run_cache.built_once)
+    exe = built_once(f"asan-hostile-{model}-fmi{version}", flags, compile_driver) / "driver"
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
+               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
+    res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300, env=env, check=False)
     assert res.returncode == 0, res.stdout + res.stderr
     assert res.stdout.startswith("driver ok "), res.stdout
     assert int(res.stdout.split()[2]) > (5 if model == "TwoLinkArm" else 50)

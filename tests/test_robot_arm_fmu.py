@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_cache import built_once
 
 pytest.importorskip("pinocchio")
 fmpy = pytest.importorskip("fmpy")
@@ -256,8 +257,14 @@ def test_arm_fmu_under_address_and_undefined_sanitizers(tmp_path: Path) -> None:
 
     robot = load_preset("panda")
     flags = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g", "-O1")
-    paths = build_robot_fmu.build_robot_plant(robot.tables, "panda", tmp_path, robot_scenario("panda", robot),
-                                              extra_flags=flags, versions=(3,))
+    def build(d: Path) -> None:
+        made = build_robot_fmu.build_robot_plant(robot.tables, "panda", d, robot_scenario("panda", robot),
+                                                 extra_flags=flags, versions=(3,))
+        (d / "paths.txt").write_text("\n".join(str(Path(p).relative_to(d)) for p in made))
+
+    # compiled once while the sources, the flags and the compiler stay the same (run_cache.built_once)
+    d = built_once("asan-arm-panda-fmi3", flags, build)
+    paths = [d / rel for rel in (d / "paths.txt").read_text().splitlines()]
     code = ("import sys; sys.path.insert(0, sys.argv[1]); import test_robot_arm_fmu as t; "
             "print('refused', t.plant_hostile_session(sys.argv[2], 3), flush=True)")
     env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0:abort_on_error=0",

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_cache import built_once
 
 pytest.importorskip("pinocchio")
 fmpy = pytest.importorskip("fmpy")
@@ -219,8 +220,14 @@ def test_robot_fmu_under_address_and_undefined_sanitizers(tmp_path: Path) -> Non
 
     flags = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g", "-O1")
     # FMI 3 only (the FMI 2 glue is the planar FMUs' ASan test's): the robot model and fto_rbd.c are the same
-    paths = build_robot_fmu.build_robot_observer(load_preset("panda").tables, "panda", tmp_path, extra_flags=flags,
-                                                 versions=(3,))
+    def build(d: Path) -> None:
+        made = build_robot_fmu.build_robot_observer(load_preset("panda").tables, "panda", d, extra_flags=flags,
+                                                    versions=(3,))
+        (d / "paths.txt").write_text("\n".join(str(Path(p).relative_to(d)) for p in made))
+
+    # compiled once while the sources, the flags and the compiler stay the same (run_cache.built_once)
+    d = built_once("asan-robot-observer-panda-fmi3", flags, build)
+    paths = [d / rel for rel in (d / "paths.txt").read_text().splitlines()]
     code = ("import sys; sys.path.insert(0, sys.argv[1]); import test_robot_fmu as t; "
             "print('refused', t.hostile_session(sys.argv[2], 3), flush=True)")
     env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0:abort_on_error=0",
