@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 import zipfile
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -224,28 +225,43 @@ def test_the_fmu_sources_rebuild_the_binary(fmus, model, version, tmp_path):
     """sources/ is self-contained: compiling what the description lists (FMI 2 SourceFiles, FMI 3
     buildDescription.xml) with only sources/ and the FMI headers on the include path gives a working binary
     with the same outputs as the shipped one."""
+    import hashlib
     import shutil
     import subprocess
 
+    from run_cache import built_once
+
     build = load_tool("build_fmu")
+    fmu = Path(fmus[(model, version)])
+
+    def compile_sources(out: Path) -> None:
+        d = out / "fmu"
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(d)
+        if version == 2:
+            root = ET.parse(d / "modelDescription.xml").getroot()
+            files = [f.get("name") for f in root.iter("File")]
+            opts = ["-std=c99", "-O2", "-ffp-contract=off"]
+        else:
+            root = ET.parse(d / "sources" / "buildDescription.xml").getroot()
+            fs = root.find("BuildConfiguration/SourceFileSet")
+            files = [f.get("name") for f in fs.iter("SourceFile")]
+            opts = ["-std=c99", *fs.get("compilerOptions", "").split()]
+        cmd = [build.CC, *opts, *build.WARNINGS, "-fPIC", "-shared", f"-I{d / 'sources'}",
+               f"-I{build.fmi_include_dir()}", *[str(d / "sources" / f) for f in files], "-o",
+               str(out / "rebuilt.so"), "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+        assert res.returncode == 0, res.stderr
+        shutil.rmtree(d)
+
+    # compiled once per content of the .fmu (and the project's sources and compiler: run_cache.built_once)
+    lib = built_once(f"fmu-sources-{model}-fmi{version}", [hashlib.sha256(fmu.read_bytes()).hexdigest()],
+                     compile_sources) / "rebuilt.so"
     d = tmp_path / "fmu"
-    with zipfile.ZipFile(fmus[(model, version)]) as zf:
+    with zipfile.ZipFile(fmu) as zf:
         zf.extractall(d)
-    if version == 2:
-        root = ET.parse(d / "modelDescription.xml").getroot()
-        files = [f.get("name") for f in root.iter("File")]
-        opts = ["-std=c99", "-O2", "-ffp-contract=off"]
-    else:
-        root = ET.parse(d / "sources" / "buildDescription.xml").getroot()
-        fs = root.find("BuildConfiguration/SourceFileSet")
-        files = [f.get("name") for f in fs.iter("SourceFile")]
-        opts = ["-std=c99", *fs.get("compilerOptions", "").split()]
     shipped = d / "binaries" / build.PLATFORM[version] / f"{model}{build.LIB_SUFFIX}"
-    shipped.rename(tmp_path / "shipped.so")
-    cmd = [build.CC, *opts, *build.WARNINGS, "-fPIC", "-shared", f"-I{d / 'sources'}",
-           f"-I{build.fmi_include_dir()}", *[str(d / "sources" / f) for f in files], "-o", str(shipped), "-lm"]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
-    assert res.returncode == 0, res.stderr
+    shutil.copy(lib, shipped)  # the binary built from sources/ in place of the shipped one
     rebuilt = tmp_path / "rebuilt.fmu"
     shutil.make_archive(str(rebuilt.with_suffix("")), "zip", d)
     rebuilt.with_suffix(".zip").rename(rebuilt)

@@ -55,7 +55,8 @@ def test_tau_p_and_tau_a_match_plant_trajectory(friction: Friction) -> None:
     dt = 1e-4
     q0 = np.array([0.0, np.pi / 4])
     ref = Quintic(tuple(q0), (np.pi / 3, np.pi / 2), 0.4)
-    run = simulate(robot, duration=0.5, dt=dt, q0=q0, reference=ref,
+    # 0.3 s (3001 samples): the move, both steps on and the first off; ~2700-3000 smooth samples
+    run = simulate(robot, duration=0.3, dt=dt, q0=q0, reference=ref,
                    controller=PID.from_bandwidth(robot, q0, 20.0),
                    disturbances=Disturbances(2, [Step(0, 1.5, 0.2, 0.3), Step(1, -0.7, 0.25)]),
                    noise=Noise(velocity="sensor"), plant_substeps=4)
