@@ -14,10 +14,13 @@ import os
 import pickle
 import signal
 import threading
+import time
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
+#: Seconds a cancelled child has to unwind after SIGTERM before it is killed.
+CANCEL_GRACE = 10.0
 
 
 def can_fork() -> bool:
@@ -49,15 +52,24 @@ class ForkedCall(Generic[T]):
                                f"{self._status} and no result")
         return outcome.value  # type: ignore[no-any-return]
 
-    def cancel(self) -> None:
-        """Stop the child (the caller failed): SIGTERM (a CLI child unwinds, removing its half-written files)
-        and reap it. Nothing to do for a deferred call."""
+    def cancel(self, grace: float = CANCEL_GRACE) -> None:
+        """Stop the child (the caller failed): SIGTERM, which the child turns into KeyboardInterrupt (it
+        unwinds, removing its half-written files), SIGKILL if it is still there after ``grace`` s; then reap
+        it. Nothing to do for a deferred call."""
         if self.pid is None:
             return
         try:
             os.kill(self.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
+            deadline = time.monotonic() + grace
+            while os.waitpid(self.pid, os.WNOHANG) == (0, 0):
+                if time.monotonic() > deadline:
+                    os.kill(self.pid, signal.SIGKILL)
+                    break
+                time.sleep(0.01)
+            else:  # reaped above
+                self.pid = None
+        except (ProcessLookupError, ChildProcessError):
+            self.pid = None
         self._reap()
 
     def _reap(self) -> None:
@@ -71,6 +83,10 @@ class ForkedCall(Generic[T]):
             self._fn = _gone
 
     _status: int | None = None
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _gone() -> object:
@@ -96,6 +112,8 @@ def start(fn: Callable[[], T]) -> ForkedCall[T]:
     if pid == 0:  # the child: never return into the caller's code, never run its cleanup
         code = 0
         try:
+            # SIGTERM (cancel) unwinds the call, whatever handler the parent had installed
+            signal.signal(signal.SIGTERM, _interrupt)
             os.close(read_fd)
             try:
                 outcome: object = _Done(fn())

@@ -5,8 +5,10 @@ runs in this process instead."""
 from __future__ import annotations
 
 import os
+import signal
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,13 +41,32 @@ def test_a_child_that_dies_without_a_result_is_an_error() -> None:
         start(lambda: os._exit(3)).result()
 
 
-def test_cancel_stops_the_child() -> None:
-    call = start(lambda: time.sleep(30))
-    pid = call.pid
-    assert pid is not None
-    t0 = time.monotonic()
-    call.cancel()
-    assert time.monotonic() - t0 < 10
+def test_cancel_unwinds_the_child_whatever_sigterm_handler_the_parent_has(tmp_path: Path) -> None:
+    """The child's ``finally`` runs (SIGTERM became KeyboardInterrupt, not a kill) even when the parent's
+    SIGTERM handler only sets a flag (as ``sim-arm``'s does), and the child is reaped."""
+    started, unwound = tmp_path / "started", tmp_path / "unwound"
+
+    def wait_forever() -> None:
+        try:
+            started.touch()
+            while True:
+                time.sleep(0.05)
+        finally:
+            unwound.touch()
+
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: None)
+    try:
+        call = start(wait_forever)
+        for _ in range(2000):  # until the child runs (bounded: 100 s)
+            if started.exists():
+                break
+            time.sleep(0.05)
+        pid = call.pid
+        assert pid is not None and started.exists()
+        call.cancel()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert unwound.exists()
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)  # reaped: no such child any more
 
