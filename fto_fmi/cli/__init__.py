@@ -58,21 +58,13 @@ class Parser(argparse.ArgumentParser):
         self.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
 
 
-def _named_command(argv: Sequence[str] | None) -> str | None:
-    """The subcommand module the first word of ``argv`` (default ``sys.argv[1:]``) names, if any."""
-    words = [w for w in (sys.argv[1:] if argv is None else argv) if not w.startswith("-")]
-    name = words[0].replace("-", "_") if words else None
-    return name if name in SUBCOMMANDS else None
-
-
-def build_parser(only: str | None = None) -> Parser:
-    """The top-level parser with every subcommand registered (``only``: just that subcommand module, so
-    a command's start does not import the others)."""
+def build_parser() -> Parser:
+    """The top-level parser with every subcommand registered."""
     parser = Parser(prog="fto-fmi", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in (only,) if only in SUBCOMMANDS else SUBCOMMANDS:
+    for name in SUBCOMMANDS:
         importlib.import_module(f"{__name__}.{name}").add_parser(sub)
     for command in sub.choices.values():
         # --debug after the subcommand too; descriptions come from docstrings: no reST markup on screen
@@ -90,7 +82,7 @@ def _terminate(signum: int, frame: FrameType | None) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: parse, dispatch to the subcommand's ``func(args)``, turn FtoError into one line."""
-    parser = build_parser(_named_command(argv))
+    parser = build_parser()
     args, extras = parser.parse_known_args(argv)
     if extras:  # the subcommand's usage and its nearest options, not the top level's
         command = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
