@@ -237,6 +237,10 @@ def _run(tasks: Sequence[LogTask], root: OutputRoot, jobs: int, scheduler: str |
 
 def _run_here(tasks: Sequence[LogTask], progress: Progress | None, on_read: Progress | None,
               raise_errors: bool, stages: StageListener | None = None) -> Iterator[LogOutcome]:
+    if any(task.options.plots for task in tasks):
+        from . import figure_preload
+
+        figure_preload.start()
     for task in tasks:
         try:
             yield LogOutcome(task.path, task.name,

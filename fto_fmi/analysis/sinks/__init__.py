@@ -74,7 +74,10 @@ def write_all(analysis: Analysis, folder: Path, job: LogJob, threads: bool = Tru
         for m in sinks:
             run(m)
         return [f for m in sinks for f in files[sink_name(m)]]
+    from .. import figure_preload
     from ..forked_sinks import can_fork, start
+
+    figure_preload.wait()  # forking is safe only once the import thread has ended
 
     away = [m for m in sinks if sink_name(m) in FIGURE_SINKS] if fork and can_fork() else []
     here = [m for m in sinks if m not in away]
