@@ -102,15 +102,17 @@ def _value(x: float) -> str:
     return "0" if x == 0 else f"{x:.4g}"
 
 
-def record_findings(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-                    names: Sequence[str], *, velocity_recorded: bool = True) -> list[Finding]:
-    """The implausibilities of a record: t [N] s, q [N, n] rad, qd [N, n] rad/s, tau [N, n] N·m."""
+def findings_from_aggregates(*, n_rows: int, median_dt: float | None, span: np.ndarray, travel: np.ndarray,
+                             frozen: tuple[np.ndarray, ...], first: tuple[np.ndarray, ...], peak: np.ndarray,
+                             names: Sequence[str], velocity_recorded: bool) -> list[Finding]:
+    """The implausibilities of a record from its aggregates (what :func:`record_findings` computes of a
+    whole record; the analysis in chunks gathers them as the chunks pass): ``n_rows`` samples, the
+    ``median_dt`` sample interval (s; None: no interval), ``span`` of q and ``peak`` of |q| per joint (rad),
+    ``travel`` Σ|q̇|·Δt (rad), ``frozen`` (q, q̇, τ columns equal to their ``first`` row)."""
     out: list[Finding] = []
-    n_rows = int(np.asarray(t).shape[0])
-    if n_rows < 2:
+    if n_rows < 2 or median_dt is None:
         return out
-    dt = np.diff(t)
-    step = float(np.median(dt))
+    step = median_dt
     if step > MAX_INTERVAL:
         out.append(Finding("implausible_interval", fatal=True, message=(
             f"median sample interval {step:.6g} s ({1 / step:.3g} Hz) is implausible for a robot joint-state "
@@ -120,48 +122,62 @@ def record_findings(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarra
         out.append(Finding("implausible_interval", message=(
             f"median sample interval {step:.3g} s ({1 / step:.3g} Hz) is implausibly short for a robot "
             "joint-state log: are the times in another unit than s?")))
-    q_lo, q_hi = _column_range(q)
-    with np.errstate(over="ignore", invalid="ignore"):
-        span = q_hi - q_lo  # np.ptp
     moving = span > MOVING
     arm_moves = bool(moving.any())
-    frozen_q = _frozen_of(q, q_lo, q_hi)
-    frozen_qd = _frozen_of(qd, *_column_range(qd))
-    frozen_tau = _frozen_of(tau, *_column_range(tau))
-    travel = np.zeros(len(names))
-    if velocity_recorded and frozen_q.any():
-        with np.errstate(over="ignore", invalid="ignore"):
-            travel = np.sum(np.abs(qd[1:]) * dt[:, None], axis=0)  # rad the recorded velocity says it moved
-    with np.errstate(invalid="ignore"):
-        peaks = np.maximum(np.abs(q_lo), np.abs(q_hi))  # max |q| per joint
+    frozen_q, frozen_qd, frozen_tau = frozen
+    q0, qd0, tau0 = first
     for j, name in enumerate(names):
         if velocity_recorded and frozen_qd[j] and moving[j]:
             out.append(Finding("velocity_frozen", joint=j, message=(
-                f"velocity of {name} is frozen at {_value(float(qd[0, j]))} rad/s over all {n_rows} samples "
+                f"velocity of {name} is frozen at {_value(float(qd0[j]))} rad/s over all {n_rows} samples "
                 f"while its position moves by {span[j]:.3g} rad: not recorded?")))
         if frozen_q[j] and velocity_recorded and travel[j] > 10 * MOVING:
             out.append(Finding("position_frozen", joint=j, message=(
-                f"position of {name} is frozen at {_value(float(q[0, j]))} rad over all {n_rows} samples "
+                f"position of {name} is frozen at {_value(float(q0[j]))} rad over all {n_rows} samples "
                 f"while its velocity says it moves {travel[j]:.3g} rad: a stuck or unrecorded signal; its "
                 "estimate is not meaningful")))
-        peak = float(peaks[j]) if np.isfinite(peaks[j]) else float(np.max(np.abs(q[:, j])))
-        if peak > POSITION_RANGE:
+        if float(peak[j]) > POSITION_RANGE:
             out.append(Finding("position_out_of_range", joint=j, message=(
-                f"position of {name} reaches {peak:.4g} rad ({math.degrees(peak):.4g}°), beyond any arm "
-                "joint's range in rad: a position in degrees declared as rad? declare the unit "
+                f"position of {name} reaches {float(peak[j]):.4g} rad ({math.degrees(float(peak[j])):.4g}°), "
+                "beyond any arm joint's range in rad: a position in degrees declared as rad? declare the unit "
                 "([deg] column, joint map scale)")))
     if arm_moves and frozen_tau.any():
         if frozen_tau.all():
             out.append(Finding("effort_frozen", fatal=True, message=(
-                f"effort is frozen on every joint ({', '.join(_value(float(v)) for v in tau[0])} N·m over all "
+                f"effort is frozen on every joint ({', '.join(_value(float(v)) for v in tau0)} N·m over all "
                 f"{n_rows} samples) while the arm moves: the log carries no joint torque (not recorded, or the "
                 "wrong field or signal); nothing to estimate")))
         else:
             for j in np.flatnonzero(frozen_tau).tolist():
                 out.append(Finding("effort_frozen", joint=j, message=(
-                    f"effort of {names[j]} is frozen at {_value(float(tau[0, j]))} N·m over all {n_rows} "
+                    f"effort of {names[j]} is frozen at {_value(float(tau0[j]))} N·m over all {n_rows} "
                     "samples while the arm moves: not recorded? its estimate is not meaningful")))
     return out
+
+
+def record_findings(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                    names: Sequence[str], *, velocity_recorded: bool = True) -> list[Finding]:
+    """The implausibilities of a record: t [N] s, q [N, n] rad, qd [N, n] rad/s, tau [N, n] N·m."""
+    n_rows = int(np.asarray(t).shape[0])
+    if n_rows < 2:
+        return []
+    dt = np.diff(t)
+    q_lo, q_hi = _column_range(q)
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = q_hi - q_lo  # np.ptp
+    frozen_q = _frozen_of(q, q_lo, q_hi)
+    travel = np.zeros(len(names))
+    if velocity_recorded and frozen_q.any():
+        with np.errstate(over="ignore", invalid="ignore"):
+            travel = np.sum(np.abs(qd[1:]) * dt[:, None], axis=0)  # rad the recorded velocity says it moved
+    with np.errstate(invalid="ignore"):
+        peak = np.maximum(np.abs(q_lo), np.abs(q_hi))  # max |q| per joint
+    for j in np.flatnonzero(~np.isfinite(peak)).tolist():
+        peak[j] = float(np.max(np.abs(q[:, j])))
+    return findings_from_aggregates(
+        n_rows=n_rows, median_dt=float(np.median(dt)), span=span, travel=travel,
+        frozen=(frozen_q, _frozen_of(qd, *_column_range(qd)), _frozen_of(tau, *_column_range(tau))),
+        first=(q[0], qd[0], tau[0]), peak=peak, names=names, velocity_recorded=velocity_recorded)
 
 
 def check_record(samples: JointSamples, report: ReadReport | None = None) -> JointSamples:

@@ -22,8 +22,8 @@ from fto_fmi.analysis import AnalyzeOptions, analyze_log
 from fto_fmi.analysis.chunked import analyze_chunked
 from fto_fmi.errors import FtoError, LogError
 from fto_fmi.logs import McapWriter, seconds_to_ns
-from fto_fmi.logs.mcap_chunks import ChunkedUnsupported, findings_from_aggregates, plan_record, sample_chunks
-from fto_fmi.plausibility import record_findings
+from fto_fmi.logs.mcap_chunks import ChunkedUnsupported, plan_record, sample_chunks
+from fto_fmi.plausibility import findings_from_aggregates, record_findings
 from fto_fmi.sim import paper_scenario
 
 N = 50_000

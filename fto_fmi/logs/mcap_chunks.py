@@ -25,7 +25,6 @@ positions in rad, torques in N·m.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ import numpy as np
 from mcap.records import Channel, Schema
 
 from ..errors import LogError, SampleError
+from ..plausibility import findings_from_aggregates
 from .assemble import _first_nonfinite
 from .clock import PREFIX_LIMIT, check_clock
 from .gaps import GAP_PERIODS, NAMED, check_max_gap
@@ -712,57 +712,3 @@ def _take(pending: list[tuple[np.ndarray, ...]], m: int, start: int
     rest = [p[:7] + (p[7][p[7] >= start + m],) for p in rest]
     chunk = SampleChunk(start, *cols[:4], cols[4], cols[5], cols[6], mine)  # type: ignore[arg-type]
     return chunk, rest, sum(p[0].size for p in rest)
-
-
-def findings_from_aggregates(*, n_rows: int, median_dt: float | None, span: np.ndarray, travel: np.ndarray,
-                             frozen: tuple[np.ndarray, ...], first: tuple[np.ndarray, ...], peak: np.ndarray,
-                             names: Sequence[str], velocity_recorded: bool) -> list[object]:
-    """:func:`fto_fmi.plausibility.record_findings` of a record from its aggregates (the same rules and
-    messages; ``tests/test_chunked.py`` holds the two equal): ``span`` and ``peak`` of |q| per joint (rad),
-    ``travel`` Σ|q̇|·Δt (rad), ``frozen`` (q, q̇, τ columns equal to their ``first`` row)."""
-    from ..plausibility import MAX_INTERVAL, MIN_INTERVAL, MOVING, POSITION_RANGE, Finding, _value
-
-    out: list[object] = []
-    if n_rows < 2 or median_dt is None:
-        return out
-    step = median_dt
-    if step > MAX_INTERVAL:
-        out.append(Finding("implausible_interval", fatal=True, message=(
-            f"median sample interval {step:.6g} s ({1 / step:.3g} Hz) is implausible for a robot joint-state "
-            f"log (expected {MIN_INTERVAL:g} .. {MAX_INTERVAL:g} s): are the times in ms or µs written as s? "
-            "give t in seconds")))
-    elif step < MIN_INTERVAL:
-        out.append(Finding("implausible_interval", message=(
-            f"median sample interval {step:.3g} s ({1 / step:.3g} Hz) is implausibly short for a robot "
-            "joint-state log: are the times in another unit than s?")))
-    moving = span > MOVING
-    arm_moves = bool(moving.any())
-    frozen_q, frozen_qd, frozen_tau = frozen
-    q0, qd0, tau0 = first
-    for j, name in enumerate(names):
-        if velocity_recorded and frozen_qd[j] and moving[j]:
-            out.append(Finding("velocity_frozen", joint=j, message=(
-                f"velocity of {name} is frozen at {_value(float(qd0[j]))} rad/s over all {n_rows} samples "
-                f"while its position moves by {span[j]:.3g} rad: not recorded?")))
-        if frozen_q[j] and velocity_recorded and travel[j] > 10 * MOVING:
-            out.append(Finding("position_frozen", joint=j, message=(
-                f"position of {name} is frozen at {_value(float(q0[j]))} rad over all {n_rows} samples "
-                f"while its velocity says it moves {travel[j]:.3g} rad: a stuck or unrecorded signal; its "
-                "estimate is not meaningful")))
-        if float(peak[j]) > POSITION_RANGE:
-            out.append(Finding("position_out_of_range", joint=j, message=(
-                f"position of {name} reaches {float(peak[j]):.4g} rad ({math.degrees(float(peak[j])):.4g}°), "
-                "beyond any arm joint's range in rad: a position in degrees declared as rad? declare the unit "
-                "([deg] column, joint map scale)")))
-    if arm_moves and frozen_tau.any():
-        if frozen_tau.all():
-            out.append(Finding("effort_frozen", fatal=True, message=(
-                f"effort is frozen on every joint ({', '.join(_value(float(v)) for v in tau0)} N·m over all "
-                f"{n_rows} samples) while the arm moves: the log carries no joint torque (not recorded, or the "
-                "wrong field or signal); nothing to estimate")))
-        else:
-            for j in np.flatnonzero(frozen_tau).tolist():
-                out.append(Finding("effort_frozen", joint=j, message=(
-                    f"effort of {names[j]} is frozen at {_value(float(tau0[j]))} N·m over all {n_rows} "
-                    "samples while the arm moves: not recorded? its estimate is not meaningful")))
-    return out
