@@ -88,7 +88,7 @@ def write_all(analysis: Analysis, folder: Path, job: LogJob, threads: bool = Tru
         _run_in_threads(run, here)
     except BaseException:
         if child is not None:
-            child.kill()
+            child.cancel()
         raise
     if child is not None:
         for m, written in zip(away, child.result(), strict=True):
