@@ -294,3 +294,23 @@ def test_chunked_clock_rules_equal_in_memory(tmp_path: Path, case: str) -> None:
     assert out["never"][1] == out["always"][1]
     key = "stamp_prefix_dropped" if case == "zero_prefix" else "log_time_used:/joint_states"
     assert out["always"][0]["read_report"]["counters"][key] == (3 if case == "zero_prefix" else 1)
+
+
+@pytest.mark.parametrize("compression", [None, "message"])
+def test_a_rosbags_written_bag_reads_in_chunks_as_in_memory(tmp_path: Path, paper_run, compression) -> None:
+    """The chunked reader on an MCAP written by rosbags' rosbag2 writer (not the project's own): the same
+    tables, events and summary as the in-memory analysis of that file."""
+    from rosbag_support import write_bag
+
+    bag = write_bag(tmp_path / "bag", paper_run.samples, storage="mcap", compression=compression)
+    (mcap,) = bag.glob("*.mcap")
+    out = {}
+    for mode in ("never", "always"):
+        opts = AnalyzeOptions(plots=False, report=False, chunked=mode, chunk_rows=700)
+        analyze_log(mcap, tmp_path / mode, "bag", opts)
+        out[mode] = tmp_path / mode / "bag"
+    for name in ("estimates.csv", "events.csv"):
+        assert (out["never"] / name).read_bytes() == (out["always"] / name).read_bytes(), name
+    mem, chk = _summary(out["never"]), _summary(out["always"])
+    _close(mem, chk)
+    assert mem["samples"] == len(paper_run.samples)
