@@ -25,9 +25,10 @@ reproduce: $(STAMP)
 	$(VENV)/bin/fto-fmi reproduce --seeds 5 --out out/reproduce
 
 # on every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process); tests/conftest.py keeps a module's
-# module-scoped fixtures on one worker
+# module-scoped fixtures on one worker. The suite builds the four FMUs itself, once per run, beside the other
+# builds (fmu/dist is used when `make fmu` made it from the current sources): not first on one core
 PYTEST_WORKERS ?= auto
-test: $(STAMP) fmu
+test: $(STAMP)
 	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup
 
 # the four FMUs (FtoObserver, TwoLinkArm × FMI 2.0, FMI 3.0) into fmu/dist; skipped when up to date

@@ -7,7 +7,7 @@
   so such a fixture (a booted guest, generated logs, a cluster) is made once, not once per worker;
 - artefacts every worker needs (the FMU builds) are made once per run in a folder shared by the workers, and
   compiled ones (the Panda's FMUs, the sanitizer builds) are kept between runs keyed by the hash of their
-  sources (:mod:`run_cache`);
+  sources (:mod:`run_cache`); a C file several builds compile alike is compiled once (:mod:`cc_cache`);
 - a test writes only below its ``tmp_path`` / ``tmp_path_factory`` and binds only ports the OS chose
   (port 0, ``free_port()``), never a fixed one.
 """
@@ -15,7 +15,9 @@
 from __future__ import annotations
 
 import os
+import shutil
 
+import cc_cache
 import pytest
 import run_cache
 
@@ -35,6 +37,21 @@ def pytest_configure(config: pytest.Config) -> None:
     cache = getattr(config, "cache", None)  # pytest's cache folder keeps compiled artefacts between runs
     if cache is not None and not os.environ.get(run_cache.BUILD_ENV):
         os.environ[run_cache.BUILD_ENV] = str(cache.mkdir("fto-builds"))
+    _use_cc_cache()
+
+
+def _use_cc_cache() -> None:
+    """``$CC`` of the builds the tests make becomes :mod:`cc_cache`'s shim around the real compiler, so a
+    translation unit several builds share is compiled once (``FTO_TESTS_NO_CC_CACHE=1``: the compiler itself).
+    Set by the controller; the xdist workers inherit it."""
+    if os.environ.get(cc_cache.REAL_ENV) or os.environ.get("FTO_TESTS_NO_CC_CACHE"):
+        return
+    real = os.environ.get("CC", "gcc")
+    if shutil.which(real) is None:  # no compiler: the builds report it themselves, as without the shim
+        return
+    os.environ[cc_cache.REAL_ENV] = real
+    os.environ[cc_cache.OBJECTS_ENV] = str(run_cache.build_dir() / "cc-objects")
+    os.environ["CC"] = str(cc_cache.write_shim(run_cache.run_dir()))
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

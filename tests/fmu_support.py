@@ -1,6 +1,6 @@
 """Helpers of the FMU tests: the four FMUs built once per session, and a small master on fmpy's low-level API.
 
-``built_fmus()`` reuses ``fmu/dist`` when it is up to date with the sources (``make test`` builds it first),
+``built_fmus()`` reuses ``fmu/dist`` when it is up to date with the sources (``make fmu`` builds it),
 otherwise builds once per test run into the run's shared folder; ``robot_fmus()`` builds the Panda's four
 (FtoObserver_panda, Arm_panda) once for all pytest-xdist workers and keeps them for later runs while the
 sources stay the same (:mod:`run_cache`). :class:`Slave` drives one FMU instance by the variable table's
