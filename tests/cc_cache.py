@@ -20,6 +20,7 @@ outlive the run). Standard library only: it starts in milliseconds.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import subprocess
@@ -96,19 +97,25 @@ def _object(cc: str, version: bytes, options: list[str], source: str, store: Pat
         if not opt.startswith(_PREPROCESSOR_ONLY_PREFIXES):
             h.update(opt.encode() + b"\0")
     h.update(b"\1" + pre.stdout)
-    target = store / f"{h.hexdigest()[:40]}.o"
+    key = h.hexdigest()[:40]
+    target = store / f"{key}.o"
     if target.is_file():
         return target
-    fd, tmp = tempfile.mkstemp(prefix=".cc-", suffix=".o", dir=store)
-    os.close(fd)
-    try:
-        rc = subprocess.run([cc, *options, "-c", source, "-o", tmp], check=False).returncode
-        if rc != 0:
-            return rc
-        os.replace(tmp, target)  # atomic: a concurrent compile of the same key writes the same object
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    # one compile per key: a build on another xdist worker that needs the same unit waits for it
+    with open(store / f"{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if target.is_file():
+            return target
+        fd, tmp = tempfile.mkstemp(prefix=".cc-", suffix=".o", dir=store)
+        os.close(fd)
+        try:
+            rc = subprocess.run([cc, *options, "-c", source, "-o", tmp], check=False).returncode
+            if rc != 0:
+                return rc
+            os.replace(tmp, target)  # complete or absent: never a half-written object under the key
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
     return target
 
 

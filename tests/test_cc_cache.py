@@ -44,7 +44,7 @@ def test_the_shim_links_the_compilers_bytes_and_compiles_a_unit_once(tmp_path: P
         assert res.returncode == 0, res.stderr
         assert shimmed.read_bytes() == direct.read_bytes()
         # a.c and b.c; the same again; then a.c anew (SCALE changed in its header), b.c reused
-        assert len(list(store.glob("*.o"))) == (2, 2, 3)[k]
+        assert len(list(store.glob("*.o"))) == (2, 2, 3)[k] and not list(store.glob(".cc-*"))
     assert _run([shim, "--version"], env).stdout == _run([real, "--version"], env).stdout
 
 
@@ -55,4 +55,4 @@ def test_a_failing_compile_fails_with_the_compilers_message_and_keeps_nothing(tm
     bad.write_text("int f(void) { return missing; }\n")
     res = _run([str(cc_cache.write_shim(tmp_path)), *FLAGS, str(bad), "-o", str(tmp_path / "bad.so")], env)
     assert res.returncode != 0 and "missing" in res.stderr and "undeclared" in res.stderr
-    assert not (tmp_path / "bad.so").exists() and list(store.iterdir()) == []
+    assert not (tmp_path / "bad.so").exists() and list(store.glob("*.o")) == list(store.glob(".cc-*")) == []
