@@ -1,6 +1,9 @@
-"""Cross-process live benchmark: python-can-remote's server on 127.0.0.1, ``fto-fmi sim-arm`` and
-``fto-fmi listen`` as separate processes, at 1 kHz for 60 s: the 2-DOF arm (collision scenario, looped) or,
-with ``--robot panda``, the 7-DOF Panda (``sim-arm --scenario panda_collision``, ``listen --robot panda``).
+"""Cross-process live benchmark: ``fto-fmi sim-arm`` and ``fto-fmi listen`` as separate processes on one
+bus, at 1 kHz for 60 s: the 2-DOF arm (collision scenario, looped) or, with ``--robot panda``, the 7-DOF
+Panda (``sim-arm --scenario panda_collision``, ``listen --robot panda``). The bus (``--interface``) is the
+project's hub-less ``udp_loopback`` bus (default; a channel of its own per run) or ``remote``:
+python-can-remote's server on 127.0.0.1 (the bridge), or both in one sitting (``--interface
+udp_loopback,remote``).
 
 Reports frames lost (goal 0), the latency from frame receive to estimate, p50 / p99 / max (2-DOF goal p99
 <= 2 ms), the listener's lag behind the bus (bus time of the newest frame, or the host clock when it is
@@ -17,6 +20,7 @@ goal. The load average is reported with the figures. The last line is one JSON o
 
     .venv/bin/python tools/bench_live.py --seconds 60
     .venv/bin/python tools/bench_live.py --robot panda --clocks frames --seconds 60
+    .venv/bin/python tools/bench_live.py --robot panda --clocks frames --interface udp_loopback,remote
 """
 
 from __future__ import annotations
@@ -29,12 +33,17 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from fto_fmi.live.bridge import Bridge, stop_process
+from fto_fmi.live.udp_loopback import unused_channel
 
 GOAL_P99_MS = 2.0
 GOAL_LAG_P99_MS = 5.0
+#: the buses --interface chooses from
+INTERFACES = ("udp_loopback", "remote")
 #: robot → (sim-arm scenario, extra listen arguments)
 ROBOTS = {"planar2": ("collision", []), "panda": ("panda_collision", ["--robot", "panda"])}
 
@@ -66,23 +75,33 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
+@contextmanager
+def _bus(interface: str) -> Iterator[str]:
+    """The channel of a bus of ``interface`` for one run (the bridge started and stopped around it)."""
+    if interface == "remote":
+        with Bridge(channel="bench") as bridge:
+            yield bridge.url
+    else:
+        yield unused_channel()
+
+
 def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
-             robot: str = "planar2") -> dict[str, object]:
-    """One sim-arm → bridge → listen run; the listener's summary and the transmitter's counts."""
+             robot: str = "planar2", interface: str = "udp_loopback") -> dict[str, object]:
+    """One sim-arm → bus → listen run; the listener's summary and the transmitter's counts."""
     scenario, robot_args = ROBOTS[robot]
     extra = (["--rate", str(rate)] if clock == "grid" else []) + robot_args
     load = [os.getloadavg()[0]]
     cpu0 = _children_cpu()
-    with Bridge(channel="bench") as bridge:
+    with _bus(interface) as channel:
         out_path = work / f"listen-{clock}.out"
         with open(out_path, "wb") as out:
-            listener = subprocess.Popen(_cli("listen", "-i", "remote", "-c", bridge.url, "--quiet", "--observer",
+            listener = subprocess.Popen(_cli("listen", "-i", interface, "-c", channel, "--quiet", "--observer",
                                              observer, "--stop-when-idle", str(IDLE_S),
                                              "--summary", str(work / f"listen-{clock}.json"), *extra),
                                         stdout=out, stderr=subprocess.STDOUT)
         try:
             _wait_for(out_path, "listen: ", listener, 60)
-            subprocess.run(_cli("sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", scenario, "--loop",
+            subprocess.run(_cli("sim-arm", "-i", interface, "-c", channel, "--scenario", scenario, "--loop",
                                 "--duration", str(seconds), "--rate", str(rate),
                                 "--summary", str(work / f"sim-{clock}.json")),
                            check=True, capture_output=True, timeout=seconds + 120)
@@ -106,19 +125,23 @@ def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
                    if d is not None), default=None)
               for j in score for k in range(score[j]["collision"]["episodes"])]
     false_alarms = sum(score[j][lvl]["false_alarms"] for j in score for lvl in ("contact", "collision"))
-    return {"robot": robot, "clock": clock, "frames_sent": sent["frames"],
+    return {"robot": robot, "interface": interface, "clock": clock, "frames_sent": sent["frames"],
             "frames_received": got["assembler"]["frames"],
             "frames_lost": sent["frames"] - got["assembler"]["frames"],
             "dropped_cycles": got["assembler"]["dropped_cycles"], "late_send_cycles": sent["late_cycles"],
+            "rx_overflows": got["listener"].get("rx_overflows"), "estimates": got["listener"]["estimates"],
             "worst_send_lateness_ms": round(sent["max_lateness"] * 1e3, 3),
             "latency": got["latency"], "bus_latency": got["bus_latency"], "lag": got.get("lag"),
             "lag_warnings": got["listener"].get("lag_warnings"),
             "unreliable_alarms": got["listener"].get("unreliable_alarms"),
             "load_avg_1min": [round(x, 2) for x in load],
-            "drained": drained, "drain_s": round(drain_s, 2),
+            "drained": drained, "drain_s": round(drain_s, 2), "sim_arm_elapsed_s": round(sent["elapsed_s"], 2),
+            "listener_duration_s": round(float(got["listener"].get("duration_s") or 0.0), 2),
             "cpu_s": {"sim_arm": round(cpu_sim, 2), "listener": round(cpu_listener, 2), "bridge": round(cpu_bridge, 2)},
             "listener_cpu_us_per_cycle": round(cpu_listener / max(1, got["listener"]["estimates"]) * 1e6, 1),
+            "sim_arm_cpu_us_per_cycle": round(cpu_sim / max(1, sent["cycles"]) * 1e6, 1),
             "detection_delays_ms": [None if d is None else round(d * 1e3, 1) for d in delays],
+            "detections": sum(d is not None for d in delays), "episodes": len(delays),
             "false_alarms": false_alarms}
 
 
@@ -131,21 +154,30 @@ def main() -> int:
     parser.add_argument("--observer", default="FTO", help="observer(s) of the listener, default FTO")
     parser.add_argument("--robot", choices=sorted(ROBOTS), default="planar2",
                         help="planar2 (2-DOF collision run, default) or panda (7-DOF panda_collision run)")
+    parser.add_argument("--interface", default="udp_loopback",
+                        help="bus(es), comma-separated, run one after the other: udp_loopback (the project's "
+                             "hub-less loopback bus, default) or remote (python-can-remote's bridge)")
     args = parser.parse_args()
+    interfaces = [i.strip() for i in args.interface.split(",") if i.strip()]
+    if not interfaces or any(i not in INTERFACES for i in interfaces):
+        parser.error(f"--interface: choose from {', '.join(INTERFACES)}, got {args.interface!r}")
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench_live.") as tmp:
-        for clock in [c.strip() for c in args.clocks.split(",") if c.strip()]:
-            res = run_once(args.seconds, args.rate, clock, args.observer, Path(tmp), args.robot)
+        for interface, clock in [(i, c.strip()) for i in interfaces for c in args.clocks.split(",") if c.strip()]:
+            res = run_once(args.seconds, args.rate, clock, args.observer, Path(tmp), args.robot, interface)
             lat = res["latency"]
             lag = res["lag"] or {}
-            print(f"[{clock}] frames sent {res['frames_sent']}, lost {res['frames_lost']}, dropped cycles "
-                  f"{res['dropped_cycles']}; latency receive->estimate p50 {lat['p50_ms']} ms, p99 "  # type: ignore[index]
+            print(f"[{interface} {clock}] frames sent {res['frames_sent']}, lost {res['frames_lost']}, dropped cycles "
+                  f"{res['dropped_cycles']} (kernel drops {res['rx_overflows']}); latency receive->estimate p50 "
+                  f"{lat['p50_ms']} ms, p99 "  # type: ignore[index]
                   f"{lat['p99_ms']} ms, max {lat['max_ms']} ms; p99/goal = "  # type: ignore[index]
                   f"{lat['p99_ms'] / GOAL_P99_MS:.3f}; bus->estimate p99 {res['bus_latency']['p99_ms']} ms; "  # type: ignore[index]
-                  f"detection delays {res['detection_delays_ms']} ms, false alarms {res['false_alarms']}; "
+                  f"detections {res['detections']}/{res['episodes']}, delays {res['detection_delays_ms']} ms, "
+                  f"false alarms {res['false_alarms']}; "
                   f"lag behind the bus p50 {lag.get('p50_ms')} ms, p99 {lag.get('p99_ms')} ms, max "  # type: ignore[union-attr]
                   f"{lag.get('max_ms')} ms; read everything {res['drain_s']} s after the arm stopped; CPU s "
-                  f"{res['cpu_s']}, listener {res['listener_cpu_us_per_cycle']} µs/cycle; load "
+                  f"{res['cpu_s']}, listener {res['listener_cpu_us_per_cycle']} µs/cycle, sim-arm "
+                  f"{res['sim_arm_cpu_us_per_cycle']} µs/cycle; load "
                   f"{res['load_avg_1min']}",  # type: ignore[union-attr]
                   flush=True)
             runs.append(res)
@@ -154,7 +186,8 @@ def main() -> int:
                  and r["lag"]["p99_ms"] <= GOAL_LAG_P99_MS for r in runs)  # type: ignore[index]
     else:
         ok = all(r["frames_lost"] == 0 and r["latency"]["p99_ms"] <= GOAL_P99_MS for r in runs)  # type: ignore[index]
-    print(json.dumps({"bench": "live", "robot": args.robot, "seconds": args.seconds, "rate_hz": args.rate,
+    print(json.dumps({"bench": "live", "robot": args.robot, "interfaces": interfaces, "seconds": args.seconds,
+                      "rate_hz": args.rate,
                       "goal_p99_ms": GOAL_P99_MS, "goal_lag_p99_ms": GOAL_LAG_P99_MS, "runs": runs,
                       "goal_met": ok}))
     return 0

@@ -97,9 +97,9 @@ def run(args: argparse.Namespace) -> int:
     if not isinstance(scenario, Scenario) and args.reflex != "none":
         raise ParameterError(f"--reflex {args.reflex}: scenario {args.scenario} has no reflex (n-DOF plant); "
                              "the reflex needs a 2-link scenario (paper, collision, contact)")
-    if getattr(args, "interface", None) == "remote":
-        # the loopback bridge's virtual bus keeps the arm's stamps (each cycle's sample time): a stall of this
-        # machine then delays frames but does not bend the time a listener estimates on
+    if getattr(args, "interface", None) in ("remote", "udp_loopback"):
+        # the loopback bridge's virtual bus (and the udp_loopback bus) keep the arm's stamps (each cycle's sample
+        # time): a stall of this machine then delays frames but does not bend the time a listener estimates on
         args.bus_kwargs = {**(getattr(args, "bus_kwargs", None) or {}), "preserve_timestamps": True}
     bus = bus_opener(args)()  # opened first: a listener's announcement during the simulation is kept
     try:
