@@ -1,5 +1,6 @@
 """Across processes on loopback: python-can-remote's server on 127.0.0.1, ``fto-fmi sim-arm`` and
-``fto-fmi listen`` as separate processes, 10 s at 1 kHz with the 2-DOF arm (collision scenario, looped).
+``fto-fmi listen`` as separate processes, 10 s at 1 kHz with the 2-DOF arm (collision scenario, looped); the
+same run on the hub-less ``udp_loopback`` bus (:mod:`fto_fmi.live.udp_loopback`).
 
 The test asserts what crosses the processes (every frame, every cycle, every collision, in order), not how
 fast: the listener stops by itself once it has read every frame (``--stop-when-idle``), so a listener slower
@@ -12,12 +13,15 @@ import json
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 
 from fto_fmi.cli import main
 from fto_fmi.live.bridge import Bridge, stop_process
+from fto_fmi.live.udp_loopback import unused_channel
 from fto_fmi.logs.mcap_io import read_mcap
 
 SECONDS = 10.0
@@ -46,21 +50,38 @@ def test_sim_arm_and_listener_in_separate_processes(tmp_path: Path) -> None:
     _run_sim_arm_and_listener(tmp_path / "run")
 
 
-def _run_sim_arm_and_listener(tmp_path: Path) -> None:
+@pytest.mark.timeout(240)
+def test_sim_arm_and_listener_in_separate_processes_on_the_udp_loopback_bus(tmp_path: Path) -> None:
+    """The same run on the hub-less udp_loopback bus (no bridge process between them)."""
+    _run_sim_arm_and_listener(tmp_path / "run", "udp_loopback")
+
+
+@contextmanager
+def _channel(interface: str, tmp_path: Path) -> Iterator[str]:
+    """The channel of a bus of ``interface``: the bridge's URL (started and stopped around it) or a udp_loopback
+    channel of its own."""
+    if interface == "remote":
+        with Bridge(channel="arm", log=tmp_path / "bridge.log") as bridge:
+            yield bridge.url
+    else:
+        yield unused_channel()
+
+
+def _run_sim_arm_and_listener(tmp_path: Path, interface: str = "remote") -> None:
     tmp_path.mkdir()
     procs: list[subprocess.Popen] = []  # type: ignore[type-arg]
-    with Bridge(channel="arm", log=tmp_path / "bridge.log") as bridge:
+    with _channel(interface, tmp_path) as url:
         try:
             listen_out = tmp_path / "listen.out"
             with open(listen_out, "wb") as out:
                 listener = subprocess.Popen(_cli(
-                    "listen", "-i", "remote", "-c", bridge.url, "--rate", str(RATE), "--send", "--quiet",
+                    "listen", "-i", interface, "-c", url, "--rate", str(RATE), "--send", "--quiet",
                     "--record", str(tmp_path / "live.mcap"), "--summary", str(tmp_path / "listen.json"),
                     "--duration", "90", "--stop-when-idle", "2"), stdout=out, stderr=subprocess.STDOUT)
             procs.append(listener)
             # started together: sim-arm simulates while the listener starts, and sends once it announced itself
             sim = subprocess.run(_cli(
-                "sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", "collision", "--loop",
+                "sim-arm", "-i", interface, "-c", url, "--scenario", "collision", "--loop",
                 "--duration", str(SECONDS), "--rate", str(RATE), "--summary", str(tmp_path / "sim.json"),
                 "--wait-for-listener", "40"), capture_output=True, text=True, timeout=90)
             assert sim.returncode == 0, sim.stdout + sim.stderr
@@ -75,6 +96,7 @@ def _run_sim_arm_and_listener(tmp_path: Path) -> None:
     a, li = got["assembler"], got["listener"]
     assert sent["frames"] == int(SECONDS * RATE) * 3 and sent["send_errors"] == 0
     assert a["frames"] == sent["frames"], "frames lost between the processes"
+    assert li["rx_overflows"] == 0
     assert a["dropped_cycles"] == 0 and a["cycles"] == sent["cycles"] and a["unknown_ids"] == 0
     assert a["restarts"] == 2  # the scenario looped twice: the arm 'restarted'
     # a stall of the sending process longer than the gap limit is a gap: it resets too, and is counted

@@ -1,7 +1,7 @@
 """The collision reflex closes over the bus, across processes on loopback: python-can-remote's server on
 127.0.0.1, ``fto-fmi sim-arm --reflex retract`` (the contact scenario: joint 1 runs into a soft obstacle) and
 ``fto-fmi listen --send`` as separate processes, and a recorder in this process reading every frame in
-the order the bridge relays them.
+the order the bridge relays them; the same run on the hub-less ``udp_loopback`` bus.
 
 Timing is judged in arm time (cycles of the arm's sample clock, 2 ms each at 500 Hz), not in wall-clock
 seconds: the arm notes how many cycles it had sent when it read the alarm and which cycle was the first
@@ -18,6 +18,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -27,6 +29,7 @@ import pytest
 
 from fto_fmi.live.bridge import Bridge, stop_process
 from fto_fmi.live.protocol import decode_alarm, load_dbc
+from fto_fmi.live.udp_loopback import unused_channel
 from fto_fmi.logs.mcap_io import read_mcap
 from fto_fmi.sim.scenarios import contact_scenario
 
@@ -43,10 +46,10 @@ def _cli(*args: str) -> list[str]:
 
 
 class Recorder:
-    """Every frame on the bridge (arbitration id, data), in relay order, read by a thread of this process."""
+    """Every frame on the bus (arbitration id, data), in relay order, read by a thread of this process."""
 
-    def __init__(self, url: str) -> None:
-        self.bus = can.Bus(interface="remote", channel=url)
+    def __init__(self, url: str, interface: str = "remote") -> None:
+        self.bus = can.Bus(interface=interface, channel=url)
         self.frames: list[tuple[int, bytes]] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -64,26 +67,48 @@ class Recorder:
         self.bus.shutdown()
 
 
+@contextmanager
+def _channel(interface: str, tmp_path: Path) -> Iterator[str]:
+    """The channel of a bus of ``interface`` for one test: the bridge's URL (started and stopped around it) or
+    a udp_loopback channel of its own."""
+    if interface == "remote":
+        with Bridge(channel="arm", log=tmp_path / "bridge.log") as bridge:
+            yield bridge.url
+    else:
+        yield unused_channel()
+
+
 @pytest.mark.timeout(240)
 def test_retract_reflex_reacts_within_10_ms_of_the_alarm_and_the_contact_force_falls(tmp_path: Path) -> None:
+    _retract_reflex_run(tmp_path, "remote")
+
+
+@pytest.mark.timeout(240)
+def test_retract_reflex_over_the_udp_loopback_bus_reacts_within_10_ms_and_the_force_falls(tmp_path: Path) -> None:
+    """The same run on the hub-less udp_loopback bus (no bridge process): the same reaction, and no datagram
+    the recorder or the listener missed."""
+    _retract_reflex_run(tmp_path, "udp_loopback")
+
+
+def _retract_reflex_run(tmp_path: Path, interface: str) -> None:
     db = load_dbc()
     alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
     joint1_id = db.get_message_by_name("JOINT1_FEEDBACK").frame_id
     procs: list[subprocess.Popen] = []  # type: ignore[type-arg]
-    with Bridge(channel="arm", log=tmp_path / "bridge.log") as bridge:
-        recorder = Recorder(bridge.url)
+    with _channel(interface, tmp_path) as url:
+        recorder = Recorder(url, interface)
         try:
             listen_out = tmp_path / "listen.out"
             with open(listen_out, "wb") as out:
                 # explicit thresholds: the alarm is the contact's, not a noise-calibration transient
                 listener = subprocess.Popen(_cli(
-                    "listen", "-i", "remote", "-c", bridge.url, "--rate", str(RATE), "--send", "--quiet",
+                    "listen", "-i", interface, "-c", url, "--rate", str(RATE), "--send", "--quiet",
                     "--contact", "3,3", "--collision", "5,5", "--record", str(tmp_path / "live.mcap"),
                     "--summary", str(tmp_path / "listen.json"), "--duration", "90", "--stop-when-idle", "2"),
                     stdout=out, stderr=subprocess.STDOUT)
             procs.append(listener)
             sim = subprocess.run(_cli(
-                "sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", "contact", "--rate", str(RATE),
+                "sim-arm", "-i", interface, "-c", url, "--scenario", "contact", "--rate", str(RATE),
                 "--reflex", "retract", "--summary", str(tmp_path / "sim.json"), "--wait-for-listener", "40"),
                 capture_output=True, text=True, timeout=90)
             assert sim.returncode == 0, sim.stdout + sim.stderr
@@ -92,6 +117,7 @@ def test_retract_reflex_reacts_within_10_ms_of_the_alarm_and_the_contact_force_f
             for proc in procs:
                 stop_process(proc)
             recorder.stop()
+    assert getattr(recorder.bus, "rx_overflows", 0) == 0  # (udp_loopback: no datagram dropped for the recorder)
     sent = json.loads((tmp_path / "sim.json").read_text())
     assert sent["mode"] == "realtime" and sent["send_errors"] == 0 and sent["cycles"] == CYCLES
     assert sent["reflexes"] == 1 and len(sent["reflex_events"]) == 1, sent
@@ -154,6 +180,7 @@ def test_sim_arm_sends_at_once_for_any_duration(tmp_path: Path, mode: str) -> No
         finally:
             stop_process(proc)
             recorder.stop()
+    assert getattr(recorder.bus, "rx_overflows", 0) == 0  # (udp_loopback: no datagram dropped for the recorder)
     sent = json.loads((tmp_path / "sim.json").read_text())
     assert sent["mode"] == "realtime" and 100 <= sent["cycles"] < 3_600_000 and sent["first_frame_s"] is not None
     assert sent["reflexes"] == 0 and "late_cycles" in sent

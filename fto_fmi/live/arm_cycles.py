@@ -19,6 +19,7 @@ One reflex per run; a new loop starts without one.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -28,6 +29,8 @@ from ..can.arm import PER_GROUP, feedback_message_name
 from ..errors import ParameterError
 from ..sim.c_plant import REFLEXES, CPlant
 from ..sim.scenarios import Scenario
+from .frame_packer import shift_packer
+from .messages import new_message
 from .protocol import ALARM_STATES, decode_alarm
 
 #: ``--reflex`` choices: none, or a reflex of the C plant.
@@ -79,40 +82,56 @@ def _packer(msg: Any) -> Any:
 
 class _CycleEncoder:
     """The frames :func:`~fto_fmi.live.protocol.truth_frames` + :func:`~fto_fmi.live.protocol.feedback_frames`
-    make, byte for byte (cantools packs the bits, values clamped to each signal's range the same way), with
-    the messages and ranges looked up once instead of per frame: a cycle is encoded in real time."""
+    make, byte for byte (values clamped to each signal's range the same way), with the messages, ranges and
+    constant signals (motor id, temperature, error code, unused truth slots) worked out once: each message is
+    packed by integer shifts (:func:`~fto_fmi.live.frame_packer.shift_packer`, checked against cantools when
+    it is made), or by cantools' compiled layout where that does not fit, so a cycle is encoded in real time."""
 
     def __init__(self, db: Any, n: int, truth: bool) -> None:
-        def ranges(msg: Any) -> dict[str, tuple[float, float]]:
-            return {s.name: (-math.inf if s.minimum is None else s.minimum,
-                             math.inf if s.maximum is None else s.maximum) for s in msg.signals}
-
         self.feedback = [db.get_message_by_name(feedback_message_name(j)) for j in range(n)]
         self.truth = ([db.get_message_by_name(name) for name in ("ARM_TRUTH_A", "ARM_TRUTH_B")[:(n + 3) // 4]]
                       if truth else [])
-        self.ranges = {m.name: ranges(m) for m in (*self.feedback, *self.truth)}
-        self.pack = {m.name: _packer(m) for m in (*self.feedback, *self.truth)}
         self.n = n
+        self._feedback = [self._codec(msg, ("position", "velocity", "torque"),
+                                      {"motor_id": float(j + 1), "temperature": 30.0, "error": 0.0})
+                          for j, msg in enumerate(self.feedback)]
+        names = [[f"tau_d_{g * PER_GROUP + i + 1}" for i in range(PER_GROUP)] for g in range(len(self.truth))]
+        self._truth = [self._codec(msg, names[g][:max(0, min(PER_GROUP, n - g * PER_GROUP))],
+                                   {name: 0.0 for name in names[g][max(0, n - g * PER_GROUP):]})
+                       for g, msg in enumerate(self.truth)]
 
-    def _frame(self, msg: Any, values: dict[str, float], t: float) -> can.Message:
-        limits = self.ranges[msg.name]
-        for key, v in values.items():
-            if not math.isfinite(v):
-                raise ParameterError(f"{msg.name}.{key}: value {v} is not finite")
-            lo, hi = limits[key]
-            values[key] = min(max(v, lo), hi)
-        return can.Message(timestamp=t, arbitration_id=msg.frame_id, is_extended_id=msg.is_extended_frame,
-                           dlc=msg.length, data=self.pack[msg.name](values))
+    @staticmethod
+    def _codec(msg: Any, dynamic: Sequence[str], constants: dict[str, float]) -> tuple[int, bool, int, Any]:
+        """(frame id, extended, DLC, ``values of dynamic → payload``) of one message."""
+        pack = shift_packer(msg, dynamic, constants)
+        if pack is None:  # cantools' compiled layout, the values clamped here
+            limits = [(-math.inf if s.minimum is None else s.minimum, math.inf if s.maximum is None else s.maximum)
+                      for s in (next(x for x in msg.signals if x.name == name) for name in dynamic)]
+            packed = _packer(msg)
+
+            def pack(values: Sequence[float]) -> bytes:
+                row = dict(constants)
+                for name, v, (lo, hi) in zip(dynamic, values, limits, strict=True):
+                    if not math.isfinite(v):
+                        raise ParameterError(f"{msg.name}.{name}: value {v} is not finite")
+                    row[name] = min(max(v, lo), hi)
+                return bytes(packed(row))
+        return int(msg.frame_id), bool(msg.is_extended_frame), int(msg.length), pack
 
     def frames(self, t: float, q: Any, qd: Any, tau: Any, tau_d: Any) -> list[can.Message]:
+        """The cycle's frames (truth first, then feedback per joint), stamped ``t`` (s); q, q̇, τ, τ_d: [n]."""
         out = []
-        for g, msg in enumerate(self.truth):
-            out.append(self._frame(msg, {f"tau_d_{g * PER_GROUP + i + 1}": float(tau_d[g * PER_GROUP + i])
-                                         if g * PER_GROUP + i < self.n else 0.0 for i in range(PER_GROUP)}, t))
-        for j, msg in enumerate(self.feedback):
-            out.append(self._frame(msg, {"motor_id": float(j + 1), "position": float(q[j]),
-                                         "velocity": float(qd[j]), "torque": float(tau[j]),
-                                         "temperature": 30.0, "error": 0.0}, t))
+        t = float(t)
+        if self._truth:
+            d = [float(x) for x in tau_d]
+            for g, (frame_id, extended, dlc, pack) in enumerate(self._truth):
+                out.append(new_message(t, frame_id, extended, False, False, None, dlc,
+                                       bytearray(pack(d[g * PER_GROUP:min(self.n, (g + 1) * PER_GROUP)])),
+                                       False, True, False, False))
+        q, qd, tau = (x.tolist() if hasattr(x, "tolist") else [float(v) for v in x] for x in (q, qd, tau))
+        for (frame_id, extended, dlc, pack), row in zip(self._feedback, zip(q, qd, tau, strict=True), strict=True):
+            out.append(new_message(t, frame_id, extended, False, False, None, dlc, bytearray(pack(row)),
+                                   False, True, False, False))
         return out
 
 

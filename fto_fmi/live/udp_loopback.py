@@ -55,6 +55,8 @@ import can
 from can import BusABC, CanInitializationError, CanInterfaceNotImplementedError, CanOperationError, Message
 from can.typechecking import AutoDetectedConfig, CanFilters
 
+from .messages import new_message
+
 __all__ = ["DEFAULT_CHANNEL", "DEFAULT_GROUP", "DEFAULT_PORT", "FRAME", "HEADER", "INTERFACE", "MAX_BATCH",
            "UdpLoopbackBus", "parse_channel",
            "unused_channel"]
@@ -125,39 +127,6 @@ def parse_channel(channel: object) -> tuple[str, int]:
 #: flags → (extended, remote, error, FD, bit-rate switch, error state indicator)
 _FLAG_BITS = [tuple(bool(f & bit) for bit in (_F_EXTENDED, _F_REMOTE, _F_ERROR, _F_FD, _F_BRS, _F_ESI))
               for f in range(256)]
-#: The attributes of a :class:`can.Message` (its ``__slots__``) this module sets when it makes one.
-_MESSAGE_FIELDS = frozenset({"arbitration_id", "bitrate_switch", "channel", "data", "dlc", "error_state_indicator",
-                             "is_error_frame", "is_extended_id", "is_fd", "is_remote_frame", "is_rx", "timestamp"})
-#: Messages are made without ``Message.__init__`` (its keyword handling is ~3/4 of the cost) where the class
-#: has exactly these attributes; another python-can version with more of them gets its constructor.
-_FAST_MESSAGE = set(getattr(Message, "__slots__", ())) - {"__weakref__"} == _MESSAGE_FIELDS
-
-
-def _message(stamp: float, can_id: int, flags: int, dlc: int, data: bytearray, channel: str,
-             is_rx: bool) -> Message:
-    """A received frame as a :class:`can.Message` (all fields set)."""
-    extended, remote, error, fd, brs, esi = _FLAG_BITS[flags]
-    if not _FAST_MESSAGE:
-        return Message(timestamp=stamp, arbitration_id=can_id, is_extended_id=extended, is_remote_frame=remote,
-                       is_error_frame=error, channel=channel, dlc=dlc, data=data, is_fd=fd, is_rx=is_rx,
-                       bitrate_switch=brs, error_state_indicator=esi)
-    msg = _new(Message)
-    msg.timestamp = stamp
-    msg.arbitration_id = can_id
-    msg.is_extended_id = extended
-    msg.is_remote_frame = remote
-    msg.is_error_frame = error
-    msg.channel = channel
-    msg.dlc = dlc
-    msg.data = data
-    msg.is_fd = fd
-    msg.is_rx = is_rx
-    msg.bitrate_switch = brs
-    msg.error_state_indicator = esi
-    return msg
-
-
-_new = object.__new__
 
 
 class UdpLoopbackBus(BusABC):
@@ -384,7 +353,9 @@ class UdpLoopbackBus(BusABC):
             if filters is not None and not self._match(can_id, bool(flags & _F_EXTENDED)):
                 continue
             start = offset + _FRAME_HEAD.size
-            out.append(_message(stamp, can_id, flags, dlc, buf[start:start + length], channel, is_rx))
+            extended, remote, error, fd, brs, esi = _FLAG_BITS[flags]
+            out.append(new_message(stamp, can_id, extended, remote, error, channel, dlc, buf[start:start + length],
+                                   fd, is_rx, brs, esi))
         out.reverse()
         self._pending = out
 
