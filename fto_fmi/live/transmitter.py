@@ -13,8 +13,10 @@ the interface is down), the frame is given up and counted in ``send_errors`` (by
 ``send_error_kinds``). Frames are stamped with their cycle's due time (the sample's measurement time) on the
 wall clock derived from the monotonic clock read for pacing (one clock read per cycle: in a User-Mode Linux
 guest every clock read is a system call): a late cycle goes out late but says when it was measured. Where
-the stamps reach the receiver (``sim-arm`` asks the python-can-remote bridge to keep them) a listener then
-estimates on the arm's sample times, however this machine schedules; SocketCAN stamps on reception.
+the stamps reach the receiver (``sim-arm`` asks the python-can-remote bridge and the ``udp_loopback`` bus to
+keep them) a listener then estimates on the arm's sample times, however this machine schedules; SocketCAN
+stamps on reception. A bus with ``send_many`` (the batched SocketCAN bus, ``udp_loopback``) gets each cycle
+in one call.
 """
 
 from __future__ import annotations

@@ -29,7 +29,8 @@ asyncio loop misses nothing); frames carry ``time.time()`` at send, or the messa
 
 Delivery is **not guaranteed** (UDP): when a receiver's socket buffer is full the kernel drops the datagram.
 The buffer is raised to ``receive_buffer`` bytes (default :data:`DEFAULT_RCVBUF`; ``SO_RCVBUFFORCE`` when
-allowed, else ``SO_RCVBUF`` up to ``net.core.rmem_max``). Drops are counted, not hidden: every sender
+allowed, else ``SO_RCVBUF`` up to ``net.core.rmem_max``; less than asked is logged as a warning on the
+``can.udp_loopback`` logger, the size granted is :attr:`UdpLoopbackBus.rcvbuf`). Drops are counted, not hidden: every sender
 numbers its frames, and a gap in a sender's numbers adds the frames missing to :attr:`UdpLoopbackBus.rx_overflows`
 (the attribute the listener adds to its own ``rx_overflows`` count, as for the batched SocketCAN bus). A
 drop is seen when a later datagram of that sender arrives; frames lost after a sender's last datagram
@@ -41,6 +42,7 @@ from __future__ import annotations
 
 import errno
 import ipaddress
+import logging
 import os
 import select
 import socket
@@ -66,8 +68,9 @@ INTERFACE = "udp_loopback"
 #: Default multicast group and UDP port of a channel that does not name them.
 DEFAULT_GROUP, DEFAULT_PORT = "239.74.70.1", 47001
 DEFAULT_CHANNEL = f"{DEFAULT_GROUP}:{DEFAULT_PORT}"
-#: Receive buffer asked for, bytes (the kernel doubles the value for its bookkeeping).
-DEFAULT_RCVBUF = 4 << 20
+#: Receive buffer asked for, bytes (the kernel doubles the value for its bookkeeping): ~14 000 datagrams of
+#: a 9-frame cycle (14 s at 1 kHz), ~2 s of single-frame datagrams at 9 000 frames/s.
+DEFAULT_RCVBUF = 16 << 20
 #: Datagram header: magic, version, frame count, sequence number of the first frame, sender id.
 HEADER = struct.Struct("<2sBBIQ")
 #: One frame: timestamp (s), arbitration id, flags, DLC, data length, pad, data (64 bytes, zero-filled).
@@ -82,6 +85,7 @@ _F_EXTENDED, _F_REMOTE, _F_ERROR, _F_FD, _F_BRS, _F_ESI = 1, 2, 4, 8, 16, 32
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 _IP_MULTICAST_ALL = getattr(socket, "IP_MULTICAST_ALL", 49)
 _LOOPBACK = "127.0.0.1"
+_LOG = logging.getLogger("can.udp_loopback")
 _SEQ_MOD = 1 << 32
 #: errno values of a send that means "the buffer is full right now, try again".
 _QUEUE_FULL = (errno.EAGAIN, errno.ENOBUFS)
@@ -195,6 +199,10 @@ class UdpLoopbackBus(BusABC):
             except OSError:  # not allowed (no CAP_NET_ADMIN): up to net.core.rmem_max
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer)
             self.rcvbuf = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+            if self.rcvbuf < receive_buffer:
+                _LOG.warning("%s: the kernel gave a receive buffer of %d bytes, not the %d asked for (raise "
+                             "net.core.rmem_max): a listener that falls behind loses frames sooner", INTERFACE,
+                             self.rcvbuf, receive_buffer)
             sock.setblocking(False)
         except OSError as exc:
             sock.close()
