@@ -30,12 +30,12 @@ asyncio loop misses nothing); frames carry ``time.time()`` at send, or the messa
 Delivery is **not guaranteed** (UDP): when a receiver's socket buffer is full the kernel drops the datagram.
 The buffer is raised to ``receive_buffer`` bytes (default :data:`DEFAULT_RCVBUF`; ``SO_RCVBUFFORCE`` when
 allowed, else ``SO_RCVBUF`` up to ``net.core.rmem_max``; less than asked is logged as a warning on the
-``can.udp_loopback`` logger, the size granted is :attr:`UdpLoopbackBus.rcvbuf`). Drops are counted, not hidden: every sender
-numbers its frames, and a gap in a sender's numbers adds the frames missing to :attr:`UdpLoopbackBus.rx_overflows`
-(the attribute the listener adds to its own ``rx_overflows`` count, as for the batched SocketCAN bus). A
-drop is seen when a later datagram of that sender arrives; frames lost after a sender's last datagram
-and before a receiver's first one are not counted. Datagrams that are not this format are skipped and
-counted in :attr:`UdpLoopbackBus.malformed`.
+``can.udp_loopback`` logger, the size granted is :attr:`UdpLoopbackBus.rcvbuf`). Drops are counted, not
+hidden: every sender numbers its frames, and a gap in a sender's numbers adds the frames missing to
+:attr:`UdpLoopbackBus.rx_overflows` (the attribute the listener adds to its own ``rx_overflows`` count, as
+for the batched SocketCAN bus). A drop is seen when a later datagram of that sender arrives; frames lost
+after a sender's last datagram and before a receiver's first one are not counted. Datagrams that are not
+this format are skipped and counted in :attr:`UdpLoopbackBus.malformed`.
 """
 
 from __future__ import annotations
