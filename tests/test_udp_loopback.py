@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import select
 import socket
 import struct
 import subprocess
@@ -118,6 +119,11 @@ def test_own_frames_are_not_read_unless_asked_and_come_back_as_tx(channel: str) 
         first, second = _read(echo, 2)
         assert first.is_rx and not second.is_rx  # quiet's frame (rx), then its own (tx)
         assert [m.is_rx for m in _read(other, 2)] == [True, True]
+        # a bus that does not read its own frames never gets them queued: the kernel's socket filter drops them
+        assert quiet.own_filtered_in_kernel and not echo.own_filtered_in_kernel
+        quiet.send(msg)
+        assert select.select([quiet.fileno()], [], [], 0.2)[0] == []
+        assert _read(other, 1)[0].arbitration_id == 0x55  # (it went out)
 
 
 def test_several_buses_in_one_process_each_get_every_frame(channel: str) -> None:
@@ -331,3 +337,17 @@ def test_across_processes_frames_go_both_ways(channel: str) -> None:
     assert [(m.arbitration_id - 0x100, m.is_extended_id, m.is_fd, bytes(m.data)) for m in back] == \
         [(m.arbitration_id, m.is_extended_id, m.is_fd, bytes(m.data)) for m in frames]
     assert all(m.is_rx for m in back)
+
+
+def test_own_frames_are_skipped_when_read_where_no_socket_filter_could_be_attached(
+        channel: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(UdpLoopbackBus, "_drop_own_in_kernel", lambda self, sock: False)
+    with _bus(channel) as quiet, _bus(channel) as other:
+        assert not quiet.own_filtered_in_kernel
+        quiet.send_many([can.Message(arbitration_id=0x55, is_extended_id=False)] * 3)
+        assert select.select([quiet.fileno()], [], [], TIMEOUT)[0]  # its own datagram is queued ...
+        assert quiet.recv(0.1) is None  # ... and skipped
+        assert select.select([quiet.fileno()], [], [], 0)[0] == []  # (and taken out of the socket)
+        other.send(can.Message(arbitration_id=0x56, is_extended_id=False))
+        assert _read(quiet, 1)[0].arbitration_id == 0x56
+        assert len(_read(other, 3)) == 3

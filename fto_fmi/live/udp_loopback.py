@@ -20,7 +20,8 @@ version, frame count, the sender's sequence number of its first frame (u32), the
 sends up to :data:`MAX_BATCH` frames in one datagram (one system call; they arrive together).
 
 Python-can semantics: ``recv(timeout)``; a bus does not read its own frames unless
-``receive_own_messages=True`` (own frames are told apart by the sender id; they come back with
+``receive_own_messages=True`` (own frames are told apart by the sender id — dropped in the kernel by a
+socket filter where one can be attached, else skipped when read; with the option they come back with
 ``is_rx=False``); filters (``can_filters`` / ``set_filters``) are applied in the bus before a frame
 becomes a :class:`can.Message`; ``fileno()`` is readable exactly while a frame can be read (a datagram stays
 in the socket — read with ``MSG_PEEK`` — until its last frame was handed out, so a ``can.Notifier`` on an
@@ -40,6 +41,7 @@ this format are skipped and counted in :attr:`UdpLoopbackBus.malformed`.
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import ipaddress
 import logging
@@ -84,6 +86,11 @@ MAX_BATCH = 64
 _F_EXTENDED, _F_REMOTE, _F_ERROR, _F_FD, _F_BRS, _F_ESI = 1, 2, 4, 8, 16, 32
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 _IP_MULTICAST_ALL = getattr(socket, "IP_MULTICAST_ALL", 49)
+_SO_ATTACH_FILTER = getattr(socket, "SO_ATTACH_FILTER", 26)
+#: classic BPF: one instruction (code, jump if true, jump if false, constant), a program (length, pointer)
+_BPF_INSN, _BPF_PROG = struct.Struct("HBBI"), struct.Struct("HL")
+_BPF_LD_LEN, _BPF_LD_WORD, _BPF_JEQ, _BPF_JGE, _BPF_RET = 0x80, 0x20, 0x15, 0x35, 0x06
+_UDP_HEADER = 8
 _LOOPBACK = "127.0.0.1"
 _LOG = logging.getLogger("can.udp_loopback")
 _SEQ_MOD = 1 << 32
@@ -160,6 +167,8 @@ class UdpLoopbackBus(BusABC):
         self.rx_overflows = 0   #: frames other senders sent that never arrived (gaps in their numbers)
         self.malformed = 0      #: datagrams on the channel that were not this format (skipped)
         self.rcvbuf = 0         #: the socket's receive buffer as the kernel set it, bytes
+        #: own datagrams are dropped by a socket filter in the kernel (else skipped in Python when read)
+        self.own_filtered_in_kernel = False
         self._next_seq: dict[int, int] = {}  # sender id → its next frame number expected
         self._seq = 0
         self._send_lock = threading.Lock()
@@ -204,11 +213,32 @@ class UdpLoopbackBus(BusABC):
                              "net.core.rmem_max): a listener that falls behind loses frames sooner", INTERFACE,
                              self.rcvbuf, receive_buffer)
             sock.setblocking(False)
+            if not self.receive_own_messages:
+                self.own_filtered_in_kernel = self._drop_own_in_kernel(sock)
         except OSError as exc:
             sock.close()
             raise CanInitializationError(f"{INTERFACE}: cannot open channel {self.channel} on the loopback "
                                          f"interface ({exc})", error_code=exc.errno) from None
         return sock
+
+    def _drop_own_in_kernel(self, sock: socket.socket) -> bool:
+        """Attach a classic BPF socket filter that drops this bus's own datagrams before they are queued (the
+        kernel loops every datagram back to every member, the sender too): a bus that only sends is not woken
+        by, and its buffer not filled with, its own frames. Whether it could be attached (else they are
+        skipped when read)."""
+        sender = self.sender_id.to_bytes(8, "little")
+        at = _UDP_HEADER + HEADER.size - 8  # the sender id's offset from the UDP header, where the filter reads
+        program = [(_BPF_LD_LEN, 0, 0, 0), (_BPF_JGE, 0, 5, _UDP_HEADER + HEADER.size),  # short: keep (malformed)
+                   (_BPF_LD_WORD, 0, 0, at), (_BPF_JEQ, 0, 3, int.from_bytes(sender[:4], "big")),
+                   (_BPF_LD_WORD, 0, 0, at + 4), (_BPF_JEQ, 0, 1, int.from_bytes(sender[4:], "big")),
+                   (_BPF_RET, 0, 0, 0), (_BPF_RET, 0, 0, 0xFFFFFFFF)]
+        code = ctypes.create_string_buffer(b"".join(_BPF_INSN.pack(*insn) for insn in program))
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, _SO_ATTACH_FILTER,
+                            _BPF_PROG.pack(len(program), ctypes.addressof(code)))
+        except OSError:
+            return False
+        return True
 
     # ------------------------------------------------------------------ send
     def _send_datagram(self, frames: Sequence[Message], timeout: float | None) -> None:
