@@ -65,6 +65,8 @@ def _wait_for(path: Path, text: str, proc: subprocess.Popen, timeout: float) -> 
 
 #: s without frames after which the listener stops (it has read everything the bridge held for it)
 IDLE_S = 3.0
+#: sim-arm may take this many times the run's length (+ 120 s) to send it before the run is given up
+SIM_LIMIT_FACTOR = 3
 #: s the listener may take after the arm's last cycle to read what is still queued, before it is stopped
 DRAIN_LIMIT_S = 120.0
 
@@ -101,10 +103,16 @@ def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
                                         stdout=out, stderr=subprocess.STDOUT)
         try:
             _wait_for(out_path, "listen: ", listener, 60)
-            subprocess.run(_cli("sim-arm", "-i", interface, "-c", channel, "--scenario", scenario, "--loop",
-                                "--duration", str(seconds), "--rate", str(rate),
-                                "--summary", str(work / f"sim-{clock}.json")),
-                           check=True, capture_output=True, timeout=seconds + 120)
+            try:
+                subprocess.run(_cli("sim-arm", "-i", interface, "-c", channel, "--scenario", scenario, "--loop",
+                                    "--duration", str(seconds), "--rate", str(rate),
+                                    "--summary", str(work / f"sim-{clock}.json")),
+                               check=True, capture_output=True, timeout=SIM_LIMIT_FACTOR * seconds + 120)
+            except subprocess.TimeoutExpired:  # the arm fell so far behind that it never finished: a result too
+                limit = SIM_LIMIT_FACTOR * seconds + 120
+                return {"robot": robot, "interface": interface, "clock": clock, "load_avg_1min":
+                        [round(x, 2) for x in (*load, os.getloadavg()[0])],
+                        "error": f"sim-arm did not send its {seconds:g} s of cycles within {limit:g} s"}
             sent_at = time.monotonic()
             cpu_sim = _children_cpu() - cpu0
             load.append(os.getloadavg()[0])
@@ -165,6 +173,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_live.") as tmp:
         for interface, clock in [(i, c.strip()) for i in interfaces for c in args.clocks.split(",") if c.strip()]:
             res = run_once(args.seconds, args.rate, clock, args.observer, Path(tmp), args.robot, interface)
+            runs.append(res)
+            if "error" in res:
+                print(f"[{interface} {clock}] {res['error']}; load {res['load_avg_1min']}", flush=True)
+                continue
             lat = res["latency"]
             lag = res["lag"] or {}
             print(f"[{interface} {clock}] frames sent {res['frames_sent']}, lost {res['frames_lost']}, dropped cycles "
@@ -180,12 +192,12 @@ def main() -> int:
                   f"{res['sim_arm_cpu_us_per_cycle']} µs/cycle; load "
                   f"{res['load_avg_1min']}",  # type: ignore[union-attr]
                   flush=True)
-            runs.append(res)
     if args.robot == "panda":
-        ok = all(r["frames_lost"] == 0 and r["lag"] is not None
+        ok = all("error" not in r and r["frames_lost"] == 0 and r["lag"] is not None
                  and r["lag"]["p99_ms"] <= GOAL_LAG_P99_MS for r in runs)  # type: ignore[index]
     else:
-        ok = all(r["frames_lost"] == 0 and r["latency"]["p99_ms"] <= GOAL_P99_MS for r in runs)  # type: ignore[index]
+        ok = all("error" not in r and r["frames_lost"] == 0 and r["latency"]["p99_ms"] <= GOAL_P99_MS
+                 for r in runs)  # type: ignore[index]
     print(json.dumps({"bench": "live", "robot": args.robot, "interfaces": interfaces, "seconds": args.seconds,
                       "rate_hz": args.rate,
                       "goal_p99_ms": GOAL_P99_MS, "goal_lag_p99_ms": GOAL_LAG_P99_MS, "runs": runs,
