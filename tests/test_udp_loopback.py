@@ -351,3 +351,34 @@ def test_own_frames_are_skipped_when_read_where_no_socket_filter_could_be_attach
         other.send(can.Message(arbitration_id=0x56, is_extended_id=False))
         assert _read(quiet, 1)[0].arbitration_id == 0x56
         assert len(_read(other, 3)) == 3
+
+
+def test_sim_arm_sends_on_it_and_a_python_can_program_reads_every_frame(channel: str) -> None:
+    """``fto-fmi sim-arm -i udp_loopback`` (in this process) and a plain python-can bus on the channel: every
+    frame of the run arrives, each cycle's frames in one datagram, carrying the arm's sample times."""
+    from fto_fmi.cli import main
+    from fto_fmi.live.protocol import load_dbc
+    from fto_fmi.live.transmitter import scenario_for, scenario_frames
+
+    with _bus(channel) as rx:
+        assert main(["sim-arm", "-i", "udp_loopback", "-c", channel, "--scenario", "paper", "--duration", "0.05",
+                     "--quiet"]) == 0
+        got = []
+        while (msg := rx.recv(0.5)) is not None and len(got) < 1000:
+            got.append(msg)
+        assert rx.rx_overflows == 0
+    want = [f for cycle in scenario_frames(load_dbc(), scenario_for("paper", duration=0.05)) for f in cycle]
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in want]
+    stamps = [m.timestamp for m in got]
+    per_cycle = len(want) // len(set(stamps))
+    assert per_cycle == 3 and all(len(set(stamps[i:i + 3])) == 1 for i in range(0, len(stamps), 3))
+    gaps = [b - a for a, b in zip(stamps[::3], stamps[3::3], strict=False)]
+    assert max(abs(g - 0.001) for g in gaps) < 1e-5  # the sample period, whatever this machine's scheduling
+
+
+def test_a_bad_channel_is_a_one_line_error_of_the_cli(capsys: pytest.CaptureFixture[str]) -> None:
+    from fto_fmi.cli import main
+
+    assert main(["listen", "-i", "udp_loopback", "-c", "10.1.1.1:5", "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "10.1.1.1 in channel '10.1.1.1:5' is not an IPv4 multicast group" in err
