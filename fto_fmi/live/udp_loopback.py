@@ -308,9 +308,10 @@ class UdpLoopbackBus(BusABC):
 
     # --------------------------------------------------------------- receive
     def recv(self, timeout: float | None = None) -> Message | None:
-        """The next frame (None after ``timeout`` s); frames of a datagram already read come without a clock
-        read or system call."""
-        if self._pending:
+        """The next frame (None after ``timeout`` s). Frames of a datagram already read come without a system
+        call, a datagram already waiting without a clock read; only an empty socket is waited on (python-can's
+        ``recv`` with its timeout)."""
+        if self._pending or self._read_waiting():
             return self._take()
         return super().recv(timeout)
 
@@ -318,42 +319,46 @@ class UdpLoopbackBus(BusABC):
         pending = self._pending
         msg = pending.pop()
         if not pending:  # the datagram's last frame: take the datagram out of the socket
-            try:
-                self._sock.recv_into(self._scratch, 1)
-            except OSError:
-                pass
+            self._drop_head()
         return msg
 
-    def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
-        if self._pending:
-            return self._take(), True
-        deadline = None if timeout is None else time.monotonic() + timeout
-        sock = self._sock
+    def _drop_head(self) -> None:
+        """Take the datagram at the head of the socket out (its frames are handed out, or none is wanted)."""
+        try:
+            self._sock.recv_into(self._scratch, 1)
+        except OSError:
+            pass
+
+    def _read_waiting(self) -> bool:
+        """Unpack the datagrams waiting in the socket until one has frames for this bus (True: in
+        ``_pending``, the datagram still at the head) or the socket is empty (False); never blocks."""
+        sock, buf = self._sock, self._in
         while True:
             try:
-                size = sock.recv_into(self._in, len(self._in), socket.MSG_PEEK)
+                size = sock.recv_into(buf, len(buf), socket.MSG_PEEK)
             except BlockingIOError:
-                left = None if deadline is None else deadline - time.monotonic()
-                if left is not None and left <= 0:
-                    return None, True
-                try:
-                    ready = select.select([sock], [], [], left)[0]
-                except (OSError, ValueError) as exc:
-                    raise CanOperationError(f"{INTERFACE}: receive on {self.channel} failed ({exc})") from None
-                if not ready:
-                    return None, True
-                continue
+                return False
             except OSError as exc:
                 raise CanOperationError(f"{INTERFACE}: receive on {self.channel} failed ({exc})",
                                         error_code=exc.errno) from None
             self._unpack(size)
             if self._pending:
+                return True
+            self._drop_head()  # nothing in it for this bus (own frames, filtered out, not this format)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if self._pending or self._read_waiting():
                 return self._take(), True
-            try:  # nothing in it for this bus (own frames, filtered out, not this format): drop it
-                sock.recv_into(self._scratch, 1)
-            except OSError:
-                pass
-            if deadline is not None and deadline - time.monotonic() <= 0:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return None, True
+            try:
+                ready = select.select([self._sock], [], [], left)[0]
+            except (OSError, ValueError) as exc:
+                raise CanOperationError(f"{INTERFACE}: receive on {self.channel} failed ({exc})") from None
+            if not ready:
                 return None, True
 
     def _unpack(self, size: int) -> None:
@@ -414,10 +419,7 @@ class UdpLoopbackBus(BusABC):
             return
         self._pending = [m for m in self._pending if self._match(m.arbitration_id, m.is_extended_id)]
         if not self._pending:  # nothing of the datagram at the head of the socket is wanted any more
-            try:
-                self._sock.recv_into(self._scratch, 1)
-            except OSError:
-                pass
+            self._drop_head()
 
     def fileno(self) -> int:
         """The socket's descriptor: readable while a frame can be read (see the module docstring)."""
