@@ -6,6 +6,7 @@ own constructor is used."""
 from __future__ import annotations
 
 from can import Message
+from can.typechecking import Channel
 
 #: The attributes of a :class:`can.Message` (its ``__slots__``) :func:`new_message` sets.
 MESSAGE_FIELDS = frozenset({"arbitration_id", "bitrate_switch", "channel", "data", "dlc", "error_state_indicator",
@@ -16,7 +17,7 @@ _new = object.__new__
 
 
 def new_message(timestamp: float, arbitration_id: int, is_extended_id: bool, is_remote_frame: bool,
-                is_error_frame: bool, channel: object, dlc: int, data: bytearray, is_fd: bool, is_rx: bool,
+                is_error_frame: bool, channel: Channel | None, dlc: int, data: bytearray, is_fd: bool, is_rx: bool,
                 bitrate_switch: bool, error_state_indicator: bool) -> Message:
     """A :class:`can.Message` with these fields (``data`` used as given: a bytearray the message then owns)."""
     if not FAST:

@@ -62,8 +62,7 @@ from can.typechecking import AutoDetectedConfig, CanFilters
 from .messages import new_message
 
 __all__ = ["DEFAULT_CHANNEL", "DEFAULT_GROUP", "DEFAULT_PORT", "FRAME", "HEADER", "INTERFACE", "MAX_BATCH",
-           "UdpLoopbackBus", "parse_channel",
-           "unused_channel"]
+           "UdpLoopbackBus", "parse_channel", "unused_channel"]
 
 #: The python-can interface name (``can.Bus(interface=INTERFACE)``, ``-i udp_loopback``).
 INTERFACE = "udp_loopback"
@@ -94,8 +93,6 @@ _UDP_HEADER = 8
 _LOOPBACK = "127.0.0.1"
 _LOG = logging.getLogger("can.udp_loopback")
 _SEQ_MOD = 1 << 32
-#: errno values of a send that means "the buffer is full right now, try again".
-_QUEUE_FULL = (errno.EAGAIN, errno.ENOBUFS)
 
 
 def unused_channel() -> str:
