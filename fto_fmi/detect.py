@@ -336,6 +336,9 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
     return Detection(events, thr, float(t[arm]), warnings)
 
 
+_F64 = np.dtype(np.float64)
+
+
 class Detector:
     """Streaming twin of :func:`detect`: ``feed(t, τ̂)`` one sample at a time, same events.
 
@@ -376,7 +379,8 @@ class Detector:
 
         ``blank``: the observers re-settle after a reset here (as :func:`detect`'s ``blank``): every level
         is off (an open event ends at this sample) and the sample measures no noise."""
-        x = np.asarray(tau_ext, dtype=float).reshape(-1)
+        x = tau_ext if type(tau_ext) is np.ndarray and tau_ext.ndim == 1 and tau_ext.dtype == _F64 else \
+            np.asarray(tau_ext, dtype=float).reshape(-1)
         if x.size != len(self.joint_names):
             raise SampleError(f"detection: sample {self._k} has {x.size} values for "
                               f"{len(self.joint_names)} joints")
@@ -399,7 +403,7 @@ class Detector:
             floor = self._floor
             if floor is None:
                 floor = self._floor = float(min(thr.pair(level)[1].min() for level in LEVELS))
-            if all(abs(v) <= floor for v in x.tolist()):  # (a NaN takes the full path below)
+            if all(map(floor.__ge__, map(abs, x.tolist()))):  # every |v| <= floor (a NaN takes the full path)
                 return []
         changed: list[Event] = []
         for j, name in enumerate(self.joint_names):

@@ -156,6 +156,9 @@ class StreamingEstimator:
                 self._one = SampleStep(target, self.streams, self._n, use_fast=fast_step)
         #: with one observer on the one C step: the view of its estimate row (copied out per sample)
         self._first_row = None if self._one is None or len(self._names) != 1 else self._one.out[0]
+        self._first_name = self._names[0] if self._names else ""
+        #: the CPython-API step of the one C call (None: not built, or not on the one-call path)
+        self._fast = None if self._one is None else self._one.fast
 
     def reset(self) -> None:
         """Re-initialise every observer at the next sample (after a gap or a time jump)."""
@@ -166,21 +169,21 @@ class StreamingEstimator:
              state: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """τ̂_ext (N·m) of each observer at time t (s) for joint state q (rad), q̇ (rad/s), τ (N·m).
         ``state``: the same three as the rows of one [3, n] array, when the caller has it (one copy)."""
+        fast = self._fast
+        if fast is not None:  # the CPython-API step: q, q̇, τ read in place
+            try:
+                rc = fast(t, q, qd, tau)
+            except (TypeError, ValueError):
+                pass  # not three float64 rows of n (a list, another dtype, a view): copy them below
+            else:
+                if rc != 0:
+                    self._one._fail(float(t), (q, qd, tau))  # type: ignore[union-attr]
+                first = self._first_row
+                if first is not None:
+                    return {self._first_name: first.copy()}
+                return self._estimates()
         one = self._one
         if one is not None:
-            fast = one.fast
-            if fast is not None:  # the CPython-API step: q, q̇, τ read in place
-                try:
-                    rc = fast(t, q, qd, tau)
-                except (TypeError, ValueError):
-                    pass  # not three float64 rows of n (a list, another dtype, a view): copy them below
-                else:
-                    if rc != 0:
-                        one._fail(float(t), (q, qd, tau))
-                    first = self._first_row
-                    if first is not None:
-                        return {self._names[0]: first.copy()}
-                    return self._estimates()
             x = one.x
             if state is not None and state.shape == x.shape:
                 try:

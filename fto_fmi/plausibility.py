@@ -231,19 +231,27 @@ class StreamMonitor:
         self.counters: Counter[str] = Counter()
         n = len(self.joint_names)
         self._buf = np.empty((self.window, 1 + 3 * n))  # t, q, qd, tau per row
+        self._rows = self._buf[:, 1:].reshape(self.window, 3, n)  # (a view) q, qd, tau of each row as [3, n]
         self._k = 0
         self._seen: set[tuple[str, int | None]] = set()
 
-    def feed(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> list[Finding]:
+    def feed(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+             state: np.ndarray | None = None) -> list[Finding]:
         """Take one sample (t s, q rad, qd rad/s, tau N·m of every joint); the new findings, if a window
-        just completed."""
+        just completed. ``state``: the same q, qd, tau as the rows of one [3, n] array, when the caller has it
+        (one copy instead of three)."""
         n = len(self.joint_names)
-        row = self._buf[self._k]
-        row[0] = t
-        row[1:1 + n] = q
-        row[1 + n:1 + 2 * n] = qd
-        row[1 + 2 * n:] = tau
-        self._k += 1
+        k = self._k
+        if state is not None:
+            self._buf[k, 0] = t
+            self._rows[k] = state
+        else:
+            row = self._buf[k]
+            row[0] = t
+            row[1:1 + n] = q
+            row[1 + n:1 + 2 * n] = qd
+            row[1 + 2 * n:] = tau
+        self._k = k + 1
         if self._k < self.window:
             return []
         self._k = 0

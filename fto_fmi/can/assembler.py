@@ -188,6 +188,24 @@ class _Tick:
         self.ambiguous = False
 
 
+def _row_filler(order: list[_Stream], flat: dict[tuple[int, bool, int | None],
+                list[tuple[int, str, float, float]]], n: int) -> Any:
+    """A generated function ``fill(values_1, …, values_S)`` (each source's decoded frame, in ``order``) →
+    the flat rows q, q̇, τ, truth of every joint (floats, NaN where no source carries one): for each field
+    ``gain · float(value) + offset``, the very expression of :meth:`CycleAssembler._build`, without its
+    per-field loop. The gains and offsets are bound by name (any number, no text round trip)."""
+    items: list[str] = ["_nan"] * (4 * n)
+    space: dict[str, Any] = {"_nan": math.nan}
+    for a, s in enumerate(order):
+        for b, (i, sig, gain, offset) in enumerate(flat[s.key]):
+            space[f"_g{a}_{b}"], space[f"_o{a}_{b}"] = gain, offset
+            items[i] = f"_g{a}_{b} * float(v{a}[{sig!r}]) + _o{a}_{b}"
+    args = ", ".join(f"v{a}" for a in range(len(order)))
+    src = f"def fill({args}):\n    return [{', '.join(items)}]\n"
+    exec(compile(src, "<cycle assembler rows>", "exec"), space)  # noqa: S102 - names and repr'd signal names
+    return space["fill"]
+
+
 class CycleAssembler:
     """Feed CAN frames, get completed :class:`Cycle` objects (see the module docstring for the rules).
 
@@ -195,12 +213,14 @@ class CycleAssembler:
     discontinuity (rad) taken as an arm restart; ``period``/``resync``: the grid clock (s); ``backstep``: how
     far (s) a stamp may lie behind the newest without counting as a time jump. ``decode``: ``"compiled"``
     (default: the joint map's signals through :mod:`fto_fmi.can.fastdecode`) or ``"cantools"`` (every
-    frame through cantools, the oracle; same samples, slower).
+    frame through cantools, the oracle; same samples, slower). ``fast``: the specialised paths of mode
+    trigger, edge "closes" (a compiled frame taken inline, a tick every source sent formed in one pass and its
+    rows filled by one generated function); False: the generic code (same samples and counters, slower).
     """
 
     def __init__(self, joint_map: JointMap, db: Any, *, gap: float = 0.1, jump: float = 0.1,
                  period: float | None = None, resync: float = 0.02, backstep: float = 1e-3,
-                 decode: str = "compiled") -> None:
+                 decode: str = "compiled", fast: bool = True) -> None:
         if decode not in ("compiled", "cantools"):
             raise LogError(f"cycle assembler: decode must be 'compiled' or 'cantools', got {decode!r}")
         for name, value in (("gap", gap), ("jump", jump), ("resync", resync), ("backstep", backstep)):
@@ -208,6 +228,7 @@ class CycleAssembler:
                 raise LogError(f"cycle assembler: {name} must be > 0, got {value}")
         if period is not None and not (np.isfinite(period) and period > 0):
             raise LogError(f"cycle assembler: period must be > 0 s, got {period}")
+        self.fast = bool(fast)  #: the specialised paths are used (see the class docstring)
         self.grid_period = None if period is None else float(period)
         self.resync = float(resync)
         self.backstep = float(backstep)
@@ -265,14 +286,16 @@ class CycleAssembler:
             self._trigger_key = (trig.frame_id, trig.extended)
             self._trigger_joints = sorted({j for s in self._order if s.key[:2] == self._trigger_key
                                            for j in self._joints_of[s.key]})
-        #: the fast path of feed: (ID, extended?) → (extractor, payload length, stream) for every message that
-        #: is compiled, not multiplexed and not the trigger
-        self._route: dict[tuple[int, bool], tuple[Extractor, int, _Stream]] = {}
-        for key, fast in self.decoders.items():
+        #: the fast path of feed: (ID, extended?) → (extractor, payload length, stream, the joints whose last
+        #: frame time it sets (empty for a truth source)) for every message that is compiled, not multiplexed
+        #: and not the trigger
+        self._route: dict[tuple[int, bool], tuple[Extractor, int, _Stream, tuple[int, ...]]] = {}
+        for key, extract in self.decoders.items():
             message, mux_name = self._ids[key]
             stream = streams.get((key[0], key[1], None))
-            if fast is not None and mux_name is None and key != self._trigger_key and stream is not None:
-                self._route[key] = (fast, int(message.length), stream)
+            if extract is not None and mux_name is None and key != self._trigger_key and stream is not None:
+                self._route[key] = (extract, int(message.length), stream,
+                                    tuple(stream.joints) if stream.required else ())
         #: the fast path of the trigger of edge "closes" (compiled, not multiplexed): (extractor, length, stream)
         self._trigger_route: tuple[Extractor, int, _Stream] | None = None
         if self._trigger_key is not None and not self._opens:
@@ -281,6 +304,10 @@ class CycleAssembler:
             stream = streams.get((self._trigger_key[0], self._trigger_key[1], None))
             if fast is not None and known is not None and known[1] is None and stream is not None:
                 self._trigger_route = (fast, int(known[0].length), stream)
+        #: mode trigger/closes with ``fast``: feed takes a routed frame inline and a tick every source sent is
+        #: formed in one pass (:meth:`_close_fast`)
+        self._closes_fast = self.fast and self._closes
+        self._fill = _row_filler(self._order, self._flat, self.n)
         self._counter_bits = 0
         if self.sampling.mode == "counter":
             sig = next(g for g in self._ref.source.message.signals if g.name == self.sampling.counter)
@@ -289,6 +316,9 @@ class CycleAssembler:
         self.last_seen: list[float | None] = [None] * self.n
         self._seen_floor: float | None = None   # a lower bound of min(last_seen) (None: to be computed)
         self._floor_first: float | None = None
+        #: no joint can be stale (for the timeout of the latest :meth:`stale_joints` call) while the newest frame
+        #: time stays at or below this (s; −inf: ask stale_joints): a caller may skip the call until then
+        self.fresh_until = -math.inf
         self.period: float | None = None   #: measured tick period, s
         self._prev: Cycle | None = None
         self._prev_flat: list[float] = []   # the previous sample's flat rows (q, q̇, τ, truth) as floats
@@ -352,7 +382,24 @@ class CycleAssembler:
                 except Exception:  # noqa: BLE001 - as below
                     c.decode_errors += 1
                     return []
-                return self._take(route[2], ts, values)
+                if not self._closes_fast:
+                    return self._take(route[2], ts, values)
+                # edge "closes": _take inline (the frame waits for its tick's trigger)
+                stream, joints = route[2], route[3]
+                if joints:
+                    seen = self.last_seen
+                    for j in joints:
+                        seen[j] = ts
+                    floor = self._seen_floor
+                    if floor is not None and ts < floor:
+                        self._seen_floor = ts
+                        self.fresh_until = -math.inf
+                else:
+                    stream.active, stream.misses = True, 0
+                if stream.pending:
+                    self._supersede(stream)
+                stream.pending = [(ts, values)]
+                return []
         elif key == self._trigger_key and self._trigger_route is not None:  # edge "closes": the tick ends here
             fast, length, stream = self._trigger_route
             ts = float(msg.timestamp)
@@ -439,11 +486,14 @@ class CycleAssembler:
         first = self._first_ts if self._first_ts is not None else now
         floor = self._seen_floor
         if floor is not None and self._floor_first == first and floor >= now - timeout:
+            self.fresh_until = floor + timeout
             return []  # even the lower bound of the oldest joint's last frame is fresh: every joint is
         floor = self._seen_floor = min(first if seen is None else seen for seen in self.last_seen)
         self._floor_first = first
         if floor >= now - timeout:
+            self.fresh_until = floor + timeout
             return []
+        self.fresh_until = -math.inf
         return [j for j, seen in enumerate(self.last_seen)
                 if (first if seen is None else seen) < now - timeout]
 
@@ -476,15 +526,12 @@ class CycleAssembler:
             floor = self._seen_floor
             if floor is not None and ts < floor:
                 self._seen_floor = ts  # stays a lower bound of every joint's last frame time
+                self.fresh_until = -math.inf
         else:
             stream.active, stream.misses = True, 0
         if self._closes:  # mode trigger, edge "closes": the frame waits for its tick's trigger
-            if stream.pending:  # its tick's trigger never came: that tick is lost
-                self.counters.superseded_frames += 1
-                stream.superseded += 1
-                if stream.superseded > self._lost_ticks:
-                    self._lost_ticks = stream.superseded
-                    self._count_lost(self._trigger_joints)
+            if stream.pending:
+                self._supersede(stream)
             stream.pending = [(ts, values)]
             return []
         mode = self._mode
@@ -511,6 +558,15 @@ class CycleAssembler:
             self.counters.regrids += 1
             return out + self._take(stream, ts, values)
         return [] if k is None else self._assign(stream, k, ts, values)
+
+    def _supersede(self, stream: _Stream) -> None:
+        """Edge "closes": a second frame of ``stream`` before the trigger — its tick's trigger never came, that
+        tick is lost (counted once however many sources show it)."""
+        self.counters.superseded_frames += 1
+        stream.superseded += 1
+        if stream.superseded > self._lost_ticks:
+            self._lost_ticks = stream.superseded
+            self._count_lost(self._trigger_joints)
 
     def _note_period(self, ts: float) -> None:
         last = self._ref_last
@@ -613,6 +669,8 @@ class CycleAssembler:
         self._note_trigger(ts)
         self._tk += 1
         k = self._tk
+        if self._closes_fast and not self._ticks:
+            return self._close_fast(ts, k)
         tick = _Tick(k)
         tick.t_first = ts
         self._lost_ticks = 0
@@ -640,6 +698,40 @@ class CycleAssembler:
             return [] if cycle is None else [cycle]
         self._ticks[k] = tick
         return self._decide_upto(k)
+
+    def _close_fast(self, ts: float, k: int) -> list[Cycle]:
+        """:meth:`_close_window` when no other tick waits (always, in this mode, unless a caller mixes
+        paths): one pass over the sources; a tick every source sent is built at once (what :meth:`_decide`
+        does with every frame there: no hold, nothing missing), any other goes through :meth:`_decide`."""
+        self._lost_ticks = 0
+        first = ts
+        taken: list[tuple[_Stream, float, dict[str, float]]] = []
+        for s in self._order:
+            s.superseded = 0
+            pending = s.pending
+            if pending:
+                t, v = pending[-1]
+                s.pending = []
+                taken.append((s, t, v))
+                if t < first:
+                    first = t
+                last = s.last_tick  # _remember, inline
+                if last is None:
+                    s.last_tick = k
+                elif k > last:
+                    s.steps.append(k - last)
+                    s.last_tick = k
+                s.history.append((k, t, v))
+        self._decided = k if self._decided is None else max(self._decided, k)
+        if len(taken) == len(self._order):
+            cycle = self._emit(self._fill(*[v for _, _, v in taken]), first, 0)
+            return [cycle]
+        tick = _Tick(k)
+        tick.t_first = first
+        for s, t, v in taken:
+            tick.frames[s.key] = (t, v)
+        cycle = self._decide(tick)
+        return [] if cycle is None else [cycle]
 
     # ------------------------------------------------------------- grouping
     def _remember(self, s: _Stream, k: int, ts: float, values: dict[str, float]) -> None:
@@ -766,10 +858,11 @@ class CycleAssembler:
         tick lost) is not an arm that restarted."""
         n = self.n
         if not self._has_velocity:
-            off = [abs(a - b) for a, b in zip(q, prev[:n], strict=True)]
+            off = [abs(a - b) for a, b in zip(q, prev)]  # (q has n values: zip takes prev's first n)
         else:
-            off = [abs(a - (b + v * dt)) for a, b, v in zip(q, prev[:n], prev[n:2 * n], strict=True)]
-        if any(x != x for x in off):
+            off = [abs(a - (b + v * dt)) for a, b, v in zip(q, prev, prev[n:2 * n])]
+        total = sum(off)  # NaN exactly when one is (every term is >= 0: no inf − inf)
+        if total != total:
             return False  # as NumPy's max: a NaN hides every other joint
         return max(off) > self.jump
 
@@ -780,15 +873,21 @@ class CycleAssembler:
         for s, values in got:
             for i, sig, gain, offset in layout[s.key]:
                 flat[i] = gain * float(values[sig]) + offset
+        return self._emit(flat, t_first, held)
+
+    def _emit(self, flat: list[float], t_first: float, held: int) -> Cycle:
+        """The sample of the rows ``flat`` (q, q̇, τ, truth of every joint as floats, NaN where none), tick
+        time ``t_first`` (s): the clock, the continuity checks, the counters."""
+        n = self.n
         arr = np.array(flat).reshape(4, n)
-        t = float(f"{t_first:.6f}")
+        t = round(t_first, 6)  # to 1 µs (correctly rounded, as float(f"{t_first:.6f}"))
         grid = self.grid_period
         dt_ticks = None  # the time the counted ticks span (grid clock only)
         prev = self._prev
         interval, self._prev_frame_t = t - self._prev_frame_t, t  # frame time since the previous sample's
         if grid is not None and prev is not None and self._pending_reason is None:
             dt_ticks = grid * (1 + self._drops_since)
-            t_grid = float(f"{prev.t + dt_ticks:.6f}")
+            t_grid = round(prev.t + dt_ticks, 6)
             lead = t - t_grid
             if lead > self.resync and self._ahead(interval, grid):  # ticks lost without trace: jump ahead
                 self.counters.clock_resyncs += 1
@@ -821,7 +920,7 @@ class CycleAssembler:
             elif reason == "restart":
                 self.counters.restarts += 1
         self._pending_reason = None
-        ref = arr[3] if self._has_truth and not any(v != v for v in flat[3 * n:]) else None
+        ref = arr[3] if self._has_truth and not any(map(math.isnan, flat[3 * n:])) else None
         # a Cycle made without the frozen dataclass's field-by-field __init__ (~5 µs a sample): same fields
         cycle = _new(Cycle)
         cycle.__dict__.update(t=t, q=arr[0], qd=arr[1] if self._has_velocity else None, tau=arr[2],

@@ -91,8 +91,8 @@ class _Field:
         raw = f"(({'hi' if self.big else 'lo'} >> {self.shift}) & {self.mask})"
         if self.fmt is not None:
             raw = f"{'_F' + str(self.length)}({raw}.to_bytes({self.length // 8}, 'little'))[0]"
-        elif self.signed:
-            raw = f"_signed({raw}, {self.length})"
+        elif self.signed:  # two's complement, inline: (raw ^ sign bit) − sign bit (the value _signed gives)
+            raw = f"(({raw} ^ {1 << (self.length - 1)}) - {1 << (self.length - 1)})"
         if self.identity:
             return raw
         return f"{raw} * {self.scale!r} + {self.offset!r}"

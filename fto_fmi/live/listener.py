@@ -67,6 +67,9 @@ def voluntary_switches() -> int:
 
 #: The counter of :func:`voluntary_switches` where the system has one, else None (the idle time alone).
 WAITS: Callable[[], int] | None = voluntary_switches if hasattr(resource, "RUSAGE_THREAD") else None
+#: The switch counter's mark after a cycle that did not read it: (no thread, no count) — the next cycle cannot
+#: count as fresh.
+_NO_WAITS = (0, -1)
 #: Listener notes kept for the summary (memory stays bounded on long runs; the rest are only counted).
 MAX_EVENTS = 10_000
 #: errno of a send that means the interface itself is gone (down, removed): reconnect, as for a failed read.
@@ -175,7 +178,7 @@ class LiveEstimator(can.Listener):
         self._clock = clock
         self._idle_from = -np.inf  # clock time the last cycle's processing ended (s)
         self._waits = waits
-        self._waits_seen: tuple[int, int] = (0, -1)  # (thread id, its wait count) at the previous cycle
+        self._waits_seen: tuple[int, int] = _NO_WAITS  # (thread id, its wait count) at the previous cycle
         self.events: list[dict[str, object]] = []
         self.events_omitted = 0
         #: detection events raised so far, by level (the status line's alarm count)
@@ -214,19 +217,27 @@ class LiveEstimator(can.Listener):
                 lag = self.lag
                 if stamp > lag.newest:
                     lag.newest = stamp
-                cycles = self.assembler.feed(msg)
+                assembler = self.assembler
+                cycles = assembler.feed(msg)
                 if cycles:
                     arrival = self._clock()
-                    period = self.assembler.period
+                    period = assembler.period
                     fresh = period is not None and arrival - self._idle_from >= FRESH_GAP * period
                     if self._waits is not None:  # and the thread blocked meanwhile (not just descheduled)
-                        seen = (threading.get_ident(), self._waits())
-                        fresh = fresh and seen[0] == self._waits_seen[0] and seen[1] != self._waits_seen[1]
-                        self._waits_seen = seen
+                        if fresh:
+                            seen = (threading.get_ident(), self._waits())
+                            fresh = seen[0] == self._waits_seen[0] and seen[1] != self._waits_seen[1]
+                            self._waits_seen = seen
+                        else:  # no idle time: not fresh whatever the count; working off a backlog, spare the
+                            # system call — the next cycle is judged from its own count on (not fresh either)
+                            self._waits_seen = _NO_WAITS
                     for cycle in cycles:  # (more than one: held-back cycles, read long ago: not fresh)
                         self._process(cycle, arrival, stamp, fresh=fresh)
                         fresh = False
-                self._check_stale(stamp)
+                # stale joints: asked only when one may be (every joint's last frame is within the timeout of
+                # the newest frame until assembler.fresh_until) or some are
+                if self.stale or stamp > assembler.fresh_until:
+                    self._check_stale(stamp)
             except Exception as exc:  # noqa: BLE001 - must not reach the Notifier (it would look like a bus fault)
                 self.counters.processing_errors += 1
                 self.last_error = str(exc) if isinstance(exc, FtoError) else f"{type(exc).__name__}: {exc}"
@@ -288,11 +299,13 @@ class LiveEstimator(can.Listener):
         else:
             qd = (q - self._prev_q) / (t - self._prev_t)
         self._prev_q, self._prev_t = q, t
-        for finding in self.plausibility.feed(t, q, qd, tau):
+        state = cycle.state if cycle.state is not None and cycle.qd is not None and not self._reorder else None
+        found = self.plausibility.feed(t, q, qd, tau, state)  # (the assembler's rows: one copy)
+        for finding in found:
             self._note(t, {"kind": "implausible", "key": finding.key, "message": finding.message})
         try:
-            if cycle.state is not None and cycle.qd is not None and not self._reorder:
-                est = self.estimator.step(t, q, qd, tau, cycle.state)  # the assembler's rows: one copy
+            if state is not None:
+                est = self.estimator.step(t, q, qd, tau, state)
             else:
                 est = self.estimator.step(t, q, qd, tau)
         except CoreError as exc:  # the observer diverged on this sample: start afresh from the next one
