@@ -858,9 +858,9 @@ class CycleAssembler:
         tick lost) is not an arm that restarted."""
         n = self.n
         if not self._has_velocity:
-            off = [abs(a - b) for a, b in zip(q, prev)]  # (q has n values: zip takes prev's first n)
+            off = [abs(a - b) for a, b in zip(q, prev, strict=False)]  # (zip takes prev's first n)
         else:
-            off = [abs(a - (b + v * dt)) for a, b, v in zip(q, prev, prev[n:2 * n])]
+            off = [abs(a - (b + v * dt)) for a, b, v in zip(q, prev, prev[n:2 * n], strict=False)]
         total = sum(off)  # NaN exactly when one is (every term is >= 0: no inf − inf)
         if total != total:
             return False  # as NumPy's max: a NaN hides every other joint
