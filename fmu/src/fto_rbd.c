@@ -11,7 +11,7 @@
 #define NJ FTO_RBD_MAX_JOINTS
 
 /* ---------------------------------------------------------------- 3-vectors and 3×3 matrices */
-static void cross3(const double a[3], const double b[3], double out[3])
+static inline void cross3(const double a[3], const double b[3], double out[3])
 {
     double x = a[1] * b[2] - a[2] * b[1];
     double y = a[2] * b[0] - a[0] * b[2];
@@ -21,13 +21,13 @@ static void cross3(const double a[3], const double b[3], double out[3])
     out[2] = z;
 }
 
-static double dot3(const double a[3], const double b[3])
+static inline double dot3(const double a[3], const double b[3])
 {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
 /* out = A x */
-static void mv3(const double A[9], const double x[3], double out[3])
+static inline void mv3(const double A[9], const double x[3], double out[3])
 {
     double y0 = A[0] * x[0] + A[1] * x[1] + A[2] * x[2];
     double y1 = A[3] * x[0] + A[4] * x[1] + A[5] * x[2];
@@ -38,7 +38,7 @@ static void mv3(const double A[9], const double x[3], double out[3])
 }
 
 /* out = Aᵀ x */
-static void mtv3(const double A[9], const double x[3], double out[3])
+static inline void mtv3(const double A[9], const double x[3], double out[3])
 {
     double y0 = A[0] * x[0] + A[3] * x[1] + A[6] * x[2];
     double y1 = A[1] * x[0] + A[4] * x[1] + A[7] * x[2];
@@ -66,7 +66,7 @@ typedef struct {
 
 /* In the prepared (axis-aligned) body frames every joint axis is z: E = K Rz(q), t = t0 (revolute) or
  * E = K, t = t0 + K z q (prismatic), with K, t0 from fto_robot_prepare. */
-static void joint_xform(const fto_robot *r, int i, double qi, rbd_xform *X)
+static inline void joint_xform(const fto_robot *r, int i, double qi, rbd_xform *X)
 {
     const double *K = r->K[i], *t0 = r->t0[i];
     if (r->type[i] == FTO_JOINT_PRISMATIC) {
@@ -88,7 +88,7 @@ static void joint_xform(const fto_robot *r, int i, double qi, rbd_xform *X)
 }
 
 /* Motion vector (w, v) of the parent → body frame: w' = Eᵀ w, v' = Eᵀ (v + w × t). */
-static void motion_to_body(const rbd_xform *X, const double w[3], const double v[3], double wo[3], double vo[3])
+static inline void motion_to_body(const rbd_xform *X, const double w[3], const double v[3], double wo[3], double vo[3])
 {
     double wt[3], tmp[3];
     cross3(w, X->t, wt);
@@ -100,7 +100,7 @@ static void motion_to_body(const rbd_xform *X, const double w[3], const double v
 }
 
 /* Force (n, f) of the body → parent frame, added into (np_, fp): f' = E f, n' = E n + t × f'. */
-static void force_to_parent_add(const rbd_xform *X, const double n[3], const double f[3], double np_[3],
+static inline void force_to_parent_add(const rbd_xform *X, const double n[3], const double f[3], double np_[3],
                                 double fp[3])
 {
     double fo[3], no[3], tf[3];
@@ -117,7 +117,7 @@ static void force_to_parent_add(const rbd_xform *X, const double n[3], const dou
 
 /* Spatial inertia of body i times motion (w, v): n = Ī w + h × v, f = m v − h × w, with h = m c and
  * Ī = I_c + m(|c|² 1 − c cᵀ) the rotational inertia about the body origin. */
-static void body_inertia_apply(const fto_robot *r, int i, const double w[3], const double v[3], double n[3],
+static inline void body_inertia_apply(const fto_robot *r, int i, const double w[3], const double v[3], double n[3],
                                double f[3])
 {
     const double m = r->mass[i], *h = r->h[i];
@@ -134,7 +134,7 @@ static void body_inertia_apply(const fto_robot *r, int i, const double w[3], con
 }
 
 /* S·(n, f): the joint's share of a force (S = z: revolute n_z, prismatic f_z). */
-static double joint_dot(const fto_robot *r, int i, const double n[3], const double f[3])
+static inline double joint_dot(const fto_robot *r, int i, const double n[3], const double f[3])
 {
     return r->type[i] == FTO_JOINT_PRISMATIC ? f[2] : n[2];
 }
@@ -165,45 +165,110 @@ static int rbd_usable(const fto_robot *r)
     } while (0)
 
 /* ---------------------------------------------------------------- momentum pass */
-int fto_rbd_momentum(const fto_robot *r, const double *q, const double *qd, double *p, double *ctqd,
-                     double *g)
+/* The momentum pass of a usable table (no checks: the callers did them), p/ctqd/g may be NULL. One joint
+ * transform per body, everything else in scalars: per body the three products Eᵀ· of the way out (angular
+ * and linear velocity, gravity) and the three E· of the way back (subtree momentum n, f and first moment),
+ * each written out. The arithmetic is that of the helpers above, term for term and in the same order
+ * (motion_to_body, body_inertia_apply, force_to_parent_add), so the results are the same to the bit. */
+static void momentum_pass(const fto_robot *r, const double *q, const double *qd, double *p, double *ctqd,
+                          double *g)
 {
-    rbd_xform X[NJ];
+    double E[NJ][9], T[NJ][3];                /* joint transforms: x_parent = E x + T */
     double w[NJ][3], v[NJ][3], gv[NJ][3];     /* body velocity, gravity in body frames */
     double Hn[NJ][3], Hf[NJ][3];              /* subtree momentum */
     double ms[NJ], hs[NJ][3];                 /* subtree mass and first moment (its gravity wrench) */
-    int i, n;
-    if (check_ptrs3(r, q, qd))
-        return FTO_ERR_NULL;
-    RBD_REQUIRE_PREPARED(r);
-    n = r->n;
+    const int n = r->n;
+    int i;
     for (i = 0; i < n; ++i) {
         const int par = r->parent[i];
-        joint_xform(r, i, q[i], &X[i]);
-        if (par < 0) {
-            double zero[3] = {0.0, 0.0, 0.0};
-            motion_to_body(&X[i], zero, zero, w[i], v[i]);
-            mtv3(X[i].E, r->gravity, gv[i]);
+        const int prismatic = r->type[i] == FTO_JOINT_PRISMATIC;
+        const double *K = r->K[i], *t0 = r->t0[i], *I = r->inertia_o[i], *h = r->h[i];
+        const double m = r->mass[i];
+        double *e = E[i], *t = T[i];
+        double a0, a1, a2, b0, b1, b2, c0, c1, c2; /* parent's w, v + w × t, gravity (parent frame) */
+        double w0, w1, w2, v0, v1, v2;
+        if (prismatic) {
+            memcpy(e, K, 9 * sizeof(double));
+            t[0] = t0[0] + K[2] * q[i];
+            t[1] = t0[1] + K[5] * q[i];
+            t[2] = t0[2] + K[8] * q[i];
         } else {
-            motion_to_body(&X[i], w[par], v[par], w[i], v[i]);
-            mtv3(X[i].E, gv[par], gv[i]);
+            const double c = cos(q[i]), sn = sin(q[i]);
+            e[0] = c * K[0] + sn * K[1];
+            e[1] = c * K[1] - sn * K[0];
+            e[2] = K[2];
+            e[3] = c * K[3] + sn * K[4];
+            e[4] = c * K[4] - sn * K[3];
+            e[5] = K[5];
+            e[6] = c * K[6] + sn * K[7];
+            e[7] = c * K[7] - sn * K[6];
+            e[8] = K[8];
+            t[0] = t0[0];
+            t[1] = t0[1];
+            t[2] = t0[2];
         }
-        if (r->type[i] == FTO_JOINT_PRISMATIC)
-            v[i][2] += qd[i];
+        if (par < 0) {
+            a0 = a1 = a2 = 0.0;
+            /* v + w × t with v = w = 0, as motion_to_body computes it */
+            b0 = 0.0 + (0.0 * t[2] - 0.0 * t[1]);
+            b1 = 0.0 + (0.0 * t[0] - 0.0 * t[2]);
+            b2 = 0.0 + (0.0 * t[1] - 0.0 * t[0]);
+            c0 = r->gravity[0];
+            c1 = r->gravity[1];
+            c2 = r->gravity[2];
+        } else {
+            const double *wp = w[par], *vp = v[par], *gp = gv[par];
+            a0 = wp[0];
+            a1 = wp[1];
+            a2 = wp[2];
+            b0 = vp[0] + (a1 * t[2] - a2 * t[1]);
+            b1 = vp[1] + (a2 * t[0] - a0 * t[2]);
+            b2 = vp[2] + (a0 * t[1] - a1 * t[0]);
+            c0 = gp[0];
+            c1 = gp[1];
+            c2 = gp[2];
+        }
+        /* into this body's frame: Eᵀ· */
+        w0 = e[0] * a0 + e[3] * a1 + e[6] * a2;
+        w1 = e[1] * a0 + e[4] * a1 + e[7] * a2;
+        w2 = e[2] * a0 + e[5] * a1 + e[8] * a2;
+        v0 = e[0] * b0 + e[3] * b1 + e[6] * b2;
+        v1 = e[1] * b0 + e[4] * b1 + e[7] * b2;
+        v2 = e[2] * b0 + e[5] * b1 + e[8] * b2;
+        gv[i][0] = e[0] * c0 + e[3] * c1 + e[6] * c2;
+        gv[i][1] = e[1] * c0 + e[4] * c1 + e[7] * c2;
+        gv[i][2] = e[2] * c0 + e[5] * c1 + e[8] * c2;
+        if (prismatic)
+            v2 += qd[i];
         else
-            w[i][2] += qd[i];
-        body_inertia_apply(r, i, w[i], v[i], Hn[i], Hf[i]);
-        ms[i] = r->mass[i];
-        memcpy(hs[i], r->h[i], sizeof hs[i]);
+            w2 += qd[i];
+        w[i][0] = w0;
+        w[i][1] = w1;
+        w[i][2] = w2;
+        v[i][0] = v0;
+        v[i][1] = v1;
+        v[i][2] = v2;
+        /* body momentum: n = Ī w + h × v, f = m v − h × w */
+        Hn[i][0] = (I[0] * w0 + I[1] * w1 + I[2] * w2) + (h[1] * v2 - h[2] * v1);
+        Hn[i][1] = (I[3] * w0 + I[4] * w1 + I[5] * w2) + (h[2] * v0 - h[0] * v2);
+        Hn[i][2] = (I[6] * w0 + I[7] * w1 + I[8] * w2) + (h[0] * v1 - h[1] * v0);
+        Hf[i][0] = m * v0 - (h[1] * w2 - h[2] * w1);
+        Hf[i][1] = m * v1 - (h[2] * w0 - h[0] * w2);
+        Hf[i][2] = m * v2 - (h[0] * w1 - h[1] * w0);
+        ms[i] = m;
+        hs[i][0] = h[0];
+        hs[i][1] = h[1];
+        hs[i][2] = h[2];
     }
     for (i = n - 1; i >= 0; --i) {
         const int par = r->parent[i];
-        const double *wi = w[i], *vi = v[i];
+        const int prismatic = r->type[i] == FTO_JOINT_PRISMATIC;
+        const double *wi = w[i], *vi = v[i], *hn = Hn[i], *hf = Hf[i];
         if (p != NULL)
-            p[i] = joint_dot(r, i, Hn[i], Hf[i]);
+            p[i] = prismatic ? hf[2] : hn[2];
         if (g != NULL) {
             /* subtree gravity wrench (h × g, m g): revolute −(h × g)_z, prismatic −m g_z */
-            if (r->type[i] == FTO_JOINT_PRISMATIC)
+            if (prismatic)
                 g[i] = -ms[i] * gv[i][2];
             else
                 g[i] = -(hs[i][0] * gv[i][1] - hs[i][1] * gv[i][0]);
@@ -211,21 +276,45 @@ int fto_rbd_momentum(const fto_robot *r, const double *q, const double *qd, doub
         if (ctqd != NULL) {
             /* (v × S)·H with w × z = (w_y, −w_x, 0): revolute S = (z, 0): (w × z)·n + (v × z)·f;
              * prismatic S = (0, z): (w × z)·f */
-            if (r->type[i] == FTO_JOINT_PRISMATIC)
-                ctqd[i] = wi[1] * Hf[i][0] - wi[0] * Hf[i][1];
+            if (prismatic)
+                ctqd[i] = wi[1] * hf[0] - wi[0] * hf[1];
             else
-                ctqd[i] = wi[1] * Hn[i][0] - wi[0] * Hn[i][1] + vi[1] * Hf[i][0] - vi[0] * Hf[i][1];
+                ctqd[i] = wi[1] * hn[0] - wi[0] * hn[1] + vi[1] * hf[0] - vi[0] * hf[1];
         }
         if (par >= 0) {
-            double Eh[3];
-            force_to_parent_add(&X[i], Hn[i], Hf[i], Hn[par], Hf[par]);
-            mv3(X[i].E, hs[i], Eh); /* h' = E h + m t */
+            /* into the parent: f' = E f, n' = E n + t × f', h' = E h + m t */
+            const double *e = E[i], *t = T[i];
+            const double f0 = e[0] * hf[0] + e[1] * hf[1] + e[2] * hf[2];
+            const double f1 = e[3] * hf[0] + e[4] * hf[1] + e[5] * hf[2];
+            const double f2 = e[6] * hf[0] + e[7] * hf[1] + e[8] * hf[2];
+            const double n0 = e[0] * hn[0] + e[1] * hn[1] + e[2] * hn[2];
+            const double n1 = e[3] * hn[0] + e[4] * hn[1] + e[5] * hn[2];
+            const double n2 = e[6] * hn[0] + e[7] * hn[1] + e[8] * hn[2];
+            const double *hi = hs[i];
+            const double h0 = e[0] * hi[0] + e[1] * hi[1] + e[2] * hi[2];
+            const double h1 = e[3] * hi[0] + e[4] * hi[1] + e[5] * hi[2];
+            const double h2 = e[6] * hi[0] + e[7] * hi[1] + e[8] * hi[2];
+            Hn[par][0] += n0 + (t[1] * f2 - t[2] * f1);
+            Hn[par][1] += n1 + (t[2] * f0 - t[0] * f2);
+            Hn[par][2] += n2 + (t[0] * f1 - t[1] * f0);
+            Hf[par][0] += f0;
+            Hf[par][1] += f1;
+            Hf[par][2] += f2;
             ms[par] += ms[i];
-            hs[par][0] += Eh[0] + ms[i] * X[i].t[0];
-            hs[par][1] += Eh[1] + ms[i] * X[i].t[1];
-            hs[par][2] += Eh[2] + ms[i] * X[i].t[2];
+            hs[par][0] += h0 + ms[i] * t[0];
+            hs[par][1] += h1 + ms[i] * t[1];
+            hs[par][2] += h2 + ms[i] * t[2];
         }
     }
+}
+
+int fto_rbd_momentum(const fto_robot *r, const double *q, const double *qd, double *p, double *ctqd,
+                     double *g)
+{
+    if (check_ptrs3(r, q, qd))
+        return FTO_ERR_NULL;
+    RBD_REQUIRE_PREPARED(r);
+    momentum_pass(r, q, qd, p, ctqd, g);
     return FTO_OK;
 }
 
@@ -403,16 +492,22 @@ int fto_rbd_mass_matrix(const fto_robot *r, const double *q, double *M)
 }
 
 /* ---------------------------------------------------------------- friction, Cholesky */
-int fto_rbd_friction(const fto_robot *r, const double *qd, double *tau_f)
+/* τ_f of a usable table (no checks). */
+static void friction_pass(const fto_robot *r, const double *qd, double *tau_f)
 {
     int i;
-    if (r == NULL || qd == NULL || tau_f == NULL)
-        return FTO_ERR_NULL;
-    RBD_REQUIRE_PREPARED(r);
     for (i = 0; i < r->n; ++i) {
         const double sgn = (qd[i] > 0.0) - (qd[i] < 0.0);
         tau_f[i] = r->fc[i] * sgn + r->fv[i] * qd[i];
     }
+}
+
+int fto_rbd_friction(const fto_robot *r, const double *qd, double *tau_f)
+{
+    if (r == NULL || qd == NULL || tau_f == NULL)
+        return FTO_ERR_NULL;
+    RBD_REQUIRE_PREPARED(r);
+    friction_pass(r, qd, tau_f);
     return FTO_OK;
 }
 
@@ -526,9 +621,9 @@ int fto_rbd_terms(const fto_robot *r, const double *q, const double *qd, const d
     if (!rbd_usable(r))
         return fto_fail(msg, msg_len, FTO_ERR_STATE, "robot tables not prepared (call fto_robot_prepare)");
     n = r->n;
-    fto_rbd_friction(r, qd, tf);
+    friction_pass(r, qd, tf);
     if (families & FTO_RBD_MOMENTUM) {
-        fto_rbd_momentum(r, q, qd, out->p, ctqd, g);
+        momentum_pass(r, q, qd, out->p, ctqd, g);
         for (i = 0; i < n; ++i)
             out->tau_p[i] = r->effort_gain[i] * effort[i] + ctqd[i] - g[i] - tf[i];
     }
@@ -575,9 +670,9 @@ int fto_rbd_series(const fto_robot *r, size_t N, const double *q, const double *
     for (k = 0; k < N; ++k) {
         const double *qk = q + k * (size_t)n, *qdk = qd + k * (size_t)n, *ek = effort + k * (size_t)n;
         const size_t v = k * (size_t)n, m = k * (size_t)n * (size_t)n;
-        fto_rbd_friction(r, qdk, tf);
+        friction_pass(r, qdk, tf);
         if (p != NULL || tau_p != NULL) {
-            fto_rbd_momentum(r, qk, qdk, p == NULL ? NULL : p + v, ctqd, g);
+            momentum_pass(r, qk, qdk, p == NULL ? NULL : p + v, ctqd, g);
             if (tau_p != NULL)
                 for (i = 0; i < n; ++i)
                     tau_p[v + i] = r->effort_gain[i] * ek[i] + ctqd[i] - g[i] - tf[i];
