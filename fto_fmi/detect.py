@@ -364,6 +364,9 @@ class Detector:
         self._open: dict[tuple[int, str], Event] = {}
         self._closed: list[Event] = []
         self._floor: float | None = None  # the lowest onset threshold, N·m (once armed)
+        #: (level, lower, upper thresholds as float lists) per level, of the thresholds in ``_pairs_of``
+        self._pairs: list[tuple[str, list[float], list[float]]] = []
+        self._pairs_of: Thresholds | None = None
 
     def _arm(self, t: float) -> None:
         if self.thresholds is None:
@@ -406,24 +409,26 @@ class Detector:
             if all(map(floor.__ge__, map(abs, x.tolist()))):  # every |v| <= floor (a NaN takes the full path)
                 return []
         changed: list[Event] = []
-        for j, name in enumerate(self.joint_names):
-            v = float(x[j])
+        if self._pairs_of is not thr:  # the thresholds as floats, once (the same comparisons as on the arrays)
+            self._pairs = [(level, *(a.tolist() for a in thr.pair(level))) for level in LEVELS]
+            self._pairs_of = thr
+        pairs, opened, names = self._pairs, self._open, self.joint_names
+        for j, v in enumerate(x.tolist()):
             a = abs(v)
-            for level in LEVELS:
-                lo, hi = thr.pair(level)
-                ev = self._open.get((j, level))
+            for level, lo, hi in pairs:
+                ev = opened.get((j, level))
                 if ev is None:
                     if a > hi[j]:
-                        ev = Event(j, name, level, t, k, v, t)
-                        self._open[(j, level)] = ev
+                        ev = Event(j, names[j], level, t, k, v, t)
+                        opened[(j, level)] = ev
                         changed.append(ev)
                 elif a < lo[j]:
-                    done = Event(j, name, level, ev.onset, ev.onset_index, ev.peak, ev.peak_time, t, k)
-                    del self._open[(j, level)]
+                    done = Event(j, names[j], level, ev.onset, ev.onset_index, ev.peak, ev.peak_time, t, k)
+                    del opened[(j, level)]
                     self._closed.append(done)
                     changed.append(done)
                 elif a > abs(ev.peak):
-                    self._open[(j, level)] = Event(j, name, level, ev.onset, ev.onset_index, v, t)
+                    opened[(j, level)] = Event(j, names[j], level, ev.onset, ev.onset_index, v, t)
         return changed
 
     def events(self) -> list[Event]:

@@ -706,6 +706,8 @@ class CycleAssembler:
         self._lost_ticks = 0
         first = ts
         taken: list[tuple[_Stream, float, dict[str, float]]] = []
+        # (what _remember keeps besides the history — last_tick and steps, a source's stride — is read only
+        # by _due and _max_age of the other modes: not kept here)
         for s in self._order:
             s.superseded = 0
             pending = s.pending
@@ -715,12 +717,6 @@ class CycleAssembler:
                 taken.append((s, t, v))
                 if t < first:
                     first = t
-                last = s.last_tick  # _remember, inline
-                if last is None:
-                    s.last_tick = k
-                elif k > last:
-                    s.steps.append(k - last)
-                    s.last_tick = k
                 s.history.append((k, t, v))
         self._decided = k if self._decided is None else max(self._decided, k)
         if len(taken) == len(self._order):
