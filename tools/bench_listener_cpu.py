@@ -4,13 +4,14 @@ arm (collision scenario, FTO) and the 7-DOF Panda (panda_collision, FTO).
 
 Both paths that stay callable run side by side in this one process:
 
-- **fast**: the joint map's signals through the precompiled extractors (``fto_fmi.can.fastdecode``) and one
-  C call per sample for the terms and every observer (``fto_fmi.sample_step``);
+- **fast**: the joint map's signals through the precompiled extractors (``fto_fmi.can.fastdecode``), the
+  assembler's fast paths of edge "closes" (``CycleAssembler(fast=True)``) and one C call per sample for the
+  terms and every observer (``fto_fmi.sample_step``);
 - **fast, ctypes step**: the same with the sample step through ctypes (``fast_step=False``, the path before
   the CPython-API step ``fto_fmi._fto_step``);
-- **generic**: every frame through cantools (``CycleAssembler(decode="cantools")``) and the generic
-  per-sample path (``StreamingEstimator(one_call=False)``: ``terms_from_arrays`` + one ``Stream.step`` per
-  observer).
+- **generic**: every frame through cantools and the assembler's generic code
+  (``CycleAssembler(decode="cantools", fast=False)``) and the generic per-sample path
+  (``StreamingEstimator(one_call=False)``: ``terms_from_arrays`` + one ``Stream.step`` per observer).
 
 Figures: best of ``--repeat`` runs of process CPU time / cycles (µs), the generic/fast ratio, one sample from
 Python through the C core (``StreamingEstimator.step`` through the CPython-API step and through ctypes, their
@@ -74,7 +75,7 @@ def per_cycle_us(robot: Any, jm: JointMap, observers: Any, frames: list[can.Mess
     best, li = np.inf, None
     for _ in range(repeat):
         est = StreamingEstimator(robot, observers(), one_call=fast, fast_step=capi)
-        li = LiveEstimator(CycleAssembler(jm, db, decode="compiled" if fast else "cantools"), est)
+        li = LiveEstimator(CycleAssembler(jm, db, decode="compiled" if fast else "cantools", fast=fast), est)
         t0 = time.process_time()
         for msg in frames:
             li.on_message_received(msg)
