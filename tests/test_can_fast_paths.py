@@ -180,3 +180,36 @@ def test_a_fast_assembler_of_another_mode_takes_the_generic_path(db) -> None:  #
     time_map = replace(JointMap.default(), sampling=replace(JointMap.default().sampling, mode="time"))
     asm = CycleAssembler(time_map, db)
     assert asm.fast and not asm._closes_fast
+
+
+@pytest.mark.parametrize("layout", ["arm", "odrive", "mit", "canopen"])
+def test_every_shipped_layout_gives_the_same_samples_on_both_paths(layout: str) -> None:
+    """The layouts' joint maps (their gains, offsets and sampling modes) with frames dropped, a slower effort
+    and a restart, through the fast and the generic assembler: the same samples and counters."""
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "tools"))
+    import make_can_layout_logs as layouts
+
+    jm = JointMap.load(root / "logs" / f"{layout}_joint_map.toml")
+    k = np.arange(240)
+    t = k * PERIOD
+    q = np.stack([0.3 * np.sin(3 * t), 0.2 * np.cos(2 * t)], axis=1)
+    q[150:, 1] += 0.6  # a restart
+    qd, tau, tau_d = 0.9 * np.cos(3 * t)[:, None] + 0 * q, 2.0 + 0 * q, 0.5 * np.sin(5 * t)[:, None] + 0 * q
+    frames = layouts.layout_frames(layout, t, q, qd, tau, tau_d, effort_every=2 if layout == "odrive" else 1,
+                                   drop=lambda k, name: (7 * k + sum(map(ord, name))) % 53 == 0)
+    runs = []
+    for fast in (True, False):
+        asm = CycleAssembler(jm, jm.load_dbc(), fast=fast)
+        out = [c for m in frames for c in asm.feed(m)] + asm.flush()
+        runs.append((out, asm.counters.as_dict()))
+    (a, ca), (b, cb) = runs
+    assert ca == cb and len(a) == len(b) > 150
+    for x, y in zip(a, b, strict=True):
+        assert (x.t, x.reset, x.reason, x.held) == (y.t, y.reset, y.reason, y.held)
+        for field in ("q", "qd", "tau", "tau_ext_ref"):
+            assert _same(getattr(x, field), getattr(y, field)), (layout, x.index, field)
+    assert ca["restarts"] == 1 and ca["dropped_cycles"] + ca["held_values"] >= 3

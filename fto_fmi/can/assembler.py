@@ -193,13 +193,20 @@ def _row_filler(order: list[_Stream], flat: dict[tuple[int, bool, int | None],
     """A generated function ``fill(values_1, …, values_S)`` (each source's decoded frame, in ``order``) →
     the flat rows q, q̇, τ, truth of every joint (floats, NaN where no source carries one): for each field
     ``gain · float(value) + offset``, the very expression of :meth:`CycleAssembler._build`, without its
-    per-field loop. The gains and offsets are bound by name (any number, no text round trip)."""
+    per-field loop. A finite int or float gain or offset is written as a constant (``repr`` round-trips it
+    exactly), any other number is bound by name."""
     items: list[str] = ["_nan"] * (4 * n)
     space: dict[str, Any] = {"_nan": math.nan}
+
+    def constant(value: Any, name: str) -> str:
+        if type(value) in (int, float) and math.isfinite(value):
+            return f"({value!r})"
+        space[name] = value
+        return name
+
     for a, s in enumerate(order):
         for b, (i, sig, gain, offset) in enumerate(flat[s.key]):
-            space[f"_g{a}_{b}"], space[f"_o{a}_{b}"] = gain, offset
-            items[i] = f"_g{a}_{b} * float(v{a}[{sig!r}]) + _o{a}_{b}"
+            items[i] = f"{constant(gain, f'_g{a}_{b}')} * float(v{a}[{sig!r}]) + {constant(offset, f'_o{a}_{b}')}"
     args = ", ".join(f"v{a}" for a in range(len(order)))
     src = f"def fill({args}):\n    return [{', '.join(items)}]\n"
     exec(compile(src, "<cycle assembler rows>", "exec"), space)  # noqa: S102 - names and repr'd signal names
