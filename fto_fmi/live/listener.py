@@ -16,7 +16,13 @@ status and the summary. A sample counts as **fresh** for the lag meter (its fram
 bus) when the listener waited for them: at least :data:`FRESH_GAP` periods passed between the end of the
 previous cycle's work and the frame that completed this one, and (where the system counts them, Linux) the
 receiving thread blocked in between (a voluntary context switch: the socket was empty) — a thread the OS
-merely descheduled while frames were queued has not waited for them. Above ``max_lag`` (default 50 ms) the
+merely descheduled while frames were queued has not waited for them. (The switch counter, a system call, is
+read only at a cycle the idle time already calls fresh; the cycle after one that did not read it cannot count
+as fresh: working off a backlog costs no system call per cycle.)
+
+Stale joints are asked of the assembler only when one may be: while every joint's last frame lies within the
+timeout of the newest frame, the assembler says until when (``fresh_until``), and frames before then need no
+check. Above ``max_lag`` (default 50 ms) the
 listener warns (a ``lag`` event) and marks the alarms it raises meanwhile unreliable (``reliable: false``
 on detection events, the ``unreliable`` bit of ``FTO_ALARM``, counted). Alarms raised within ``RESETTLE`` s
 of a sample the assembler flags irregular
