@@ -213,3 +213,17 @@ def test_every_shipped_layout_gives_the_same_samples_on_both_paths(layout: str) 
         for field in ("q", "qd", "tau", "tau_ext_ref"):
             assert _same(getattr(x, field), getattr(y, field)), (layout, x.index, field)
     assert ca["restarts"] == 1 and ca["dropped_cycles"] + ca["held_values"] >= 3
+
+
+def test_fresh_until_is_never_past_the_stale_test() -> None:
+    """Frames up to ``fresh_until`` need no stale check: ``floor >= now - timeout`` holds there as floats round,
+    and it lies within a few ulps of ``floor + timeout``."""
+    from fto_fmi.can.assembler import _fresh_until
+
+    rng = np.random.default_rng(5)
+    floors = np.concatenate([T0 + rng.uniform(0, 10, 3000), 1.7e9 + rng.uniform(0, 1e4, 3000), rng.uniform(0, 1, 300)])
+    for floor in floors.tolist():
+        for timeout in (0.05, 0.02, 0.1, float(rng.uniform(1e-3, 1.0))):
+            until = _fresh_until(floor, timeout)
+            assert floor >= until - timeout
+            assert until >= floor + timeout - 8 * math.ulp(floor + timeout)

@@ -188,6 +188,16 @@ class _Tick:
         self.ambiguous = False
 
 
+def _fresh_until(floor: float, timeout: float) -> float:
+    """The latest newest-frame time ``now`` (s) at which ``floor >= now - timeout`` still holds, as floats
+    round (``now - timeout`` never decreases as ``now`` grows, so it then holds for every earlier ``now``):
+    ``floor + timeout``, stepped down an ulp at a time while its rounding went past that."""
+    until = floor + timeout
+    while until - timeout > floor:
+        until = math.nextafter(until, -math.inf)
+    return until
+
+
 def _row_filler(order: list[_Stream], flat: dict[tuple[int, bool, int | None],
                 list[tuple[int, str, float, float]]], n: int) -> Any:
     """A generated function ``fill(values_1, …, values_S)`` (each source's decoded frame, in ``order``) →
@@ -493,12 +503,12 @@ class CycleAssembler:
         first = self._first_ts if self._first_ts is not None else now
         floor = self._seen_floor
         if floor is not None and self._floor_first == first and floor >= now - timeout:
-            self.fresh_until = floor + timeout
+            self.fresh_until = _fresh_until(floor, timeout)
             return []  # even the lower bound of the oldest joint's last frame is fresh: every joint is
         floor = self._seen_floor = min(first if seen is None else seen for seen in self.last_seen)
         self._floor_first = first
         if floor >= now - timeout:
-            self.fresh_until = floor + timeout
+            self.fresh_until = _fresh_until(floor, timeout)
             return []
         self.fresh_until = -math.inf
         return [j for j, seen in enumerate(self.last_seen)
