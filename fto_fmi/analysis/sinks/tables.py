@@ -1,6 +1,6 @@
 """``estimates.csv`` (and ``estimates.parquet`` when pyarrow is installed): ``t [s]`` and, per observer and
 joint, ``<observer>_tau_ext_<joint> [N*m]``, plus the reference ``tau_ext_<joint> [N*m]`` when the log
-carries one (N for a prismatic joint). Floats round-trip exactly.
+carries one (N for a prismatic joint). Floats round-trip exactly (CSV: shortest round-trip text).
 
 :class:`TableWriter` writes them incrementally (in batches of :data:`TABLE_BATCH` rows): the whole-record
 sink hands it the record at once, the chunked analysis (:mod:`fto_fmi.analysis.chunked`) one chunk at a time.
@@ -53,41 +53,48 @@ def _arrow_f64(pa: Any, values: np.ndarray) -> Any:
     return pa.Array.from_buffers(pa.float64(), arr.size, [None, pa.py_buffer(arr)])
 
 
+def _parquet_writer(path: Path, columns: Sequence[str]) -> Any:
+    """A pyarrow ParquetWriter of float64 ``columns``, or None without pyarrow."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return None
+    schema = pa.schema([(name, pa.float64()) for name in columns])
+    return pq.ParquetWriter(str(path), schema, use_dictionary=False,
+                            column_encoding={name: "BYTE_STREAM_SPLIT" for name in columns},
+                            compression="zstd", compression_level=1, write_statistics=list(columns[:1]))
+
+
 class TableWriter:
     """estimates.csv (+ .parquet) in ``folder``, written as columns arrive (:meth:`write`), finished by
     :meth:`close` (or a ``with`` block; an error inside it leaves the partial files for the caller's staging
-    folder to discard). pyarrow's C++ writers when installed (Parquet: plain encoding, no dictionary — the
-    floats are all distinct —, a row group per batch; the CSV and Parquet batches written
-    side by side in two threads, the writers release the GIL), else pandas. Parquet: the floats' bytes split
-    into streams (BYTE_STREAM_SPLIT) and zstd level 1, no dictionary (the estimates are all distinct): 3x
-    cheaper than the default dictionary + snappy pages and 20 % smaller on the benchmark log."""
+    folder to discard).
+
+    CSV: :mod:`fto_fmi.analysis.sinks.csv_text` (orjson's float text), every float as the shortest text that
+    parses back to the same float64 (``nan``, ``inf``, ``-inf``, ``-0.0`` as such): ~5x cheaper than
+    pyarrow's CSV writer on the benchmark log. The whole-record sink and the chunked analysis both write
+    through this class, so their CSV text is the same byte for byte. Parquet (with pyarrow installed):
+    plain encoding, no dictionary — the floats are all distinct —, the floats' bytes split into streams
+    (BYTE_STREAM_SPLIT), zstd level 1, a row group per batch, written in a second thread beside the CSV
+    text (both writers release the GIL): 3x cheaper than the default dictionary + snappy pages and 20 %
+    smaller on the benchmark log."""
 
     def __init__(self, folder: Path, columns: Sequence[str], parquet: bool, csv: bool = True) -> None:
+        from .csv_text import CsvText
+
         self.folder = folder
         self.columns = list(columns)
-        self.files = [CSV_FILE] if csv or not parquet else []
-        self._rows = 0
-        self._csv: Any = None
-        self._pq: Any = None
+        self._pq: Any = _parquet_writer(folder / PARQUET_FILE, self.columns) if parquet else None
         self._pool: Any = None
-        try:
-            import pyarrow as pa
-            import pyarrow.csv as pacsv
-        except ImportError:
-            self._pa = None
-            return
-        self._pa = pa
-        self._schema = pa.schema([(name, pa.float64()) for name in self.columns])
-        if self.files:
-            self._csv = pacsv.CSVWriter(str(folder / CSV_FILE), self._schema)
-        if parquet:
+        self._csv: CsvText | None = None
+        self.files: list[str] = []
+        if csv or self._pq is None:  # without pyarrow the CSV file is written even if only Parquet was asked
+            self._csv = CsvText(folder / CSV_FILE, self.columns)
+            self.files.append(CSV_FILE)
+        if self._pq is not None:
             from concurrent.futures import ThreadPoolExecutor
 
-            import pyarrow.parquet as pq
-
-            self._pq = pq.ParquetWriter(str(folder / PARQUET_FILE), self._schema, use_dictionary=False,
-                                        column_encoding={name: "BYTE_STREAM_SPLIT" for name in self.columns},
-                                        compression="zstd", compression_level=1, write_statistics=["t [s]"])
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="fto-parquet")
             self.files.append(PARQUET_FILE)
 
@@ -96,42 +103,38 @@ class TableWriter:
         if list(cols) != self.columns:
             raise ValueError(f"table writer: columns {list(cols)} are not {self.columns}")
         n = len(next(iter(cols.values())))
-        if self._pa is None:
-            import pandas as pd
-
-            pd.DataFrame(dict(cols)).to_csv(self.folder / CSV_FILE, index=False, float_format="%.17g",
-                                            mode="w" if self._rows == 0 else "a", header=self._rows == 0)
-            self._rows += n
-            return
-        pa = self._pa
         for start in range(0, n, TABLE_BATCH):
-            batch = pa.RecordBatch.from_arrays(
-                [_arrow_f64(pa, cols[k][start:start + TABLE_BATCH]) for k in self.columns], schema=self._schema)
-            done = self._pool.submit(self._pq.write_batch, batch) if self._pq is not None else None
+            batch = [cols[k][start:start + TABLE_BATCH] for k in self.columns]  # views (copied by each writer)
+            done = self._pool.submit(self._write_parquet, batch) if self._pq is not None else None
             if self._csv is not None:
-                self._csv.write_batch(batch)
+                self._csv.write(batch)
             if done is not None:
                 done.result()
-        self._rows += n
+
+    def _write_parquet(self, batch: Sequence[np.ndarray]) -> None:
+        import pyarrow as pa
+
+        self._pq.write_batch(pa.RecordBatch.from_arrays([_arrow_f64(pa, a) for a in batch],
+                                                        schema=self._pq.schema))
 
     def close(self) -> list[str]:
         """Finish the files; return their names."""
-        if self._pa is None:
-            if self._rows == 0:
-                import pandas as pd
-
-                pd.DataFrame({k: [] for k in self.columns}).to_csv(self.folder / CSV_FILE, index=False)
-            return self.files
         try:
             if self._csv is not None:
                 self._csv.close()
             if self._pq is not None:
                 self._pq.close()
         finally:
-            if self._pool is not None:
-                self._pool.shutdown()
-            self._pa.default_memory_pool().release_unused()
+            self._shutdown()
         return self.files
+
+    def _shutdown(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+        if self._pq is not None:
+            import pyarrow as pa
+
+            pa.default_memory_pool().release_unused()
 
     def __enter__(self) -> TableWriter:
         return self
@@ -140,8 +143,12 @@ class TableWriter:
                  tb: TracebackType | None) -> None:
         if exc_type is None:
             self.close()
-        elif self._pool is not None:
-            self._pool.shutdown()
+            return
+        try:
+            if self._csv is not None:
+                self._csv.close()
+        finally:
+            self._shutdown()
 
 
 def write_tables(cols: dict[str, np.ndarray], folder: Path, parquet: bool, csv: bool = True) -> list[str]:
