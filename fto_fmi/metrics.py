@@ -110,3 +110,38 @@ def settling_time(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, on
         return 0.0
     last = outside[-1]
     return float("nan") if last == len(t) - 1 else float(t[last + 1] - onset)
+
+
+def settling_times(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, starts: np.ndarray,
+                   stops: np.ndarray, bands: np.ndarray) -> np.ndarray:
+    """:func:`settling_time` of many windows of one joint at once: for window i, samples
+    [starts[i], stops[i]) of estimate/reference [N] (N·m) at times t [N] (s), with the onset at its first
+    sample t[starts[i]] and the band bands[i] (N·m): 0.0 when |error| never leaves the band there, NaN when
+    it is outside at the window's last sample, else the time from the onset to the sample after the last
+    one outside. The windows are sorted and do not overlap (a joint's episodes and the spans between them).
+    One pass over the samples the windows cover instead of a call per window."""
+    starts = np.asarray(starts, dtype=np.int64)
+    stops = np.asarray(stops, dtype=np.int64)
+    bands = np.asarray(bands, dtype=np.float64)
+    out = np.zeros(starts.size)
+    if starts.size == 0:
+        return out
+    if (stops < starts).any() or (starts[1:] < stops[:-1]).any():
+        raise ValueError("settling windows must be sorted and must not overlap")
+    lo, hi = int(starts[0]), int(stops[-1])
+    err = np.subtract(estimate[lo:hi], reference[lo:hi])
+    np.abs(err, out=err)
+    outside = np.zeros(hi - lo, dtype=bool)
+    for a, b, band in zip((starts - lo).tolist(), (stops - lo).tolist(), bands.tolist(), strict=True):
+        np.greater(err[a:b], band, out=outside[a:b])  # (NaN: not outside, as in settling_time)
+    where = np.flatnonzero(outside) + lo
+    # the last sample outside before each window's stop, if it lies in the window
+    k = np.searchsorted(where, stops, side="left") - 1
+    last = np.where(k >= 0, where[np.maximum(k, 0)] if where.size else -1, -1)
+    found = last >= starts
+    at_end = found & (last == stops - 1)
+    settled = found & ~at_end
+    out[at_end] = np.nan
+    t = np.asarray(t)
+    out[settled] = t[last[settled] + 1] - t[starts[settled]]
+    return out

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..detect import MAD_TO_STD, Detection, Episode, detect, lead_in_disturbance, reference_episodes, score_detection
-from ..metrics import settling_time
+from ..metrics import settling_times
 from ..pipeline import RESETTLE, Estimates, build_observers, estimate, resettle_mask
 from ..plausibility import check_record, model_fit, robot_label
 from ..robots.select import joint_units, robot_from_args
@@ -29,7 +29,6 @@ from .summary import (
     ResetAt,
     Resets,
     RobotInfo,
-    from_json_data,
 )
 
 
@@ -95,17 +94,27 @@ def _median(values: Sequence[float | None]) -> float | None:
     return float(np.median(known)) if known else None
 
 
-def _episode_settling(est: np.ndarray, ref: np.ndarray, t: np.ndarray, ep: Episode, next_onset: int,
-                      band: float) -> EpisodeSettling:
-    """Settling after the episode's onset (inside the episode) and after its end (before the next one)."""
-    j = ep.joint
-    win = slice(ep.onset_index, ep.end_index)
-    settle = settling_time(est[win, j], ref[win, j], t[win], ep.onset, band)
-    release = None
-    if ep.end is not None:
-        after = slice(ep.end_index, next_onset)
-        release = _finite(settling_time(est[after, j], ref[after, j], t[after], ep.end, band))
-    return EpisodeSettling(ep.onset, ep.end, ep.peak, _finite(settle), release, band)
+def _joint_settling(est: np.ndarray, ref: np.ndarray, t: np.ndarray, eps: Sequence[Episode], bands: Sequence[float]
+                    ) -> list[EpisodeSettling]:
+    """Settling of one joint's episodes (sorted by onset): after each onset (inside the episode) and
+    after its end (before the next onset): :func:`~fto_fmi.metrics.settling_times` of the windows
+    [onset, end) and [end, next onset), est/ref [N] of the joint (N·m), bands per episode (N·m)."""
+    n = len(eps)
+    if n == 0:
+        return []
+    onsets = np.array([ep.onset_index for ep in eps], dtype=np.int64)
+    ends = np.array([ep.end_index for ep in eps], dtype=np.int64)
+    nxt = np.append(onsets[1:], t.size)
+    # interleaved: settle window i, then release window i (the release window is empty when the episode
+    # is on at the record's end: its end_index is N)
+    starts = np.ravel(np.column_stack([onsets, ends]))
+    stops = np.ravel(np.column_stack([ends, np.maximum(nxt, ends)]))
+    times = settling_times(est, ref, t, starts, stops, np.repeat(np.asarray(bands, dtype=np.float64), 2))
+    out = []
+    for i, ep in enumerate(eps):
+        release = _finite(float(times[2 * i + 1])) if ep.end is not None else None
+        out.append(EpisodeSettling(ep.onset, ep.end, ep.peak, _finite(float(times[2 * i])), release, bands[i]))
+    return out
 
 
 def lead_in_noise(t: np.ndarray, tau: np.ndarray, options: AnalyzeOptions) -> list[float | None]:
@@ -121,13 +130,20 @@ def lead_in_noise(t: np.ndarray, tau: np.ndarray, options: AnalyzeOptions) -> li
     return [_finite(float(s)) for s in sigma]
 
 
+def _optional_float(value: object) -> float | None:
+    return None if value is None else float(value)  # type: ignore[arg-type]
+
+
 def _level_score(d: dict[str, object]) -> LevelScore:
+    """The :class:`LevelScore` of one :func:`score_detection` entry, its delays cut at MAX_LISTED (the
+    other figures cover all); built field by field (``from_json_data`` resolves the type hints per call:
+    ~15 ms each)."""
     delays = d.get("delays")
-    if isinstance(delays, list):  # only the listed ones are converted (the figures cover all)
-        d = {**d, "delays": delays[:MAX_LISTED]}
-    score = from_json_data(LevelScore, d)
-    score.delays = score.delays[:MAX_LISTED]
-    return score
+    listed = [_optional_float(x) for x in delays[:MAX_LISTED]] if isinstance(delays, list) else []
+    return LevelScore(episodes=int(d["episodes"]), detected=int(d["detected"]),  # type: ignore[call-overload]
+                      missed=int(d["missed"]), false_alarms=int(d["false_alarms"]),  # type: ignore[call-overload]
+                      delays=listed, mean_delay=_optional_float(d["mean_delay"]),
+                      median_delay=_optional_float(d["median_delay"]), max_delay=_optional_float(d["max_delay"]))
 
 
 def run_analysis(samples: JointSamples, options: AnalyzeOptions, progress: Progress | None = None,
@@ -171,12 +187,9 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions, progress: Progr
                 sigma = float(m["noise_std"][j])
                 entry.rmse, entry.peak_error, entry.noise_std = m["rmse"][j], m["peak_error"][j], _finite(sigma)
                 eps_j = [e for e in episodes if e.joint == j]
-                settles = []
-                for i, ep in enumerate(eps_j):
-                    nxt = eps_j[i + 1].onset_index if i + 1 < len(eps_j) else len(s)
-                    band = max(options.settle_fraction * abs(ep.peak),
-                               options.settle_sigmas * (sigma if math.isfinite(sigma) else 0.0))
-                    settles.append(_episode_settling(tau, ref, s.t, ep, nxt, band))
+                bands = [max(options.settle_fraction * abs(ep.peak),
+                             options.settle_sigmas * (sigma if math.isfinite(sigma) else 0.0)) for ep in eps_j]
+                settles = _joint_settling(tau[:, j], ref[:, j], s.t, eps_j, bands)
                 entry.settling_time_median = _median([x.settling_time for x in settles])
                 entry.release_time_median = _median([x.release_time for x in settles])
                 entry.episodes = settles[:MAX_LISTED]

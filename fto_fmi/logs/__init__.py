@@ -12,21 +12,36 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import LogError
 from ..samples import JointSamples
 from .assemble import T0_KEY, apply_joint_map
-from .canlog import read_can_log, write_can_log
 from .gaps import mark_gaps
-from .joint_map import JointMap
 from .mcap_io import GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, McapWriter, read_mcap, seconds_to_ns
 from .registry import LOG_FORMATS, ReadOptions, check_not_lfs_pointer, check_options, format_for
 from .report import ReadReport
 from .table import read_csv, read_parquet, write_table
 
+if TYPE_CHECKING:
+    from .joint_map import JointMap
+
 #: Suffix → format description, as :func:`open_log` reads them (``.gz`` is allowed after a CAN log suffix).
 FORMATS: dict[str, str] = {s: f.description for f in LOG_FORMATS.values() for s in f.suffixes if s != "/"}
+
+
+def __getattr__(name: str) -> Any:
+    """The CAN log reader and writer and the joint map, imported on first use (python-can and cantools
+    take ~0.5 s to import, and reading an MCAP or a table without a joint map needs neither)."""
+    if name in ("read_can_log", "write_can_log"):
+        from . import canlog
+
+        return getattr(canlog, name)
+    if name == "JointMap":
+        from .joint_map import JointMap
+
+        return JointMap
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def log_format(path: str | Path) -> str:
@@ -66,6 +81,8 @@ def open_log(path: str | Path, *, topic: str | None = None, joint_map: JointMap 
                           joint_map=joint_map, dbc=dbc, cutoff_hz=cutoff_hz, can_options=dict(can_options))
     samples = fmt.reader(path, options)
     if joint_map is not None and fmt.name != "can" and _converts(joint_map):
+        from .joint_map import JointMap
+
         jm = joint_map if isinstance(joint_map, JointMap) else JointMap.load(joint_map)
         samples = apply_joint_map(samples, jm)
     if joints is not None and "clock" not in fmt.options:
@@ -78,6 +95,8 @@ def open_log(path: str | Path, *, topic: str | None = None, joint_map: JointMap 
 def _converts(joint_map: JointMap | str | Path) -> bool:
     """Whether a joint map converts values by joint name ([[joint]] entries); a file with only a
     ``[table]`` column map does not."""
+    from .joint_map import JointMap
+
     if isinstance(joint_map, JointMap):
         return True
     import tomllib
