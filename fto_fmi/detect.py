@@ -254,6 +254,27 @@ def hysteresis_episodes(x: np.ndarray, lower: float, upper: float) -> tuple[np.n
     return onset[on], run_end[on]
 
 
+def segment_argmax(x: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """Index of the first largest value of ``x`` [N] in each segment [starts[i], stops[i]) — what
+    ``starts[i] + np.argmax(x[starts[i]:stops[i]])`` gives — for sorted, disjoint, non-empty segments, in
+    one pass over the samples they cover (``x`` without NaN)."""
+    starts = np.asarray(starts, dtype=np.int64)
+    stops = np.asarray(stops, dtype=np.int64)
+    if starts.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    lengths = stops - starts
+    if (lengths <= 0).any():
+        raise ValueError("segment_argmax: empty segment")
+    first = np.zeros(starts.size, dtype=np.int64)  # where each segment begins in the concatenation
+    np.cumsum(lengths[:-1], out=first[1:])
+    covered = np.repeat(starts - first, lengths)
+    covered += np.arange(covered.size)  # the samples of every segment, one after the other
+    values = x[covered]
+    top = np.maximum.reduceat(values, first)
+    at_top = np.flatnonzero(values == np.repeat(top, lengths))
+    return covered[at_top[np.searchsorted(at_top, first)]]
+
+
 def _episodes(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Onset and end indices of the on-periods of a boolean array (end = len(state) if still on)."""
     d = np.diff(state.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
@@ -321,13 +342,13 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
     for j, name in enumerate(names):
         raw = x[arm:, j]
         col = np.abs(raw)
-        has_nan = bool(np.isnan(col).any())
+        # the peak: largest |τ̂| (a NaN never is: it holds the comparator's state, an onset is above upper)
+        peak_of = np.where(np.isnan(col), -np.inf, col) if np.isnan(col).any() else col
         for level in LEVELS:
             lo, hi = thr.pair(level)
             onsets, ends = hysteresis_episodes(col, lo[j], hi[j])
-            for k0, k1 in zip(onsets.tolist(), ends.tolist(), strict=True):
-                seg = col[k0:k1]  # the peak: largest |τ̂| (a NaN never is)
-                kp = k0 + int(np.argmax(np.where(np.isnan(seg), -np.inf, seg) if has_nan else seg))
+            peaks = segment_argmax(peak_of, onsets, ends)
+            for k0, k1, kp in zip(onsets.tolist(), ends.tolist(), peaks.tolist(), strict=True):
                 closed = k1 < col.size
                 events.append(Event(j, name, level, float(t[arm + k0]), arm + k0, float(raw[kp]),
                                     float(t[arm + kp]), float(t[arm + k1]) if closed else None,

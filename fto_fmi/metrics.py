@@ -88,8 +88,12 @@ def quiet_mask(reference: np.ndarray, t: np.ndarray, settle: float = 0.1) -> np.
     return quiet
 
 
+#: s after the first sample from which :func:`residual_noise_std` measures by default
+NOISE_START = 0.1
+
+
 def residual_noise_std(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray,
-                       start: float = 0.1) -> np.ndarray:
+                       start: float = NOISE_START) -> np.ndarray:
     """Std of the estimate on the disturbance-free samples ``start`` s after the first sample, per joint, N·m."""
     mask = quiet_mask(reference, t) & (t >= t[0] + start)
     if not mask.any():
@@ -145,3 +149,24 @@ def settling_times(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, s
     t = np.asarray(t)
     out[settled] = t[last[settled] + 1] - t[starts[settled]]
     return out
+
+
+def error_scores(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None,
+                 quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(:func:`rmse`, :func:`peak_error` on ``mask``, :func:`residual_noise_std`) of one estimate [N, n]
+    (N·m) from one error array instead of three; ``quiet`` [N] is ``residual_noise_std``'s sample
+    selection (``quiet_mask(reference, t) & (t >= t[0] + start)``), the same for every estimate of a
+    record. The same operations in the same order as the three functions: the same numbers."""
+    err = np.subtract(estimate, reference)
+    if quiet.any():
+        noise = column_std(_masked(err, quiet))
+    else:
+        noise = np.full(err.shape[1], np.nan)
+    sel = _masked(err, mask)
+    work = sel if sel is not err else np.empty_like(err)
+    np.abs(sel, out=work)
+    peak = column_max(work)
+    np.multiply(sel, sel, out=work)  # (when work is sel, it holds |error| now: its square is the same)
+    if work.shape[0] == 0:
+        return np.sqrt(np.mean(work, axis=0)), peak, noise  # NaN with NumPy's warning, as rmse
+    return np.sqrt(column_sums(work) / work.shape[0]), peak, noise

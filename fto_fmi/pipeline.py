@@ -88,7 +88,7 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
     source's resets (``samples.meta["resets"]``); score against the reference torque when there is one
     (the :data:`RESETTLE` s after each reset left out).
     ``progress(k)`` is told the samples done, per chunk."""
-    from .metrics import peak_error, residual_noise_std, rmse, window_mask
+    from .metrics import NOISE_START, error_scores, quiet_mask, window_mask
 
     samples = check_joints(robot, samples)
     observers = list(observers)
@@ -123,12 +123,11 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
     ref = samples.tau_ext_ref
     if ref is not None:  # scored outside the re-settling after each reset (see RESETTLE)
         mask = window_mask(samples.t, score_window) & ~resettle_mask(samples)
+        t = samples.t
+        quiet = quiet_mask(ref, t) & (t >= t[0] + NOISE_START)  # residual_noise_std's samples, once
         for name, est in out.items():
-            result.metrics[name] = {
-                "rmse": rmse(est, ref, mask).tolist(),
-                "peak_error": peak_error(est, ref, mask).tolist(),
-                "noise_std": residual_noise_std(est, ref, samples.t).tolist(),
-            }
+            rms, peak, noise = error_scores(est, ref, mask, quiet)
+            result.metrics[name] = {"rmse": rms.tolist(), "peak_error": peak.tolist(), "noise_std": noise.tolist()}
     return result
 
 

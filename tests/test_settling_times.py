@@ -1,7 +1,8 @@
 """metrics.settling_times (many windows of one joint in one pass) equals metrics.settling_time called per
 window — the same comparisons and the same subtraction of two recorded times, so equal bit for bit on any
 machine — on random windows with empty ones, windows ending outside the band, NaN estimates and
-windows touching each other; overlapping or unsorted windows are refused."""
+windows touching each other; overlapping or unsorted windows are refused. And detect.segment_argmax
+(the events' peaks in one pass) equals np.argmax per segment, ties included."""
 
 from __future__ import annotations
 
@@ -48,3 +49,21 @@ def test_refuses_overlapping_windows() -> None:
     x = np.zeros(10)
     with pytest.raises(ValueError, match=r"^settling windows must be sorted and must not overlap$"):
         settling_times(x, x, t, np.array([0, 4]), np.array([5, 10]), np.array([0.1, 0.1]))
+
+
+def test_segment_argmax_equals_argmax_per_segment() -> None:
+    """detect's peaks: the first largest value of each segment, as np.argmax per segment (ties included)."""
+    from fto_fmi.detect import segment_argmax
+
+    rng = np.random.default_rng(9)
+    x = np.round(rng.normal(0, 1, 20_000), 1)  # rounded: many ties inside a segment
+    x[rng.integers(0, x.size, 50)] = -np.inf
+    cuts = np.sort(rng.choice(np.arange(1, x.size), size=400, replace=False))
+    starts, stops = cuts[0::2], cuts[1::2]
+    got = segment_argmax(x, starts, stops)
+    want = np.array([a + int(np.argmax(x[a:b])) for a, b in zip(starts, stops, strict=True)])
+    assert np.array_equal(got, want)
+    assert segment_argmax(x, np.zeros(0), np.zeros(0)).size == 0
+    assert segment_argmax(x, np.array([5]), np.array([x.size])).tolist() == [5 + int(np.argmax(x[5:]))]
+    with pytest.raises(ValueError, match=r"^segment_argmax: empty segment$"):
+        segment_argmax(x, np.array([3]), np.array([3]))
