@@ -154,9 +154,14 @@ def check_not_lfs_pointer(path: Path) -> None:
 def format_for(path: str | Path) -> LogFormat:
     """The format of ``path``: a folder or ``.db3``/``.zstd`` → rosbag2; else by suffix (a ``.csv`` is
     sniffed, ``.gz`` only after a CAN log suffix); else LogError listing the known ones."""
+    p = Path(path)
+    last = p.suffix.lower()
+    if last == ".mcap" and not p.is_dir():  # the common cases first: without importing the CAN stack
+        return LOG_FORMATS["mcap"]
+    if last in (".parquet", ".pq") and not p.is_dir():
+        return LOG_FORMATS["table"]
     from .canlog import base_suffix, is_can_csv
 
-    p = Path(path)
     if p.is_dir():
         from .rosbag2 import is_bag
 
