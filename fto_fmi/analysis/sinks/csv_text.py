@@ -28,6 +28,9 @@ import numpy as np
 #: The text of a non-finite value: NaN, +inf, -inf.
 NON_FINITE = (b"nan", b"inf", b"-inf")
 COMMA, NEWLINE = ord(","), ord("\n")
+#: Rows serialised at once: the text of a block and its working copies (~5x the block's 8·k bytes per
+#: row, ~2.5 MB for 9 columns) stay small beside the analysis, at no measurable cost per row.
+ROWS = 1 << 13
 
 
 def header_line(columns: Sequence[str]) -> bytes:
@@ -85,7 +88,7 @@ class CsvText:
             raise ValueError("CSV writer: no columns")
         self._fh: IO[bytes] | None = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._fh.write(header_line(self.columns))
-        self._block = np.empty((0, len(self.columns)), dtype=np.float64)
+        self._block = np.empty((ROWS, len(self.columns)), dtype=np.float64)
 
     def write(self, batch: Sequence[np.ndarray]) -> None:
         """Append the rows of ``batch``: one float64 array [m] per column, in the columns' order."""
@@ -96,12 +99,12 @@ class CsvText:
         m = len(batch[0])
         if any(len(a) != m for a in batch):
             raise ValueError(f"CSV writer: columns of different lengths {[len(a) for a in batch]}")
-        if self._block.shape[0] < m:
-            self._block = np.empty((m, len(batch)), dtype=np.float64)  # reused: no fresh pages per batch
-        block = self._block[:m]
-        for j, values in enumerate(batch):
-            block[:, j] = values
-        self._fh.write(_rows(block))
+        for start in range(0, m, ROWS):
+            stop = min(start + ROWS, m)
+            block = self._block[:stop - start]  # reused: no fresh pages per block
+            for j, values in enumerate(batch):
+                block[:, j] = values[start:stop]
+            self._fh.write(_rows(block))
 
     def close(self) -> None:
         """Close the file (again: nothing)."""
