@@ -179,3 +179,34 @@ def test_summary_counts_size_the_arrays_and_a_wrong_summary_changes_nothing(tmp_
     for name in ("t", "q", "qd", "tau"):
         np.testing.assert_array_equal(getattr(fewer, name), getattr(good, name))
     assert good.t.size == n
+
+
+def test_a_later_chunk_of_another_shape_decodes_by_name(tmp_path) -> None:  # noqa: ANN001
+    """Batches decode straight into the rows the summary reserves; a later chunk whose messages have the
+    same byte length but other joint names (a → b renamed c) does not match the first layout there, falls
+    back to the one-by-one decoder and its own layout, and every message still gives its values by name
+    (written by mcap-ros2-support's writer, an independent CDR encoder)."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    from fto_fmi.errors import LogError
+    from fto_fmi.logs import read_mcap
+    from fto_fmi.logs.cdr import JOINT_STATE, JOINT_STATE_MSGDEF
+
+    path = tmp_path / "renamed.mcap"
+    n, switch = 3000, 2100
+    with open(path, "wb") as fh:
+        w = Ros2Writer(fh, chunk_size=8192)
+        schema = w.register_msgdef(JOINT_STATE, JOINT_STATE_MSGDEF)
+        for k in range(n):
+            t_ns = 1_000_000_000 + k * 1_000_000
+            w.write_message("/joint_states", schema, {
+                "header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9}, "frame_id": ""},
+                "name": ["a", "b" if k < switch else "c"], "position": [0.001 * k, -0.002 * k],
+                "velocity": [1.0, 2.0], "effort": [0.5, np.sin(k / 50.0)]}, log_time=t_ns)
+        w.finish()
+    s = read_mcap(path, joints=["a"])
+    assert s.t.size == n
+    np.testing.assert_array_equal(s.q[:, 0], 0.001 * np.arange(n))
+    np.testing.assert_array_equal(s.qd[:, 0], np.ones(n))
+    with pytest.raises(LogError, match=r"joint names change at message 2100: \['a', 'b'\] -> \['a', 'c'\]"):
+        read_mcap(path)

@@ -225,7 +225,8 @@ def _template_words(template: bytes, runs: tuple[tuple[int, int], ...]
 
 
 def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
-              runs: list[tuple[int, int, int]] | None | bool = True
+              runs: list[tuple[int, int, int]] | None | bool = True,
+              out: tuple[np.ndarray, list[np.ndarray]] | None = None
               ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """Decode the B messages of ``layout``'s byte length that start at byte ``starts`` [B] (increasing)
     of ``buf`` (uint8).
@@ -236,7 +237,9 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
     chunk) are read through strided views: the structural bytes as words XOR-ed with the template's and
     OR-ed together per message (0: the shape matches), the stamp words and each array copied straight
     into the results; an irregular layout is gathered into rows first. ``runs``: ``even_runs(starts)``
-    when the caller has it (None: irregular), True to compute it here.
+    when the caller has it (None: irregular), True to compute it here. ``out``: (stamps [B] int64,
+    [position, velocity, effort] each a C-contiguous [B, count] float64) to decode into instead of fresh
+    arrays (returned as the stamps and values; rows that do not match hold meaningless bytes).
     """
     starts = np.asarray(starts, dtype=np.int64)
     b = int(starts.size)
@@ -244,14 +247,20 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
         runs = even_runs(starts)
     if runs is None:  # irregular: gather rows [B, size] (one copy), then they are one even run
         rows = np.ascontiguousarray(buf[starts[:, None] + np.arange(layout.size)])
-        return decode_at(rows.reshape(-1), np.arange(b, dtype=np.int64) * layout.size, layout)
+        return decode_at(rows.reshape(-1), np.arange(b, dtype=np.int64) * layout.size, layout, out=out)
     end = "<" if layout.little_endian else ">"
     words = _template_words(layout.template, _runs(layout.structural))
     differ = np.zeros(b, dtype=np.uint64)
     scratch = np.empty(b, dtype=np.uint64)
-    sec = np.empty(b, dtype=np.int64)
     nsec = np.empty(b, dtype=np.int64)
-    values = [np.empty((b, count), dtype=np.float64) for count in layout.counts]
+    if out is None:
+        sec = np.empty(b, dtype=np.int64)
+        values = [np.empty((b, count), dtype=np.float64) for count in layout.counts]
+    else:
+        sec, values = out[0], list(out[1])
+        if sec.shape != (b,) or any(v.shape != (b, c) or not v.flags.c_contiguous
+                                    for v, c in zip(values, layout.counts, strict=True)):
+            raise ValueError("decode_at: out arrays do not fit the batch and layout")
     raw = [v.view(f"V{8 * v.shape[1]}").reshape(b) if v.shape[1] else None for v in values]
     for first, count, stride in runs:
         base = int(starts[first])
@@ -262,9 +271,9 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
             acc |= tmp
         sec[rows] = strided(buf, base + 4, count, stride, end + "i4")
         nsec[rows] = strided(buf, base + 8, count, stride, end + "u4")
-        for out, off, width in zip(raw, layout.offsets, layout.counts, strict=True):
-            if out is not None:  # the 8·width bytes as they are (no per-element float work)
-                out[rows] = strided(buf, base + off, count, stride, f"V{8 * width}")
+        for dest, off, width in zip(raw, layout.offsets, layout.counts, strict=True):
+            if dest is not None:  # the 8·width bytes as they are (no per-element float work)
+                dest[rows] = strided(buf, base + off, count, stride, f"V{8 * width}")
     if not layout.little_endian:  # copied as they are: to native byte order
         for v in values:
             v.byteswap(inplace=True)

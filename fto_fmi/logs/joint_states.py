@@ -166,6 +166,21 @@ class _Group:
         self._columns = None  # more than reserved: the rest as parts (the reserved rows stay the first)
         self.parts.append(arrays)
 
+    def room(self, m: int) -> tuple[np.ndarray, ...] | None:
+        """The next m reserved rows of (index, stamps, log times, position, velocity, effort) to decode
+        into, then :meth:`commit` them; None when the reservation does not hold them."""
+        cols = self._columns
+        if cols is None or self._rows + m > cols[0].shape[0]:
+            return None
+        return tuple(c[self._rows:self._rows + m] for c in cols)
+
+    def commit(self, m: int) -> None:
+        """The first m rows of the last :meth:`room` hold messages now (in the order they came)."""
+        cols = self._columns
+        assert cols is not None and self._rows + m <= cols[0].shape[0]
+        self._rows += m
+        self.parts = [tuple(c[:self._rows] for c in cols)]
+
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(message index, stamp ns, log time ns, position, velocity, effort), in the order added (file
         order, except where one batch held this shape in two byte layouts: the caller sorts by index)."""
@@ -333,10 +348,16 @@ class JointStateCollector:
 
     def _fast(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int,
               parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
+        b = len(batch)
+        if not parts and todo.all() and int(batch.sizes.min()) == int(batch.sizes.max()) == layout.size:
+            group = self.groups.get((layout.names, layout.counts))
+            room = group.room(b) if group is not None else None
+            if room is not None and self._fast_into(batch, todo, layout, k0, group, room):  # type: ignore[arg-type]
+                return
         idx = np.flatnonzero(todo & (batch.sizes == layout.size))
         if idx.size == 0:
             return
-        every = idx.size == len(batch)
+        every = idx.size == b
         match, st, (p, v, e) = cdr.decode_at(batch.buf, batch.offsets[idx] + MESSAGE_HEADER, layout,
                                              batch.runs() if every else True)
         if match.all():
@@ -349,6 +370,23 @@ class JointStateCollector:
         parts.append((layout.names, layout.counts, (good + k0, st, batch.log_times[good].astype(np.int64),
                                                      p, v, e)))
         todo[good] = False
+
+    def _fast_into(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int, group: _Group,
+                   room: tuple[np.ndarray, ...]) -> bool:
+        """Decode a whole batch of one byte length straight into its shape's reserved rows (no copy of the
+        decoded arrays), in message order; True when every message matched ``layout`` (else nothing is
+        kept and the caller decodes as usual)."""
+        index, stamps, log_times, p, v, e = room
+        match, _st, _values = cdr.decode_at(batch.buf, batch.offsets + MESSAGE_HEADER, layout, batch.runs(),
+                                            out=(stamps, [p, v, e]))
+        if not match.all():
+            return False  # (the reserved rows are overwritten by the next batch)
+        np.add(np.arange(len(batch), dtype=np.int64), k0, out=index)
+        log_times[:] = batch.log_times
+        group.commit(len(batch))
+        group.first = min(group.first, k0)
+        todo[:] = False
+        return True
 
     # ---------------------------------------------------------------- the record
     def select(self, joints: Sequence[str] | None, report: ReadReport, drop_nonfinite: bool = True,
