@@ -62,9 +62,19 @@ def test_rows_round_trip_every_bit_pattern(k: int) -> None:
 
 
 def test_rows_text_of_special_values() -> None:
-    """The text itself: shortest round-trip forms, ``nan``/``inf``/``-inf``, ``-0.0``."""
+    """The text itself: ``nan``/``inf``/``-inf`` (this module's), ``-0.0`` signed, and these finite values
+    parse back and are no longer than Python's shortest repr (orjson's style may differ from repr's in
+    the exponent form, e.g. ``1e-7`` for ``1e-07``, so the text is not pinned)."""
     block = np.array([[0.0, -0.0, np.nan], [np.inf, -np.inf, 5e-324], [0.1, 1e16, 1e-7]])
-    assert rows_text(block) == b"0.0,-0.0,nan\ninf,-inf,5e-324\n0.1,1e+16,1e-7\n"
+    lines = rows_text(block).split(b"\n")
+    assert lines[-1] == b"" and len(lines) == 4
+    fields = [line.split(b",") for line in lines[:-1]]
+    assert [f[2] for f in fields[:1]] == [b"nan"] and fields[1][:2] == [b"inf", b"-inf"]
+    assert fields[0][1].startswith(b"-") and float(fields[0][1]) == 0.0
+    for row, values in zip(fields, block.tolist(), strict=True):
+        for text, value in zip(row, values, strict=True):
+            if np.isfinite(value):
+                assert float(text) == value and len(text) <= len(repr(value)), (text, value)
     assert rows_text(np.zeros((0, 3))) == b""
     assert rows_text(np.array([[np.nan], [-np.inf]])) == b"nan\n-inf\n"
 
