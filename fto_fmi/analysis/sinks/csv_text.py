@@ -45,8 +45,8 @@ def rows_text(block: np.ndarray) -> bytes:
     return bytes(_rows(np.ascontiguousarray(block, dtype=np.float64)))
 
 
-def _rows(block: np.ndarray) -> np.ndarray | bytes:
-    """The CSV lines of a C-contiguous float64 ``block`` [m, k] as uint8 (or bytes when empty)."""
+def _rows(block: np.ndarray) -> memoryview | bytes:
+    """The CSV lines of a C-contiguous float64 ``block`` [m, k] (a view of uint8 text, or bytes)."""
     import orjson
 
     if block.ndim != 2:
@@ -75,7 +75,7 @@ def _rows(block: np.ndarray) -> np.ndarray | bytes:
         raise RuntimeError("CSV rows: orjson's text has not one comma between values")
     text[commas[k - 1::k]] = NEWLINE  # the comma after each row's last value
     text[-1] = NEWLINE
-    return text
+    return text.data  # (a memoryview of the uint8 text)
 
 
 class CsvText:
