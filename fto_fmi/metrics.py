@@ -88,8 +88,12 @@ def quiet_mask(reference: np.ndarray, t: np.ndarray, settle: float = 0.1) -> np.
     return quiet
 
 
+#: s after the first sample from which :func:`residual_noise_std` measures by default
+NOISE_START = 0.1
+
+
 def residual_noise_std(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray,
-                       start: float = 0.1) -> np.ndarray:
+                       start: float = NOISE_START) -> np.ndarray:
     """Std of the estimate on the disturbance-free samples ``start`` s after the first sample, per joint, N·m."""
     mask = quiet_mask(reference, t) & (t >= t[0] + start)
     if not mask.any():
@@ -110,3 +114,59 @@ def settling_time(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, on
         return 0.0
     last = outside[-1]
     return float("nan") if last == len(t) - 1 else float(t[last + 1] - onset)
+
+
+def settling_times(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, starts: np.ndarray,
+                   stops: np.ndarray, bands: np.ndarray) -> np.ndarray:
+    """:func:`settling_time` of many windows of one joint at once: for window i, samples
+    [starts[i], stops[i]) of estimate/reference [N] (N·m) at times t [N] (s), with the onset at its first
+    sample t[starts[i]] and the band bands[i] (N·m): 0.0 when |error| never leaves the band there, NaN when
+    it is outside at the window's last sample, else the time from the onset to the sample after the last
+    one outside. The windows are sorted and do not overlap (a joint's episodes and the spans between them).
+    One pass over the samples the windows cover instead of a call per window."""
+    starts = np.asarray(starts, dtype=np.int64)
+    stops = np.asarray(stops, dtype=np.int64)
+    bands = np.asarray(bands, dtype=np.float64)
+    out = np.zeros(starts.size)
+    if starts.size == 0:
+        return out
+    if (stops < starts).any() or (starts[1:] < stops[:-1]).any():
+        raise ValueError("settling windows must be sorted and must not overlap")
+    lo, hi = int(starts[0]), int(stops[-1])
+    err = np.subtract(estimate[lo:hi], reference[lo:hi])
+    np.abs(err, out=err)
+    outside = np.zeros(hi - lo, dtype=bool)
+    for a, b, band in zip((starts - lo).tolist(), (stops - lo).tolist(), bands.tolist(), strict=True):
+        np.greater(err[a:b], band, out=outside[a:b])  # (NaN: not outside, as in settling_time)
+    where = np.flatnonzero(outside) + lo
+    # the last sample outside before each window's stop, if it lies in the window
+    k = np.searchsorted(where, stops, side="left") - 1
+    last = np.where(k >= 0, where[np.maximum(k, 0)] if where.size else -1, -1)
+    found = last >= starts
+    at_end = found & (last == stops - 1)
+    settled = found & ~at_end
+    out[at_end] = np.nan
+    t = np.asarray(t)
+    out[settled] = t[last[settled] + 1] - t[starts[settled]]
+    return out
+
+
+def error_scores(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None,
+                 quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(:func:`rmse`, :func:`peak_error` on ``mask``, :func:`residual_noise_std`) of one estimate [N, n]
+    (N·m) from one error array instead of three; ``quiet`` [N] is ``residual_noise_std``'s sample
+    selection (``quiet_mask(reference, t) & (t >= t[0] + start)``), the same for every estimate of a
+    record. The same operations in the same order as the three functions: the same numbers."""
+    err = np.subtract(estimate, reference)
+    if quiet.any():
+        noise = column_std(_masked(err, quiet))
+    else:
+        noise = np.full(err.shape[1], np.nan)
+    sel = _masked(err, mask)
+    work = sel if sel is not err else np.empty_like(err)
+    np.abs(sel, out=work)
+    peak = column_max(work)
+    np.multiply(sel, sel, out=work)  # (when work is sel, it holds |error| now: its square is the same)
+    if work.shape[0] == 0:
+        return np.sqrt(np.mean(work, axis=0)), peak, noise  # NaN with NumPy's warning, as rmse
+    return np.sqrt(column_sums(work) / work.shape[0]), peak, noise
