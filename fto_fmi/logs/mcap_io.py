@@ -63,8 +63,18 @@ def seconds_to_ns(t: np.ndarray | float, t0_ns: int = 0) -> np.ndarray:
 
 # ============================================================================================== writer
 _MSG_FIXED = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
-#: JointState messages built per batch by :meth:`McapWriter.write_joint_states` (bounds its memory).
-JOINT_STATE_BATCH = 1 << 15
+
+
+def _zstd_compressor(level: int, params: Mapping[str, int | str] | None) -> Any:
+    """A zstd compressor at ``level``, or with these compression parameters (the strategy by name)."""
+    import zstandard
+
+    if params is None:
+        return zstandard.ZstdCompressor(level=level)
+    kw = {k: v for k, v in params.items() if k != "strategy"}
+    if "strategy" in params:
+        kw["strategy"] = getattr(zstandard, f"STRATEGY_{str(params['strategy']).upper()}")
+    return zstandard.ZstdCompressor(compression_params=zstandard.ZstdCompressionParameters(**kw))
 
 
 class McapWriter:
@@ -76,9 +86,12 @@ class McapWriter:
     """
 
     def __init__(self, path: str | Path, *, compression: str = "zstd", chunk_size: int = 1 << 20,
-                 profile: str = "ros2", level: int | None = None, crc: bool = True) -> None:
-        """``level``: the zstd level (default 1; negative levels are faster, compress less); ``crc``: the
-        chunks' CRC-32 of their records (0, "not computed" in the MCAP spec, without it)."""
+                 profile: str = "ros2", level: int | None = None, crc: bool = True,
+                 zstd_params: Mapping[str, int | str] | None = None) -> None:
+        """``level``: the zstd level (default 1; negative levels are faster, compress less); ``zstd_params``:
+        zstd's compression parameters instead (keywords of ``zstandard.ZstdCompressionParameters``, the
+        strategy by name, e.g. ``"fast"``); ``crc``: the chunks' CRC-32 of their records (0, "not computed"
+        in the MCAP spec, without it)."""
         if compression not in ("zstd", "lz4", ""):
             raise ParameterError(f"mcap writer: compression must be 'zstd', 'lz4' or '', got {compression!r}")
         if chunk_size < 1024:
@@ -88,6 +101,7 @@ class McapWriter:
         self.chunk_size = int(chunk_size)
         self.level = 1 if level is None else int(level)
         self.crc = bool(crc)
+        self.zstd_params = None if zstd_params is None else dict(zstd_params)
         self._zstd: Any = None
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         try:
@@ -105,6 +119,8 @@ class McapWriter:
         self._n_messages = 0
         self._t_min: int | None = None
         self._t_max: int | None = None
+        self._buffer_key: tuple[bytes, int] | None = None
+        self._buffer = np.zeros((0, 0), dtype=np.uint8)
         self._reset_chunk()
         self._fh.write(MAGIC)
         self._write_record(Header(profile, LIBRARY))
@@ -204,37 +220,72 @@ class McapWriter:
         arrays = [np.zeros((b, 0)) if a is None else np.asarray(a, dtype=np.float64).reshape(b, -1)
                   for a in (position, velocity, effort)]
         layout = cdr.layout_for(frame_id, tuple(names), tuple(int(a.shape[1]) for a in arrays), True)  # type: ignore[arg-type]
-        for start in range(0, b, JOINT_STATE_BATCH):
-            sl = slice(start, start + JOINT_STATE_BATCH)
-            self._add_joint_states(cid, layout, t_ns[sl], log_ns[sl], [a[sl] for a in arrays])
+        if b:
+            self._add_joint_states(cid, layout, t_ns, log_ns, arrays)
 
     def _add_joint_states(self, cid: int, layout: cdr.Layout, t_ns: np.ndarray, log_ns: np.ndarray,
                           arrays: list[np.ndarray]) -> None:
-        """JointState message records built in place, one [B, 31 + size] uint8 array: the record header and
-        the layout's template broadcast, then the times, stamps and values written as columns (the batched
-        twin of :func:`~fto_fmi.logs.cdr.encode_joint_states`, with the record around each message)."""
-        b = t_ns.size
+        """JointState message records of one channel (the batched twin of
+        :func:`~fto_fmi.logs.cdr.encode_joint_states`, with the record around each message), chunk by chunk:
+        the records of a whole chunk are built in one reused [rows, 31 + size] uint8 buffer that holds the
+        record header and the layout's template, only the times, stamps and values written into it as
+        columns of a structured view, and the chunk compressed and written from there; the chunk in
+        progress is topped up and the rest (less than a chunk) left in progress, as :meth:`_add` does."""
         width = MESSAGE_HEADER + layout.size
-        head = _MSG_FIXED.pack(0x05, 22 + layout.size, cid, 0, 0, 0)
-        names, formats, offsets = ["log", "pub", "sec", "nsec"], ["<u8", "<u8", "<i4", "<u4"], [15, 23, 35, 39]
-        for i, (off, arr) in enumerate(zip(layout.offsets, arrays, strict=True)):
-            if arr.shape[1]:
-                names.append(f"v{i}")
-                formats.append(("<f8", (arr.shape[1],)))  # type: ignore[arg-type]
-                offsets.append(MESSAGE_HEADER + off)
-        fields = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
-        rec = np.empty((b, width), dtype=np.uint8)
-        rec[:] = np.frombuffer(head + layout.template, dtype=np.uint8)
-        view = rec.reshape(-1).view(fields)  # the same bytes as fields: one element copy per value
-        view["log"] = log_ns
-        view["pub"] = log_ns
-        sec, nsec = np.divmod(t_ns, 1_000_000_000)
-        view["sec"] = sec
-        view["nsec"] = nsec
-        for name, arr in zip([n for n in names if n.startswith("v")], [a for a in arrays if a.shape[1]], strict=True):
-            view[name] = arr
-        starts = np.arange(b, dtype=np.int64) * width
-        self._add(rec.reshape(-1), starts, np.full(b, cid, dtype=np.uint16), log_ns, channel=cid)
+        b = t_ns.size
+        rows = -(-self.chunk_size // width)  # _add closes a chunk at the record that reaches chunk_size
+        template = _MSG_FIXED.pack(0x05, 22 + layout.size, cid, 0, 0, 0) + layout.template
+        values = [(f"v{i}", MESSAGE_HEADER + off, arr) for i, (off, arr) in enumerate(zip(layout.offsets, arrays,
+                                                                                           strict=True))
+                  if arr.shape[1]]
+        fields = np.dtype({"names": ["log", "pub", "sec", "nsec", *(v[0] for v in values)],
+                           "formats": ["<u8", "<u8", "<i4", "<u4", *(("<f8", (v[2].shape[1],)) for v in values)],
+                           "offsets": [15, 23, 35, 39, *(v[1] for v in values)], "itemsize": width})
+
+        def fill(rec: np.ndarray, sl: slice) -> None:
+            view = rec.reshape(-1).view(fields)  # the same bytes as fields: one element copy per value
+            view["log"] = log_ns[sl]
+            view["pub"] = log_ns[sl]
+            sec = t_ns[sl] // 1_000_000_000
+            view["sec"] = sec
+            view["nsec"] = t_ns[sl] - sec * 1_000_000_000
+            for name, _off, arr in values:
+                view[name] = arr[sl]
+
+        def fresh(sl: slice) -> None:  # records into the chunk in progress (a new array: _add keeps a view)
+            k = sl.stop - sl.start
+            rec = np.empty((k, width), dtype=np.uint8)
+            rec[:] = np.frombuffer(template, dtype=np.uint8)
+            fill(rec, sl)
+            self._add(rec.reshape(-1), np.arange(k, dtype=np.int64) * width, np.full(k, cid, dtype=np.uint16),
+                      log_ns[sl], channel=cid)
+
+        i = 0
+        if self._size:
+            i = min(b, -(-(self.chunk_size - self._size) // width))
+            fresh(slice(0, i))
+        while b - i >= rows:
+            sl = slice(i, i + rows)
+            buf = self._record_buffer(template, rows)
+            fill(buf, sl)
+            times = log_ns[sl]
+            self._write_chunk(buf.reshape(-1), int(times.min()), int(times.max()),
+                              {cid: [(times, np.arange(rows, dtype=np.int64) * width)]})
+            self._counts[cid] = self._counts.get(cid, 0) + rows
+            self._n_messages += rows
+            i += rows
+        if i < b:
+            fresh(slice(i, b))
+
+    def _record_buffer(self, template: bytes, rows: int) -> np.ndarray:
+        """A [rows, len(template)] uint8 buffer whose every row is ``template`` but for the bytes the last
+        user of the same template overwrote (the same fields: they are written again)."""
+        key = (template, rows)
+        if self._buffer_key != key:
+            self._buffer = np.empty((rows, len(template)), dtype=np.uint8)
+            self._buffer[:] = np.frombuffer(template, dtype=np.uint8)
+            self._buffer_key = key
+        return self._buffer
 
     def write_cdr(self, topic: str, log_time_ns: int, schema_name: str, msgdef: str, data: bytes) -> None:
         """One CDR message of a ros2msg type (``msgdef``: its definition text, as ``ros2 bag`` stores it)."""
@@ -416,21 +467,28 @@ class McapWriter:
         if not self._pieces:
             return
         raw: Any = self._pieces[0] if len(self._pieces) == 1 else b"".join(self._pieces)
+        assert self._c_min is not None and self._c_max is not None
+        self._write_chunk(raw, self._c_min, self._c_max, self._index)
+        self._reset_chunk()
+
+    def _write_chunk(self, raw: Any, c_min: int, c_max: int,
+                     index: Mapping[int, list[tuple[np.ndarray, np.ndarray]]]) -> None:
+        """A chunk of the records ``raw`` (bytes or a uint8 array; message times from ``c_min`` to ``c_max``
+        ns), compressed, then its message indexes (channel → parts of (log times, record offsets in
+        ``raw``)), indexed for the summary; ``raw`` is not kept."""
         size = int(raw.nbytes) if isinstance(raw, np.ndarray) else len(raw)
         if self.compression == "zstd":
             if self._zstd is None:
-                import zstandard
-                self._zstd = zstandard.ZstdCompressor(level=self.level)
+                self._zstd = _zstd_compressor(self.level, self.zstd_params)
             payload = self._zstd.compress(raw)
         elif self.compression == "lz4":
             import lz4.frame
             payload = lz4.frame.compress(raw, block_size=lz4.frame.BLOCKSIZE_MAX4MB, block_linked=False)
         else:
             payload = raw
-        assert self._c_min is not None and self._c_max is not None
         start = self._fh.tell()
         comp = self.compression.encode()
-        head = struct.pack("<QQQI", self._c_min, self._c_max, size, zlib.crc32(raw) if self.crc else 0)
+        head = struct.pack("<QQQI", c_min, c_max, size, zlib.crc32(raw) if self.crc else 0)
         head += struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(payload))
         self._fh.write(struct.pack("<BQ", 0x06, len(head) + len(payload)))
         self._fh.write(head)
@@ -438,25 +496,27 @@ class McapWriter:
         chunk_length = self._fh.tell() - start
         index_start = self._fh.tell()
         offsets: dict[int, int] = {}
-        for cid in sorted(self._index):
-            parts = self._index[cid]
-            t = np.concatenate([p[0] for p in parts])
-            o = np.concatenate([p[1] for p in parts])
-            order = np.argsort(t, kind="stable")
+        for cid in sorted(index):
+            parts = index[cid]
+            t = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+            o = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
             pairs = np.empty((t.size, 2), dtype="<u8")
-            pairs[:, 0], pairs[:, 1] = t[order], o[order]
+            if t.size < 2 or bool((t[1:] >= t[:-1]).all()):  # in time order already (the usual case)
+                pairs[:, 0], pairs[:, 1] = t, o
+            else:
+                order = np.argsort(t, kind="stable")
+                pairs[:, 0], pairs[:, 1] = t[order], o[order]
             body = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
             offsets[cid] = self._fh.tell()
             self._fh.write(struct.pack("<BQ", 0x07, len(body)) + body)
         self._chunk_index.append(ChunkIndex(
-            message_start_time=self._c_min, message_end_time=self._c_max, chunk_start_offset=start,
+            message_start_time=c_min, message_end_time=c_max, chunk_start_offset=start,
             chunk_length=chunk_length, message_index_offsets=offsets,
             message_index_length=self._fh.tell() - index_start, compression=self.compression,
             compressed_size=int(payload.nbytes) if isinstance(payload, np.ndarray) else len(payload),
             uncompressed_size=size))
-        self._t_min = self._c_min if self._t_min is None else min(self._t_min, self._c_min)
-        self._t_max = self._c_max if self._t_max is None else max(self._t_max, self._c_max)
-        self._reset_chunk()
+        self._t_min = c_min if self._t_min is None else min(self._t_min, c_min)
+        self._t_max = c_max if self._t_max is None else max(self._t_max, c_max)
 
     def flush(self) -> None:
         """Write the chunk in progress now (the file still appears only on :meth:`close`)."""

@@ -43,12 +43,14 @@ EVENT_SCHEMA: dict[str, object] = {
 #: Topic of the collision events in the overlay.
 EVENTS_TOPIC = "/fto/events"
 
-#: Chunk compression of the overlay: zstd at a negative ("fast") level compresses these JointState records
-#: as fast as lz4 and 1.4x smaller (fewer bytes to write); Foxglove, PlotJuggler and the mcap libraries
-#: read it.
+#: Chunk compression of the overlay: zstd with fast parameters chosen on these JointState records (10^6-sample
+#: 2-DOF log, 4 MiB chunks): half the CPU of zstd level -3 and 1.15x smaller (the records repeat every
+#: 107 bytes: a 1 MiB window, a hash table of 2^14 entries that stays in the cache, matches of 7 bytes or
+#: more, a search step of 4); Foxglove, PlotJuggler and the mcap libraries read it (any zstd frame).
 OVERLAY_COMPRESSION = "zstd"
-#: zstd level of the overlay's chunks.
-OVERLAY_ZSTD_LEVEL = -3
+#: zstd compression parameters of the overlay's chunks (``zstandard.ZstdCompressionParameters`` keywords).
+OVERLAY_ZSTD_PARAMS: dict[str, int | str] = {"window_log": 20, "hash_log": 14, "chain_log": 14, "search_log": 1,
+                                             "min_match": 7, "target_length": 4, "strategy": "fast"}
 #: bytes of records per overlay chunk.
 OVERLAY_CHUNK = 4 << 20
 
@@ -61,14 +63,14 @@ def estimate_topic(observer: str) -> str:
 class OverlayWriter:
     """``overlay.mcap`` written as the analysis goes (:func:`write_overlay` for what it holds): the input
     first (:meth:`copy_input` or :meth:`input_samples` chunk by chunk), the estimates chunk by chunk
-    (:meth:`estimates`), the events and the metadata at the end (:meth:`finish`). Chunks: 4 MiB, zstd at
-    level :data:`OVERLAY_ZSTD_LEVEL`, no CRC (an overlay is a working file, rewritten at every analysis).
+    (:meth:`estimates`), the events and the metadata at the end (:meth:`finish`). Chunks: 4 MiB, zstd with
+    :data:`OVERLAY_ZSTD_PARAMS`, no CRC (an overlay is a working file, rewritten at every analysis).
     As a context manager: an error inside the block leaves no file."""
 
     def __init__(self, target: Path) -> None:
         from ...logs.mcap_io import McapWriter
 
-        self.writer = McapWriter(target, compression=OVERLAY_COMPRESSION, level=OVERLAY_ZSTD_LEVEL,
+        self.writer = McapWriter(target, compression=OVERLAY_COMPRESSION, zstd_params=OVERLAY_ZSTD_PARAMS,
                                  chunk_size=OVERLAY_CHUNK, crc=False)
         self._description_written = False
 
