@@ -9,8 +9,11 @@ safe in worker processes); files are written atomically.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -207,22 +210,87 @@ def _save_png(fig: object, path: Path, dpi: int) -> None:
                dpi=(dpi, dpi))
 
 
+#: The figures of this thread, one per layout, kept for the next figure of that layout (see
+#: :func:`_reused_figure`).
+_FIGURES = threading.local()
+
+
+def _new_figure(size: tuple[float, float]) -> Any:
+    """A figure of ``size`` (inches) on its own Agg canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+@contextmanager
+def _reused_figure(key: tuple[object, ...], make: Callable[[], tuple[Any, Any]]) -> Iterator[tuple[Any, Any]]:
+    """(figure, axes) of the layout ``key``: the one this thread drew last with that layout, emptied of the
+    data it showed, or ``make()``'s. Creating the axes and their ticks is most of a figure's cost before it
+    is drawn (~0.3 s of a 4-axes figure); the axes, their ticks, grids and labels' text objects are kept,
+    the lines, collections, texts and legends removed and the data limits forgotten, so the next figure is
+    drawn as on fresh axes (the same pixels: tests/test_plots_reuse.py). A figure whose drawing failed is
+    not kept."""
+    figures: dict[tuple[object, ...], tuple[Any, Any, float]] = _FIGURES.__dict__.setdefault("by_layout", {})
+    kept = figures.pop(key, None)
+    if kept is None:
+        fig, axes = make()
+        dpi = fig.get_dpi()
+    else:
+        fig, axes, dpi = kept
+        fig.set_dpi(dpi)  # as created: a PNG's dpi is set when it is saved
+        _empty(axes)
+    yield fig, axes
+    figures[key] = (fig, axes, dpi)
+
+
+def _empty(axes: Any) -> None:
+    """Remove what the last figure drew on these axes (lines, collections, patches, texts, legend), their
+    data limits and view limits (back to a fresh axes' 0–1, autoscaled)."""
+    for ax in axes.flat:
+        for artist in [*ax.lines, *ax.collections, *ax.patches, *ax.texts]:
+            artist.remove()
+        legend = ax.get_legend()
+        if legend is not None:
+            legend.remove()
+        ax.relim()
+        ax.set_xlim(0.0, 1.0, auto=True)  # the limits a fresh axes has: the next figure's lines and threshold
+        ax.set_ylim(0.0, 1.0, auto=True)  # lines meet the same view as on fresh axes (the same round-off)
+
+
+def forget_figures() -> None:
+    """Drop the figures this thread keeps for reuse."""
+    _FIGURES.__dict__.pop("by_layout", None)
+
+
 def overview_figure(path: str | Path, t: np.ndarray, joint_names: Sequence[str], estimate: np.ndarray,
                     observer: str, reference: np.ndarray | None = None, thresholds: Thresholds | None = None,
                     events: Sequence[Event] = (), title: str = "", fmt: str = "png", dpi: int = 110) -> Path:
     """All joints in one figure, one row each on a shared time axis: ``observer``'s τ̂_ext [N, n] (N·m),
     the reference when known, its collision thresholds and every event as a shaded span."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     t = np.asarray(t, dtype=float)
     n = len(joint_names)
     height = 1.0 + 1.55 * n
-    fig = Figure(figsize=(12, height))
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(n, 1, squeeze=False, sharex=True)[:, 0]
-    fig.subplots_adjust(left=0.8 / 12, right=1 - 0.2 / 12, bottom=0.5 / height, top=1 - 0.45 / height,
-                        hspace=0.35)
+
+    def make() -> tuple[Any, Any]:
+        fig = _new_figure((12, height))
+        axes = fig.subplots(n, 1, squeeze=False, sharex=True)
+        fig.subplots_adjust(left=0.8 / 12, right=1 - 0.2 / 12, bottom=0.5 / height, top=1 - 0.45 / height,
+                            hspace=0.35)
+        for ax in axes.flat:
+            ax.grid(True, alpha=0.3)
+        return fig, axes
+    with _reused_figure(("overview", n), make) as (fig, grid):
+        return _overview(fig, grid[:, 0], path, t, joint_names, estimate, observer, reference, thresholds, events,
+                         title, fmt, dpi)
+
+
+def _overview(fig: Any, axes: Any, path: str | Path, t: np.ndarray, joint_names: Sequence[str],
+              estimate: np.ndarray, observer: str, reference: np.ndarray | None, thresholds: Thresholds | None,
+              events: Sequence[Event], title: str, fmt: str, dpi: int) -> Path:
+    """:func:`overview_figure` drawn on the axes of ``fig`` (one per joint)."""
     span = float(t[-1] - t[0]) if t.size > 1 and t[-1] > t[0] else 1.0
     unmarked = 0
     style = _style(observer, 0) | {"linewidth": 0.9, "zorder": 3}
@@ -238,7 +306,6 @@ def overview_figure(path: str | Path, t: np.ndarray, joint_names: Sequence[str],
                            label="collision threshold" if sign > 0 else None)
         unmarked += _shade(ax, event_spans(events, j, float(t[-1]), span / BUCKETS), None, label=j == 0)
         ax.set_ylabel(f"{name}\n[N·m]", fontsize="small")
-        ax.grid(True, alpha=0.3)
         ax.set_xlim(float(t[0]), float(t[0]) + span)
     axes[-1].set_xlabel("time t [s]")
     axes[0].legend(loc="upper left", fontsize="x-small", ncol=5)  # a fixed corner: "best" costs ~0.4 s
@@ -257,22 +324,34 @@ def joint_figure(path: str | Path, t: np.ndarray, joint: int, joint_name: str,
     ``events`` are the detection of the first observer named in ``estimates`` (drawn as lines and marks).
     A right-hand column zooms on the first disturbance of the joint, as the paper's figures do.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     t = np.asarray(t, dtype=float)
     has_ref = reference is not None
     zoom = _zoom_window(t, joint, reference, events)
     n_rows, n_cols = (2 if has_ref else 1), (2 if zoom else 1)
     width, height = JOINT_FIGSIZE
-    fig = Figure(figsize=(width, height))
-    FigureCanvasAgg(fig)
-    # fixed margins (inches): constrained layout would cost ~0.5 s per figure on long records
-    axes = fig.subplots(n_rows, n_cols, squeeze=False,
-                        gridspec_kw={"width_ratios": [2.2, 1]} if zoom else None)
-    fig.subplots_adjust(left=0.8 / fig.get_figwidth(), right=1 - 0.2 / fig.get_figwidth(),
-                        bottom=0.55 / height, top=1 - 0.35 / height, hspace=0.75 / height * n_rows,
-                        wspace=0.18)
+
+    def make() -> tuple[Any, Any]:
+        fig = _new_figure((width, height))
+        # fixed margins (inches): constrained layout would cost ~0.5 s per figure on long records
+        axes = fig.subplots(n_rows, n_cols, squeeze=False,
+                            gridspec_kw={"width_ratios": [2.2, 1]} if zoom else None)
+        fig.subplots_adjust(left=0.8 / width, right=1 - 0.2 / width, bottom=0.55 / height, top=1 - 0.35 / height,
+                            hspace=0.75 / height * n_rows, wspace=0.18)
+        for a in axes.flat:
+            a.grid(True, alpha=0.3)
+        return fig, axes
+    with _reused_figure(("joint", n_rows, n_cols), make) as (fig, axes):
+        return _joint(fig, axes, zoom, path, t, joint, joint_name, estimates, reference, thresholds, events, title,
+                      dpi, fmt)
+
+
+def _joint(fig: Any, axes: Any, zoom: tuple[float, float] | None, path: str | Path, t: np.ndarray, joint: int,
+           joint_name: str, estimates: Mapping[str, np.ndarray], reference: np.ndarray | None,
+           thresholds: Thresholds | None, events: Sequence[Event], title: str, dpi: int, fmt: str) -> Path:
+    """:func:`joint_figure` drawn on the axes of ``fig`` ([rows, columns]: a row for the error when
+    ``reference`` is known, a column for the ``zoom`` window when there is one)."""
+    has_ref = reference is not None
+    n_rows, n_cols = axes.shape
     names = list(estimates)
     t_span = float(t[-1] - t[0]) if t.size > 1 else 1.0
     spans = event_spans(events, joint, float(t[-1]), t_span / BUCKETS)
@@ -312,7 +391,6 @@ def joint_figure(path: str | Path, t: np.ndarray, joint: int, joint_name: str,
             axes[1, col].set_ylabel("estimation error τ̂ − τ [N·m]")
         for row in range(n_rows):
             a = axes[row, col]
-            a.grid(True, alpha=0.3)
             a.set_xlim(*(window if window is not None else
                          (float(t[0]), float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1.0)))
             if row == n_rows - 1:

@@ -12,8 +12,9 @@ speed-up is printed against that baseline figure, with the machine's load beside
    children (sampled every 20 ms; shared pages counted in each, so an upper bound), and the CPU time
    (user + sys of the child and the processes it waited for, ``os.wait4``) with the load average before and
    after: on a loaded machine the wall time says little, the CPU time still compares runs.
-3. In this process, times the stages one by one (read, estimate + detect + score, tables, plots,
-   overlay) so the total can be attributed to its owners.
+3. In this process, times the stages one by one (read, estimate + detect + score, matplotlib's import
+   — which the CLI does in a thread while it reads —, tables, plots, overlay) so the total can be
+   attributed to its owners.
 
 The last line of output is one JSON object.
 
@@ -123,12 +124,21 @@ def _stages(log: Path, out: Path) -> tuple[dict[str, float], dict[str, float], i
     samples = timed("read", lambda: an.read_samples(log, opts))
     result = timed("estimate_detect_score", lambda: an.run_analysis(samples, opts, name="long"))
     job = LogJob(log, log.name, opts)
+    # the CLI imports matplotlib in a thread while it reads (figure_preload): timed apart, not in the first figure
+    timed("import_matplotlib", _import_figures)
     for name in SINKS:
         timed(name, lambda: sink_module(name).write(result, folder, job))  # noqa: B023 - called at once
     timed("report", lambda: write_report(folder, result.summary.to_dict(), []))  # type: ignore[attr-defined]
     (folder / "summary.json").write_text(result.summary.to_json(), "utf-8")  # type: ignore[attr-defined]
     timed("fleet", lambda: write_fleet(OutputRoot(str(out)), [result.summary], plots=True))  # type: ignore[attr-defined]
     return wall, cpu, len(samples)  # type: ignore[arg-type]
+
+
+def _import_figures() -> None:
+    from fto_fmi.analysis import figure_preload
+
+    figure_preload.start()
+    figure_preload.wait()
 
 
 def _sinks_overlapped(log: Path, out: Path) -> tuple[float, float]:

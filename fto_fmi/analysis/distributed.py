@@ -27,6 +27,7 @@ from .batch import LogOutcome, LogTask
 from .log import analyze_log
 from .memory import MMAP_THRESHOLD, TRIM_THRESHOLD
 from .store import PROCESS_LOCAL, OutputRoot, display_name, filesystem, protocol
+from .worker_session import WORKER_PRELOAD
 
 #: Seconds to wait for the scheduler when connecting.
 CONNECT_TIMEOUT = 30
@@ -103,8 +104,9 @@ LOCAL_WORKER_CONFIG: dict[str, object] = {
 
 
 def local_cluster(workers: int) -> Any:
-    """A local Dask cluster of ``workers`` processes (one thread each), bound to 127.0.0.1, no dashboard,
-    with :data:`LOCAL_WORKER_CONFIG`."""
+    """A local Dask cluster of ``workers`` processes (one thread each, each in a session of its own: see
+    :mod:`fto_fmi.analysis.worker_session`), bound to 127.0.0.1, no dashboard, with
+    :data:`LOCAL_WORKER_CONFIG`."""
     import dask
     from dask.distributed import LocalCluster
 
@@ -112,7 +114,8 @@ def local_cluster(workers: int) -> Any:
         # the scheduler's HTTP server (health, metrics) on a port the OS picks, not a fixed 8787 that a second
         # cluster on the machine would find taken
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False})
+                            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
+                            preload=[WORKER_PRELOAD])
 
 
 def run_on_dask(tasks: Sequence[LogTask], root: OutputRoot, *, scheduler: str | None = None,
