@@ -16,7 +16,7 @@ from .compute import Analysis, read_samples, run_analysis
 from .options import AnalyzeOptions, Progress
 from .progress import StageListener, watch_read
 from .sinks import LogJob, wanted_sinks, write_all
-from .store import OutputRoot, display_name, input_stamp, local_input
+from .store import InputStamp, OutputRoot, display_name, input_stamp_in_thread, local_input
 from .summary import LogSummary
 
 SUMMARY_FILE = "summary.json"
@@ -85,7 +85,7 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
     text = os.fspath(path)
     if stages is not None:
         stages.begin(name)
-    stamp = input_stamp(text)
+    stamp = input_stamp_in_thread(text)  # the checksum beside the read
     with local_input(text) as source:
         if use_chunked(source, options):
             return _analyze_chunked(source, text, out_root, name, options, progress, on_read, as_log, stamp, stages)
@@ -100,14 +100,15 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
         if as_log is not None:  # a copy of the input: name the input, not the copy
             analysis.summary.source = as_log
             analysis.summary.read_report.source = as_log
-        analysis.summary.input = stamp
+        analysis.summary.input = stamp()
         analysis.summary.options_fingerprint = options.fingerprint()
         return write_outputs(analysis, source, out_root, name, display_name(as_log or text), options, stages,
                              threads=threads)
 
 
 def _analyze_chunked(source: Path, text: str, out_root: str | Path | OutputRoot, name: str, options: AnalyzeOptions,
-                     progress: Progress | None, on_read: Progress | None, as_log: str | None, stamp: object,
+                     progress: Progress | None, on_read: Progress | None, as_log: str | None,
+                     stamp: Callable[[], InputStamp],
                      stages: StageListener | None) -> LogSummary:
     """:func:`analyze_log` through :func:`fto_fmi.analysis.chunked.analyze_chunked` (read, estimate and write
     as one stage, told per chunk)."""
@@ -128,7 +129,7 @@ def _analyze_chunked(source: Path, text: str, out_root: str | Path | OutputRoot,
         if as_log is not None:
             summary.source = as_log
             summary.read_report.source = as_log
-        summary.input = stamp  # type: ignore[assignment]
+        summary.input = stamp()
         summary.options_fingerprint = options.fingerprint()
         return files, summary
     return publish_outputs(out_root, name, options, produce, stages)

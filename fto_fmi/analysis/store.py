@@ -17,7 +17,8 @@ import hashlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -156,6 +157,30 @@ def input_stamp(path: str) -> InputStamp:
         return InputStamp(size, f"sha256:{h.hexdigest()}")
     _sha256_file(p, h)
     return InputStamp(p.stat().st_size, f"sha256:{h.hexdigest()}")
+
+
+def input_stamp_in_thread(path: str) -> Callable[[], InputStamp]:
+    """Start :func:`input_stamp` of ``path`` in a thread (hashlib releases the GIL: the SHA-256 of a 100 MB
+    log, ~0.4 s, runs beside its read); the function returned waits for it and returns it or raises its
+    error."""
+    outcome: list[Any] = []
+
+    def work() -> None:
+        try:
+            outcome.append(input_stamp(path))
+        except BaseException as exc:  # handed to the caller of the function returned
+            outcome.append(exc)
+
+    worker = threading.Thread(target=work, name="fto-input-stamp", daemon=True)
+    worker.start()
+
+    def result() -> InputStamp:
+        worker.join()
+        if isinstance(outcome[0], BaseException):
+            raise outcome[0]
+        return outcome[0]  # type: ignore[no-any-return]
+
+    return result
 
 
 def _umask() -> int:
