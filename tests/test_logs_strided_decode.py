@@ -144,29 +144,37 @@ def test_chunk_crc_is_zlibs_crc32() -> None:
         assert crc32(view) == zlib.crc32(view)
 
 
-def test_summary_counts_size_the_arrays_and_a_wrong_summary_changes_nothing(tmp_path) -> None:  # noqa: ANN001
-    """The reader reserves the messages the MCAP summary announces (the reference writer's statistics);
-    a summary announcing fewer messages than the file holds (edited) gives the same samples."""
-    import struct
-
+def _write_joint_states(path, n: int, row) -> None:  # noqa: ANN001
+    """``n`` JointState messages at 1 kHz through mcap-ros2-support's writer (an independent CDR encoder),
+    8 KiB chunks; ``row(k)`` gives message k's names, positions and velocities; efforts (0.5, sin(k/50))."""
     from mcap_ros2.writer import Writer as Ros2Writer
 
-    from fto_fmi.logs import read_mcap
     from fto_fmi.logs.cdr import JOINT_STATE, JOINT_STATE_MSGDEF
-    from fto_fmi.logs.mcap_scan import McapScanner, MessageCounts
 
-    path = tmp_path / "counts.mcap"
-    n = 3000
     with open(path, "wb") as fh:
         w = Ros2Writer(fh, chunk_size=8192)
         schema = w.register_msgdef(JOINT_STATE, JOINT_STATE_MSGDEF)
         for k in range(n):
             t_ns = 1_000_000_000 + k * 1_000_000
+            names, position, velocity = row(k)
             w.write_message("/joint_states", schema, {
                 "header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9}, "frame_id": ""},
-                "name": ["a", "b"], "position": [0.001 * k, 0.0], "velocity": [1.0, 0.0],
+                "name": names, "position": position, "velocity": velocity,
                 "effort": [0.5, np.sin(k / 50.0)]}, log_time=t_ns)
         w.finish()
+
+
+def test_summary_counts_size_the_arrays_and_a_wrong_summary_changes_nothing(tmp_path) -> None:  # noqa: ANN001
+    """The reader reserves the messages the MCAP summary announces (the reference writer's statistics);
+    a summary announcing fewer messages than the file holds (edited) gives the same samples."""
+    import struct
+
+    from fto_fmi.logs import read_mcap
+    from fto_fmi.logs.mcap_scan import McapScanner, MessageCounts
+
+    path = tmp_path / "counts.mcap"
+    n = 3000
+    _write_joint_states(path, n, lambda k: (["a", "b"], [0.001 * k, 0.0], [1.0, 0.0]))
     first = next(iter(McapScanner(path, counts=True)))
     assert isinstance(first, MessageCounts) and sorted(first.by_channel.values()) == [n]
     good = read_mcap(path)
@@ -186,24 +194,14 @@ def test_a_later_chunk_of_another_shape_decodes_by_name(tmp_path) -> None:  # no
     same byte length but other joint names (a → b renamed c) does not match the first layout there, falls
     back to the one-by-one decoder and its own layout, and every message still gives its values by name
     (written by mcap-ros2-support's writer, an independent CDR encoder)."""
-    from mcap_ros2.writer import Writer as Ros2Writer
 
     from fto_fmi.errors import LogError
     from fto_fmi.logs import read_mcap
-    from fto_fmi.logs.cdr import JOINT_STATE, JOINT_STATE_MSGDEF
 
     path = tmp_path / "renamed.mcap"
     n, switch = 3000, 2100
-    with open(path, "wb") as fh:
-        w = Ros2Writer(fh, chunk_size=8192)
-        schema = w.register_msgdef(JOINT_STATE, JOINT_STATE_MSGDEF)
-        for k in range(n):
-            t_ns = 1_000_000_000 + k * 1_000_000
-            w.write_message("/joint_states", schema, {
-                "header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9}, "frame_id": ""},
-                "name": ["a", "b" if k < switch else "c"], "position": [0.001 * k, -0.002 * k],
-                "velocity": [1.0, 2.0], "effort": [0.5, np.sin(k / 50.0)]}, log_time=t_ns)
-        w.finish()
+    _write_joint_states(path, n, lambda k: (["a", "b" if k < switch else "c"], [0.001 * k, -0.002 * k],
+                                            [1.0, 2.0]))
     s = read_mcap(path, joints=["a"])
     assert s.t.size == n
     np.testing.assert_array_equal(s.q[:, 0], 0.001 * np.arange(n))
