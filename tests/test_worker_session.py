@@ -19,9 +19,10 @@ distributed = pytest.importorskip("distributed")
 def _autogroup(pid: int) -> str | None:
     """The process's scheduler autogroup ("/autogroup-N nice K"), None where the kernel has none."""
     try:
-        return Path(f"/proc/{pid}/autogroup").read_text().split()[0]
+        fields = Path(f"/proc/{pid}/autogroup").read_text().split()
     except OSError:
         return None
+    return fields[0] if fields else None  # empty where autogrouping is compiled in but off
 
 
 def _where(_: object = None) -> tuple[int, int, str | None]:
