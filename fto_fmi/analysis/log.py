@@ -85,8 +85,8 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
     text = os.fspath(path)
     if stages is not None:
         stages.begin(name)
-    stamp = input_stamp_in_thread(text)  # the checksum beside the read
     with local_input(text) as source:
+        stamp = input_stamp_in_thread(text, source)  # the checksum beside the read
         if use_chunked(source, options):
             return _analyze_chunked(source, text, out_root, name, options, progress, on_read, as_log, stamp, stages)
         with watch_read(source, stages):

@@ -129,9 +129,10 @@ def _sha256_file(path: Path, h: Any) -> None:
             h.update(block)
 
 
-def input_stamp(path: str) -> InputStamp:
+def input_stamp(path: str, local: Path | None = None) -> InputStamp:
     """Size (bytes) and checksum of an input: the store's ETag/MD5 when it keeps one, else SHA-256 of
-    the bytes (a bag folder: of its files' names and bytes)."""
+    the bytes (a bag folder: of its files' names and bytes). ``local``: a local copy of a URL's bytes
+    (:func:`local_input`), hashed instead of reading the store again — same stamp."""
     if is_url(path):
         fs, inner = filesystem(path)
         info = fs.info(inner)
@@ -139,13 +140,17 @@ def input_stamp(path: str) -> InputStamp:
             for key in ("ETag", "etag", "md5Hash", "crc32c"):
                 if info.get(key):
                     return InputStamp(int(info.get("size") or 0), f"{key.lower()}:{str(info[key]).strip(chr(34))}")
+            if local is not None:
+                return input_stamp(str(local))
             h = hashlib.sha256()
             with fs.open(inner, "rb") as fh:
                 while block := fh.read(HASH_BLOCK):
                     h.update(block)
             return InputStamp(int(info.get("size") or 0), f"sha256:{h.hexdigest()}")
-        with local_input(path) as local:
+        if local is not None:
             return input_stamp(str(local))
+        with local_input(path) as copy:
+            return input_stamp(str(copy))
     p = Path(path)
     h = hashlib.sha256()
     if p.is_dir():
@@ -159,15 +164,17 @@ def input_stamp(path: str) -> InputStamp:
     return InputStamp(p.stat().st_size, f"sha256:{h.hexdigest()}")
 
 
-def input_stamp_in_thread(path: str) -> Callable[[], InputStamp]:
+def input_stamp_in_thread(path: str, local: Path) -> Callable[[], InputStamp]:
     """Start :func:`input_stamp` of ``path`` in a thread (hashlib releases the GIL: the SHA-256 of a 100 MB
     log, ~0.4 s, runs beside its read); the function returned waits for it and returns it or raises its
-    error."""
+    error. ``local`` is the path the read opens (:func:`local_input`): a URL's bytes are hashed from it, as
+    a store's file object may not be read from two threads at once (``memory://`` hands both the same
+    one)."""
     outcome: list[Any] = []
 
     def work() -> None:
         try:
-            outcome.append(input_stamp(path))
+            outcome.append(input_stamp(path, local if is_url(path) else None))
         except BaseException as exc:  # handed to the caller of the function returned
             outcome.append(exc)
 
