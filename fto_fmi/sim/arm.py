@@ -94,6 +94,9 @@ def simulate(robot: RobotModel, *, duration: float, dt: float, q0: np.ndarray,
     sd_q, sd_qd, sd_tau = np.sqrt([noise.q_var, noise.qd_var, noise.tau_var])
     q_m_prev: np.ndarray | None = None
     hs = dt / plant_substeps
+    t_arr = np.arange(steps) * dt  # t_k = k·dt, the same products as the loop's
+    # the reference at every t_k in one call (the same elementwise maths as one call per sample)
+    ref_q, ref_qd, _ = reference(t_arr) if reference is not None else (None, None, None)
 
     for k in range(steps):
         t = k * dt
@@ -104,9 +107,8 @@ def simulate(robot: RobotModel, *, duration: float, dt: float, q0: np.ndarray,
         else:
             qd_m = qd + sd_qd * rng.standard_normal(n) if sd_qd > 0 else qd.copy()
         q_m_prev = q_m
-        if controller is not None and reference is not None:
-            q_ref, qd_ref, _ = reference(t)
-            tau = controller(q_ref, qd_ref, q_m, qd_m, dt, robot)
+        if controller is not None and ref_q is not None and ref_qd is not None:
+            tau = controller(ref_q[k], ref_qd[k], q_m, qd_m, dt, robot)
         else:
             tau = np.zeros(n)
         tau_m = tau + sd_tau * rng.standard_normal(n) if sd_tau > 0 else tau.copy()
@@ -125,7 +127,6 @@ def simulate(robot: RobotModel, *, duration: float, dt: float, q0: np.ndarray,
         if not np.isfinite(x).all():
             raise ParameterError(f"simulate: the plant diverged at t={t:.4f} s; lower dt or the gains")
 
-    t_arr = np.arange(steps) * dt
     names = robot.joint_names
     samples = JointSamples(t_arr, out["q_m"], out["qd_m"], out["tau_m"], names, out["tau_d"], source=source)
     return SimRun(samples, out["q"], out["qd"], out["tau"], out["tau_d"])

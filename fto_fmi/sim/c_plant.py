@@ -110,6 +110,28 @@ def evaluate_profiles(fields: Sequence[CFields], n: int, t: np.ndarray, q: np.nd
     return out
 
 
+class InstantProfiles:
+    """:func:`evaluate_profiles` at one instant (t a float, q and q̇ of shape [n]) on buffers made once: the
+    same C call, without the per-call array making (the Python plant asks at every RK4 stage)."""
+
+    def __init__(self, fields: Sequence[CFields], n: int) -> None:
+        self._profs = _profiles(tuple(fields))
+        self._count, self._n = len(fields), n
+        self._t, self._q, self._qd, self._out = np.zeros(1), np.zeros(n), np.zeros(n), np.zeros(n)
+        self._ptrs = tuple(a.ctypes.data for a in (self._t, self._q, self._qd, self._out))
+        self._fn = _lib().fto_profiles_eval
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """τ_d [n] (N·m) at t (s), q [n] (rad), q̇ [n] (rad/s): a new array."""
+        self._t[0] = t
+        self._q[:] = q
+        self._qd[:] = qd
+        rc = self._fn(self._profs, self._count, self._n, 1, *self._ptrs, _MSG, core.MSG_LEN)
+        if rc != 0:
+            raise ParameterError(_MSG.value.decode(errors="replace"))
+        return self._out.copy()
+
+
 def plant_params(scenario: Scenario, seed: int = 0, noise: bool = True) -> core._PlantParams:
     """The C plant's parameters of ``scenario`` (every disturbance a C profile)."""
     return core.plant_params(scenario, seed, noise)

@@ -172,6 +172,7 @@ class Disturbances:
             if prof.joint != -1 and not 0 <= prof.joint < n:
                 raise ParameterError(f"disturbance {prof} acts on joint {prof.joint}, arm has {n} joints")
         self._c_fields = tuple(p.c_fields() for p in self.profiles if isinstance(p, _CProfile))
+        self._instant: object = None  # the C profiles' one-instant evaluator, made on first use
 
     def __call__(self, t: float | np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """τ_d (N·m) at t (s) and the state q, q̇ [..., n] (rad, rad/s), shape [..., n]."""
@@ -179,7 +180,7 @@ class Disturbances:
         c_fields = self._c_fields
         if t_arr.ndim == 0 and np.shape(q) == np.shape(qd) == (self.n,):  # one instant (the plant's stages)
             shape: tuple[int, ...] = (self.n,)
-            out = _eval_c(c_fields, self.n, t_arr, q, qd) if c_fields else np.zeros(shape)
+            out = self._at_instant(float(t_arr), q, qd) if c_fields else np.zeros(shape)
         else:
             shape = np.broadcast_shapes(t_arr.shape + (self.n,), np.shape(q), np.shape(qd))
             out = (_eval_c(c_fields, self.n, np.broadcast_to(t_arr, shape[:-1]), np.broadcast_to(q, shape),
@@ -192,6 +193,14 @@ class Disturbances:
             else:
                 out[..., prof.joint] += prof.value(t_arr, q, qd)
         return out
+
+    def _at_instant(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The C profiles' τ_d [n] (N·m) at one instant, on the buffers of one evaluator (same C call)."""
+        if self._instant is None:
+            from .c_plant import InstantProfiles
+
+            self._instant = InstantProfiles(self._c_fields, self.n)
+        return self._instant(t, q, qd)  # type: ignore[operator]
 
     def c_fields(self) -> list[CFields]:
         """The profiles as C ``fto_profile`` fields (every profile must be one the C plant knows)."""
