@@ -62,13 +62,13 @@ class Host:
     def call(self, fn: Any, *args: Any, **kwargs: Any) -> tuple[bool, Any]:
         """(True, result) or (False, None) when the FMU returned an error status — which must come with a
         logged error message."""
-        before = len(self.s.errors())
+        before = len(self.s.messages)  # the log only grows: what this call logged is what follows `before`
         self.calls += 1
         try:
             return True, fn(*args, **kwargs)
         except FMICallException:
             self.failed_calls += 1
-            if len(self.s.errors()) == before:
+            if not any(status >= 3 for status, _ in self.s.messages[before:]):  # no error message of its own
                 raise OracleFailure(f"{getattr(fn, '__name__', fn)}{args} failed without a logged message") from None
             return False, None
 
