@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -424,7 +425,8 @@ def test_c_sources_under_sanitizers(tmp_path) -> None:  # noqa: ANN001
     import subprocess
     from pathlib import Path
 
-    cc = shutil.which("gcc") or shutil.which("cc")
+    # $CC: conftest's cc_cache shim when set, so the objects are reused across runs while their sources stay
+    cc = shutil.which(os.environ.get("CC", "")) or shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         pytest.skip("no C compiler")
     from run_cache import built_once
@@ -444,7 +446,10 @@ def test_c_sources_under_sanitizers(tmp_path) -> None:  # noqa: ANN001
         assert build.returncode == 0, build.stderr
 
     # compiled once while the sources, this driver, the flags and the compiler stay the same
-    exe = built_once("asan-core-driver", [cc, *flags, SANITIZER_DRIVER], compile_driver) / "driver"
+    from cc_cache import REAL_ENV
+
+    real_cc = os.environ.get(REAL_ENV, cc)  # the compiler behind the shim (whose path changes with every run)
+    exe = built_once("asan-core-driver", [real_cc, *flags, SANITIZER_DRIVER], compile_driver) / "driver"
     res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120,
                          env={"ASAN_OPTIONS": "detect_leaks=1", "UBSAN_OPTIONS": "print_stacktrace=1"})
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stdout + res.stderr
