@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from oracle_cache import kept_run
 
 from fto_fmi import core
 from fto_fmi.errors import CoreError, ParameterError
@@ -30,7 +31,8 @@ def assert_runs_agree(c: SimRun, py: SimRun, tol: float = PLANT_TOL) -> None:
 
 def test_noiseless_paper_plant_matches_python(paper_run_noiseless: SimRun) -> None:
     c = core.simulate_arm_c(paper_scenario(), noise=False)
-    assert_runs_agree(c, paper_scenario().without_noise().run_python())
+    py = kept_run(__file__, "paper-noiseless", [], lambda: paper_scenario().without_noise().run_python())
+    assert_runs_agree(c, py)
     assert_runs_agree(c, paper_run_noiseless)  # the fixture is the C plant too (Scenario.run)
     assert np.abs(paper_run_noiseless.tau_d).max() == 14.0  # the disturbances are really on
 
@@ -52,7 +54,8 @@ def test_noiseless_plant_variants_match_python(variant: str) -> None:
     else:
         sc = replace(base, arm=Planar2Params(l1=0.7, l2=0.4, m1=1.2, m2=0.6, g0=9.81), dt=2e-3,
                      pid_bandwidth=15.0, move_time=1.5, q_end=(1.0, 0.3))
-    assert_runs_agree(core.simulate_arm_c(sc, noise=False), sc.without_noise().run_python())
+    py = kept_run(__file__, f"variant-{variant}", [variant], lambda: sc.without_noise().run_python())
+    assert_runs_agree(core.simulate_arm_c(sc, noise=False), py)
 
 
 def test_pid_gains_from_bandwidth_match_python() -> None:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracle_cache import kept_run
 
 from fto_fmi import core
 from fto_fmi.block import load_table
@@ -47,7 +48,7 @@ def test_scenario_run_on_the_c_plant_agrees_with_the_python_plant_with_noise(nam
     if name != "paper":
         sc = replace(sc, duration=3.0)  # both collisions (1.2, 2.6 s) and the whole contact are inside
     c = sc.run(seed=5)
-    py = sc.run_python(seed=5)
+    py = kept_run(__file__, f"noisy-{name}", [name, "seed 5"], lambda: sc.run_python(seed=5))
     assert c.samples.source == py.samples.source == f"scenario:{name}:seed5"
     assert (c.samples.tau - c.tau).std() == pytest.approx(0.1, rel=0.05)  # the noise is really on
     assert np.abs(c.tau_d).max() > 3.0  # and so is the disturbance

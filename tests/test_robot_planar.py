@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracle_cache import kept_run
 
 from fto_fmi.errors import ParameterError
 from fto_fmi.robots import Friction, Planar2Link, Planar2Params
@@ -56,10 +57,10 @@ def test_tau_p_and_tau_a_match_plant_trajectory(friction: Friction) -> None:
     q0 = np.array([0.0, np.pi / 4])
     ref = Quintic(tuple(q0), (np.pi / 3, np.pi / 2), 0.4)
     # 0.3 s (3001 samples): the move, both steps on and the first off; ~2700-3000 smooth samples
-    run = simulate(robot, duration=0.3, dt=dt, q0=q0, reference=ref,
-                   controller=PID.from_bandwidth(robot, q0, 20.0),
-                   disturbances=Disturbances(2, [Step(0, 1.5, 0.2, 0.3), Step(1, -0.7, 0.25)]),
-                   noise=Noise(velocity="sensor"), plant_substeps=4)
+    run = kept_run(__file__, f"trajectory-coulomb{int(friction.fc.any())}", [repr(friction)], lambda: simulate(
+        robot, duration=0.3, dt=dt, q0=q0, reference=ref, controller=PID.from_bandwidth(robot, q0, 20.0),
+        disturbances=Disturbances(2, [Step(0, 1.5, 0.2, 0.3), Step(1, -0.7, 0.25)]),
+        noise=Noise(velocity="sensor"), plant_substeps=4))
     q, qd, tau, tau_d = run.q, run.qd, run.tau, run.tau_d
     p = robot.momentum(q, qd)
     pdot = (p[2:] - p[:-2]) / (2 * dt)

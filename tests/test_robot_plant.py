@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from oracle_cache import kept_run
 
 pin = pytest.importorskip("pinocchio")
 
@@ -43,7 +44,8 @@ def _scenario(**kw: object) -> NLinkScenario:
 @pytest.mark.parametrize("controller", ["computed_torque", "pid"])
 def test_c_plant_matches_the_python_plant(controller: str, oracle_robot: URDFRobot) -> None:
     sc = _scenario(controller=controller)
-    c, py = sc.run(), sc.run(robot=oracle_robot, plant="python")
+    c = sc.run()
+    py = kept_run(__file__, f"panda-{controller}", [controller], lambda: sc.run(robot=oracle_robot, plant="python"))
     assert c.samples.t.shape == py.samples.t.shape == (501,)
     np.testing.assert_allclose(c.q, py.q, rtol=0, atol=Q_TOL)
     np.testing.assert_allclose(c.qd, py.qd, rtol=0, atol=Q_TOL * 1e3)  # rad/s: q over dt
@@ -119,7 +121,8 @@ def test_c_plant_matches_the_python_plant_on_a_random_12_joint_urdf() -> None:
     assert [type(make(c_robot)).__name__ for make in sc.disturbances] == ["LinkCollision", "LinkCollision"]
     sc = replace(sc, duration=0.4, move_time=0.5, noise=Noise(), disturbances=tuple(
         (lambda r, m=make: replace(m(r), onset=m(r).onset - 1.1, robot=r)) for make in sc.disturbances))
-    c, py = sc.run(robot=c_robot), sc.run(robot=pin_robot, plant="python")
+    c = sc.run(robot=c_robot)
+    py = kept_run(__file__, "chain12", [text], lambda: sc.run(robot=pin_robot, plant="python"))
     assert np.abs(c.tau_d).max() > 1.0 and np.abs(c.q[-1] - c.q[0]).max() > 0.05
     np.testing.assert_allclose(c.q, py.q, rtol=0, atol=Q_TOL)
     np.testing.assert_allclose(c.tau, py.tau, rtol=0, atol=TAU_TOL * 10)  # 12 joints, larger torques
