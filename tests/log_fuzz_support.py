@@ -287,12 +287,19 @@ class Finding:
     reason: str
 
 
+#: What the workers' forkserver imports once (the readers, the FTO, ``info``), so that a worker — a fork of
+#: that clean process, not of pytest — starts in milliseconds instead of importing them again (~2 s of CPU).
+PRELOAD = ("fto_fmi.analysis", "fto_fmi.cli.info", "fto_fmi.logs", "fto_fmi.capture", "fto_fmi.plausibility",
+           "log_fuzz_support")
+
+
 class Pool:
-    """Worker processes (spawned, so each starts clean) reading one file at a time with a time limit; a
-    worker that hangs is killed and replaced."""
+    """Worker processes (forks of a forkserver, so each starts clean, with the readers imported) reading one
+    file at a time with a time limit; a worker that hangs is killed and replaced."""
 
     def __init__(self, size: int) -> None:
-        self.ctx = mp.get_context("spawn")
+        self.ctx = mp.get_context("forkserver")
+        self.ctx.set_forkserver_preload(list(PRELOAD))  # no effect if this process's forkserver already runs
         self.workers: list[tuple[Any, Any]] = [self._start() for _ in range(size)]
 
     def _start(self) -> tuple[Any, Any]:
