@@ -8,6 +8,8 @@ list a message once in their DBC; :func:`node_frame_id` gives its ID at another 
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
@@ -29,11 +31,37 @@ def default_dbc_path() -> Path:
     return Path(str(resources.files("fto_fmi").joinpath("data", "arm.dbc")))
 
 
+#: Databases parsed by :func:`load_dbc`, by the names and SHA-256 of their files' bytes (most recent last).
+_PARSED: OrderedDict[tuple[tuple[str, bytes], ...], Database] = OrderedDict()
+_PARSED_MAX = 16
+
+
 def load_dbc(path: str | Path | None = None, extra: Sequence[str | Path] = ()) -> Database:
     """The cantools database of ``path`` (default: the packaged arm DBC) plus the messages of the ``extra``
     DBC files (e.g. a protocol's DBC unedited plus your own sensor frames); a bad file is a LogError naming
-    it, and so is a message that two files both define."""
+    it, and so is a message that two files both define.
+
+    Files with the same names and bytes as an earlier call give that call's database (parsing a DBC costs
+    ~20 ms, a log's read and ``info`` each load one): the same object, read-only for every user."""
     paths = [default_dbc_path() if path is None else Path(path), *(Path(p) for p in extra)]
+    try:
+        key: tuple[tuple[str, bytes], ...] | None = tuple(
+            (str(p), hashlib.sha256(p.read_bytes()).digest()) for p in paths)
+    except OSError:  # a missing or unreadable file: the parse below says which
+        key = None
+    if key is not None and key in _PARSED:
+        _PARSED.move_to_end(key)
+        return _PARSED[key]
+    db = _parse(paths)
+    if key is not None:
+        _PARSED[key] = db
+        while len(_PARSED) > _PARSED_MAX:
+            _PARSED.popitem(last=False)
+    return db
+
+
+def _parse(paths: Sequence[Path]) -> Database:
+    """The first DBC of ``paths`` parsed, the others' messages added (see :func:`load_dbc`)."""
     db: Database = None
     for p in paths:
         try:
