@@ -57,6 +57,7 @@ class Host:
         self.s = Slave(model, version, "fuzz").instantiate()
         self.calls = 0
         self.failed_calls = 0
+        self._fmi2_output_vrs: list[int] | None = None
 
     # ------------------------------------------------------------------ calls under the oracle
     def call(self, fn: Any, *args: Any, **kwargs: Any) -> tuple[bool, Any]:
@@ -83,8 +84,9 @@ class Host:
         if self.version == 3:
             vrs = [table.fmi3_vr(name) for name in OUTPUTS[self.model]]
             return self.s.fmu.getFloat64(vrs, nValues=sum(table.var(n).size for n in OUTPUTS[self.model]))
-        vrs = [vr for vr, var, _ in table.fmi2_vrs() if var.name in OUTPUTS[self.model]]
-        return self.s.fmu.getReal(vrs)
+        if self._fmi2_output_vrs is None:  # the table's value references do not change: listed once
+            self._fmi2_output_vrs = [vr for vr, var, _ in table.fmi2_vrs() if var.name in OUTPUTS[self.model]]
+        return self.s.fmu.getReal(self._fmi2_output_vrs)
 
     def time(self) -> float | None:
         if self.version == 3:
