@@ -48,7 +48,7 @@ from .joint_states import (
     clock_times,
     read_joint_states,
 )
-from .mcap_scan import MAGIC, MESSAGE_HEADER, McapScanner, MessageBatch, RawChunk
+from .mcap_scan import MAGIC, MESSAGE_HEADER, READ_THREADS, McapScanner, MessageBatch, RawChunk
 from .report import ReadReport
 
 __all__ = ["ESTIMATE_PREFIX", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "LIBRARY", "ROBOT_DESCRIPTION_TOPIC",
@@ -608,7 +608,8 @@ def read_mcap(path: str | Path, *, topic: str | None = None, ground_truth_topic:
     """
     path = Path(path)
     report = report or ReadReport(str(path))
-    scanner = McapScanner(path, report, allow_truncated=allow_truncated, reuse_buffer=True, counts=True)
+    scanner = McapScanner(path, report, allow_truncated=allow_truncated, reuse_buffer=True, counts=True,
+                          threads=READ_THREADS)
     return read_joint_states(path, [(str(path), lambda _keep: scanner)], topic=topic,
                              ground_truth_topic=ground_truth_topic, joints=joints, clock=clock,
                              cutoff_hz=cutoff_hz, report=report, fmt="mcap", complete=lambda: scanner.complete)

@@ -12,8 +12,11 @@ Damage: bad magic → :class:`LogError`; a file that ends inside a record (a rec
 
 from __future__ import annotations
 
+import os
 import struct
+from collections import deque
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -32,6 +35,9 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 
 OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 0x07, 0x0C, 0x0F
 #: Message record: opcode u8, length u64, channel u16, sequence u32, log_time u64, publish_time u64, data
 MESSAGE_HEADER = 31
+#: Worker threads a JointState read decompresses chunks in, ahead of the decoding (one per core, up to 2:
+#: the main thread decodes meanwhile).
+READ_THREADS = max(min(os.cpu_count() or 1, 2), 1)
 #: Largest record this reader loads (a corrupt length field must not allocate the machine away).
 RECORD_LIMIT = 1 << 30
 
@@ -41,6 +47,8 @@ except ImportError:  # pragma: no cover - isal is a dependency; a platform witho
     from zlib import crc32
 
 _BQ = struct.Struct("<BQ")
+#: A step of the scan (:meth:`McapScanner._steps`): its kind and what it needs.
+_Step = tuple[str, Any]
 _UNKNOWN: Any = object()  #: MessageBatch.runs_cache before it is computed
 
 
@@ -189,6 +197,61 @@ def _decompress(compression: str, data: bytes, size: int, where: str) -> bytes:
     raise LogError(f"{where}: unsupported chunk compression {compression!r} (zstd, lz4 or none)")
 
 
+def _zstd_into(data: memoryview, size: int, holder: list[bytearray]) -> memoryview | None:
+    """A zstd chunk decompressed into the reused buffer ``holder[0]`` (a larger one replaces it when it
+    is too small; no fresh pages per chunk), or None when it does not decompress to exactly ``size``
+    bytes — then :func:`_decompress` decompresses it again and names the problem as it always has."""
+    import zstandard
+
+    if len(holder[0]) < size:
+        holder[0] = bytearray(max(size, 1))
+    out = memoryview(holder[0])[:size]
+    try:
+        with zstandard.ZstdDecompressor().stream_reader(data, read_size=max(len(data), 1)) as reader:
+            done = 0
+            while done < size:
+                got = reader.readinto(out[done:])
+                if not got:
+                    return None
+                done += got
+            if reader.read(1):
+                return None  # more than the header says
+    except Exception:  # noqa: BLE001 - zstandard raises its own and ValueError; the fallback names it
+        return None
+    return out
+
+
+def _inflate(compression: str, data: memoryview, size: int, holder: list[bytearray] | None
+             ) -> bytes | memoryview | None:
+    """A chunk's records decompressed (in a worker thread: zstandard and lz4 release the GIL), or None
+    when they do not decompress to exactly ``size`` bytes (the scan then decompresses in line and names
+    the damage as without workers)."""
+    try:
+        if compression == "zstd" and holder is not None:
+            return _zstd_into(data, size, holder)
+        out = _decompress(compression, bytes(data), size, "")
+    except Exception:  # noqa: BLE001 - any failure is named by the in-line decompression
+        return None
+    return out if len(out) == size else None
+
+
+def _submit(pool: ThreadPoolExecutor, content: bytes, holder: list[bytearray] | None
+            ) -> Future[bytes | memoryview | None] | None:
+    """The chunk record ``content`` decompressing in ``pool``; None when it needs no worker (stored
+    uncompressed, an unknown compression, a malformed header: :meth:`McapScanner._chunk` says so)."""
+    try:
+        _start, _end, size, _crc = struct.unpack_from("<QQQI", content, 0)
+        (clen,) = struct.unpack_from("<I", content, 28)
+        compression = content[32:32 + clen].decode()
+        (dlen,) = struct.unpack_from("<Q", content, 32 + clen)
+    except (struct.error, UnicodeDecodeError):
+        return None
+    start = 40 + clen
+    if size > RECORD_LIMIT or start + dlen > len(content) or compression not in ("zstd", "lz4"):
+        return None
+    return pool.submit(_inflate, compression, memoryview(content)[start:start + dlen], size, holder)
+
+
 @dataclass
 class RawChunk:
     """A chunk passed through undecoded (``raw_chunks=True``): its record content, still compressed, and
@@ -234,7 +297,7 @@ class McapScanner:
 
     def __init__(self, path: str | Path, report: ReadReport | None = None, *,
                  allow_truncated: bool = False, raw_chunks: bool = False, reuse_buffer: bool = False,
-                 counts: bool = False) -> None:
+                 counts: bool = False, threads: int = 0) -> None:
         self.path = Path(path)
         self.raw_chunks = raw_chunks  #: yield indexed chunks of known channels as RawChunk, undecoded
         self.report = report or ReadReport(str(path))
@@ -247,7 +310,11 @@ class McapScanner:
         #: is done with a chunk's batches (copies out what it keeps) before it asks for the next item
         self.reuse_buffer = reuse_buffer
         self.counts = counts  #: first yield the summary's :class:`MessageCounts`, when the file has one
-        self._buffer: bytearray | None = None
+        self._holder = [bytearray()]  #: the reused buffer (a list: a worker may replace a small one)
+        #: worker threads decompressing the next chunks while the current one is used (0: none, in line)
+        self.threads = max(int(threads), 0)
+        #: chunks decompressed ahead of the one in use (each a reused buffer with ``reuse_buffer``)
+        self.read_ahead = max(self.threads, 1) + 1
 
     def _truncated(self, where: int, what: str) -> None:
         msg = (f"{self.path}: file ends inside {what} at byte {where} (after {self.messages_seen} "
@@ -271,10 +338,53 @@ class McapScanner:
             fh.close()
 
     def _scan(self, fh: BinaryIO) -> Iterator[Item]:
+        """The items of the file's records in order; with :attr:`threads`, the next chunks are read ahead
+        and decompressed in a thread pool while the current one's items are used (each chunk is still
+        checked and yielded in file order, so the first damage met is the error raised, as without)."""
+        if self.threads <= 0:
+            for step in self._steps(fh):
+                yield from self._run(step, None)
+            return
+        pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="mcap-inflate")
+        ahead: deque[tuple[_Step, Future[bytes | memoryview | None] | None]] = deque()
+        steps = self._steps(fh)
+        ring: list[list[bytearray]] = []  # reused buffers: one per chunk in flight, one for the chunk in use
+        slot = 0
+        try:
+            while True:
+                while len(ahead) <= self.read_ahead:
+                    step = next(steps, None)
+                    if step is None:
+                        break
+                    job = None
+                    if step[0] == "chunk" and not self.raw_chunks:
+                        if self.reuse_buffer and len(ring) < self.read_ahead + 1:
+                            ring.append([bytearray()])
+                        job = _submit(pool, step[1][0], ring[slot] if self.reuse_buffer else None)
+                        slot = (slot + 1) % (self.read_ahead + 1)
+                    ahead.append((step, job))
+                    if step[0] in ("end", "error"):
+                        break
+                if not ahead:
+                    return
+                step, job = ahead.popleft()
+                yield from self._run(step, job)
+                if step[0] in ("end", "error"):
+                    return
+        finally:
+            for _step, job in ahead:  # (a job running writes into a ring buffer: let it finish first)
+                if job is not None:
+                    job.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def _steps(self, fh: BinaryIO) -> Iterator[_Step]:
+        """The file's records as steps for :meth:`_run`, read ahead of their use; damage found while
+        reading is a step too (raised when its turn comes, after every record before it)."""
         magic = fh.read(8)
         if magic != MAGIC:
-            raise LogError(f"{self.path}: not an MCAP file (bad magic bytes {magic[:8]!r}); "
-                           "check the file name and format")
+            yield ("error", LogError(f"{self.path}: not an MCAP file (bad magic bytes {magic[:8]!r}); "
+                                     "check the file name and format"))
+            return
         pos = 8
         pending: tuple[bytes, int] | None = None   # a chunk waiting for the message indexes after it
         indexes: list[bytes] = []
@@ -282,49 +392,74 @@ class McapScanner:
             head = fh.read(9)
             if len(head) < 9:
                 if pending is not None:  # its indexes may be cut off: walk it instead
-                    yield from self._chunk(pending[0], pending[1], None)
-                self._truncated(pos, "the data section (no footer)" if not head else "a record header")
+                    yield ("chunk", (pending[0], pending[1], None))
+                yield ("end", (pos, "the data section (no footer)" if not head else "a record header"))
                 return
             opcode, length = _BQ.unpack(head)
             if length > RECORD_LIMIT:
-                raise LogError(f"{self.path}: record at byte {pos} claims {length} bytes; the file is "
-                               "damaged")
+                yield ("error", LogError(f"{self.path}: record at byte {pos} claims {length} bytes; the file "
+                                         "is damaged"))
+                return
             content = fh.read(length)
             if len(content) < length:
                 if pending is not None:
-                    yield from self._chunk(pending[0], pending[1], None)
-                self._truncated(pos, f"a record (opcode 0x{opcode:02x})")
+                    yield ("chunk", (pending[0], pending[1], None))
+                yield ("end", (pos, f"a record (opcode 0x{opcode:02x})"))
                 return
             if opcode == OP_MESSAGE_INDEX and pending is not None:
                 indexes.append(content)
                 pos += 9 + length
                 continue
             if pending is not None:
-                yield from self._pending(pending, indexes)
+                yield ("chunk", (pending[0], pending[1], indexes))
                 pending, indexes = None, []
             if opcode == OP_FOOTER:
-                self.complete = True
+                yield ("end", None)
                 return
             if opcode in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
-                yield self._small(opcode, content, pos)
+                yield ("small", (opcode, content, pos))
             elif opcode == OP_MESSAGE:
                 if length < 22:
-                    raise LogError(f"{self.path}: message record at byte {pos} too short; the file is damaged")
-                buf = np.frombuffer(head + content, dtype=np.uint8)
-                self.messages_seen += 1
-                yield _batch(buf, [0], pos)
+                    yield ("error", LogError(f"{self.path}: message record at byte {pos} too short; the file "
+                                             "is damaged"))
+                    return
+                yield ("message", (head + content, pos))
             elif opcode == OP_CHUNK:
                 pending = (content, pos)
             pos += 9 + length
 
-    def _pending(self, pending: tuple[bytes, int], indexes: list[bytes]) -> Iterator[Item]:
+    def _run(self, step: _Step, job: Future[bytes | memoryview | None] | None) -> Iterator[Item]:
+        """The items of one step of :meth:`_steps` (``job``: its chunk being decompressed, if any)."""
+        kind, arg = step
+        if kind == "small":
+            yield self._small(*arg)
+        elif kind == "message":
+            buf = np.frombuffer(arg[0], dtype=np.uint8)
+            self.messages_seen += 1
+            yield _batch(buf, [0], arg[1])
+        elif kind == "chunk":
+            content, pos, indexes = arg
+            if indexes is None:
+                yield from self._chunk(content, pos, None, job)
+            else:
+                yield from self._pending((content, pos), indexes, job)
+        elif kind == "end":
+            if arg is None:
+                self.complete = True
+            else:
+                self._truncated(*arg)
+        else:
+            raise arg
+
+    def _pending(self, pending: tuple[bytes, int], indexes: list[bytes],
+                 job: Future[bytes | memoryview | None] | None = None) -> Iterator[Item]:
         if self.raw_chunks and indexes and all(
                 len(c) >= 6 and struct.unpack_from("<H", c, 0)[0] in self._known for c in indexes):
             raw = RawChunk(pending[0], pending[1], indexes)
             self.messages_seen += sum(raw.channel_counts().values())
             yield raw
         else:
-            yield from self._chunk(pending[0], pending[1], indexes)
+            yield from self._chunk(pending[0], pending[1], indexes, job)
 
     def expand(self, raw: RawChunk) -> Iterator[Item]:
         """The records of a :class:`RawChunk`, decoded as if ``raw_chunks`` were off."""
@@ -364,7 +499,8 @@ class McapScanner:
             return None
         return off, np.concatenate(times).view(np.int64)[order]
 
-    def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None) -> Iterator[Item]:
+    def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None,
+               job: Future[bytes | memoryview | None] | None = None) -> Iterator[Item]:
         where = f"{self.path}: chunk at byte {pos}"
         try:
             _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
@@ -377,8 +513,10 @@ class McapScanner:
         if size > RECORD_LIMIT or data_start + dlen > len(content):
             raise LogError(f"{where}: malformed chunk header; the file is damaged")
         raw: bytes | memoryview | None = None
-        if self.reuse_buffer and compression == "zstd":
-            raw = self._into_buffer(memoryview(content)[data_start:data_start + dlen], size)
+        if job is not None:  # decompressed in the pool (None there: damaged, named below as always)
+            raw = job.result()
+        elif self.reuse_buffer and compression == "zstd":
+            raw = _zstd_into(memoryview(content)[data_start:data_start + dlen], size, self._holder)
         if raw is None:
             raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
         if len(raw) != size:
@@ -417,29 +555,6 @@ class McapScanner:
             off = end
         if offsets:
             yield self._emit(raw, offsets, pos)
-
-    def _into_buffer(self, data: memoryview, size: int) -> memoryview | None:
-        """A zstd chunk decompressed into the reused buffer (no fresh pages per chunk), or None when it does
-        not decompress to exactly ``size`` bytes — then :func:`_decompress` decompresses it again and names
-        the problem as it always has."""
-        import zstandard
-
-        if self._buffer is None or len(self._buffer) < size:
-            self._buffer = bytearray(max(size, 1))
-        out = memoryview(self._buffer)[:size]
-        try:
-            with zstandard.ZstdDecompressor().stream_reader(data, read_size=max(len(data), 1)) as reader:
-                done = 0
-                while done < size:
-                    got = reader.readinto(out[done:])
-                    if not got:
-                        return None
-                    done += got
-                if reader.read(1):
-                    return None  # more than the header says
-        except Exception:  # noqa: BLE001 - zstandard raises its own and ValueError; the fallback names it
-            return None
-        return out
 
     def _emit(self, raw: bytes | memoryview, offsets: list[int], pos: int) -> MessageBatch:
         self.messages_seen += len(offsets)
