@@ -19,7 +19,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..errors import LogError
-from .strided import even_runs, strided
+from .strided import even_runs
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 STRING = "std_msgs/msg/String"
@@ -202,26 +202,42 @@ def _runs_cached(structural: bytes) -> tuple[tuple[int, int], ...]:
     return tuple((int(idx[a]), int(idx[b - 1]) + 1) for a, b in zip(starts, ends, strict=True))
 
 
-def _runs(structural: np.ndarray) -> tuple[tuple[int, int], ...]:
-    """(start, stop) byte ranges of the structural bytes (consecutive indices grouped)."""
-    return _runs_cached(np.asarray(structural, dtype=np.int64).tobytes())
+@dataclass(frozen=True)
+class _RecordView:
+    """One JointState layout as a NumPy structured dtype over a message's bytes (fields need not be
+    aligned; records are viewed with any stride): the structural runs as unsigned words of 8, 4, 2 or 1
+    bytes (a run's last word may overlap the one before it) compared with the template's, the stamp's
+    two words, and each non-empty float64 array as raw bytes (copied as they are, no float work). (A
+    fixed-width byte-string field would compare a run in one operation, but NumPy's string comparison
+    costs ~40x a word's on equal strings.)"""
+
+    dtype: np.dtype
+    checks: tuple[tuple[str, object], ...]  #: (field, template value) of every structural run
+    arrays: tuple[str | None, ...]          #: field of position, velocity, effort (None: empty)
 
 
 @lru_cache(maxsize=64)
-def _template_words(template: bytes, runs: tuple[tuple[int, int], ...]
-                    ) -> tuple[tuple[int, np.dtype, np.unsignedinteger], ...]:
-    """The structural bytes of a template as (offset, dtype, value) words of 8, 4, 2 or 1 bytes that cover
-    every structural byte (a run's last word may overlap the one before it)."""
-    words = []
-    for lo, hi in runs:
+def _record_view(template: bytes, structural: bytes, offsets: tuple[int, ...], counts: tuple[int, ...],
+                 little_endian: bool) -> _RecordView:
+    end = "<" if little_endian else ">"
+    names, formats, at = ["sec", "nsec"], [end + "i4", end + "u4"], [4, 8]
+    checks: list[tuple[str, object]] = []
+    for lo, hi in _runs_cached(structural):
         width = next(w for w in (8, 4, 2, 1) if w <= hi - lo)
-        offsets = list(range(lo, hi - width + 1, width))
-        if offsets[-1] + width < hi:
-            offsets.append(hi - width)  # overlapping the previous word: still every byte compared
-        for off in offsets:
-            dtype = np.dtype(f"<u{width}")
-            words.append((off, dtype, dtype.type(int.from_bytes(template[off:off + width], "little"))))
-    return tuple(words)
+        starts = list(range(lo, hi - width + 1, width))
+        if starts[-1] + width < hi:
+            starts.append(hi - width)  # overlapping the word before it: still every byte compared
+        for at_byte in starts:
+            fmt, name = f"<u{width}", f"s{at_byte}"
+            names.append(name), formats.append(fmt), at.append(at_byte)
+            checks.append((name, np.frombuffer(template, dtype=fmt, count=1, offset=at_byte)[0]))
+    arrays: list[str | None] = []
+    for k, (off, count) in enumerate(zip(offsets, counts, strict=True)):
+        if count:
+            names.append(f"a{k}"), formats.append(f"V{8 * count}"), at.append(off)
+        arrays.append(f"a{k}" if count else None)
+    dtype = np.dtype({"names": names, "formats": formats, "offsets": at, "itemsize": len(template)})
+    return _RecordView(dtype, tuple(checks), tuple(arrays))
 
 
 def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
@@ -234,12 +250,12 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
     Returns (match [B] bool: the message has exactly this shape — every structural byte equals the
     template's, stamps_ns [B] int64, [position, velocity, effort] each [B, count] float64); stamps and
     values are meaningful only where ``match``. Evenly spaced runs of messages (how a recorder writes a
-    chunk) are read through strided views: the structural bytes as words XOR-ed with the template's and
-    OR-ed together per message (0: the shape matches), the stamp words and each array copied straight
-    into the results; an irregular layout is gathered into rows first. ``runs``: ``even_runs(starts)``
-    when the caller has it (None: irregular), True to compute it here. ``out``: (stamps [B] int64,
-    [position, velocity, effort] each a C-contiguous [B, count] float64) to decode into instead of fresh
-    arrays (returned as the stamps and values; rows that do not match hold meaningless bytes).
+    chunk) are read through one strided structured view each (:class:`_RecordView`): each structural
+    word compared with the template's, the stamp words and each array copied straight into the results;
+    an irregular layout is gathered into rows first. ``runs``: ``even_runs(starts)`` when the caller has
+    it (None: irregular), True to compute it here. ``out``: (stamps [B] int64, [position, velocity,
+    effort] each a C-contiguous [B, count] float64) to decode into instead of fresh arrays (returned as
+    the stamps and values; rows that do not match hold meaningless bytes).
     """
     starts = np.asarray(starts, dtype=np.int64)
     b = int(starts.size)
@@ -248,10 +264,10 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
     if runs is None:  # irregular: gather rows [B, size] (one copy), then they are one even run
         rows = np.ascontiguousarray(buf[starts[:, None] + np.arange(layout.size)])
         return decode_at(rows.reshape(-1), np.arange(b, dtype=np.int64) * layout.size, layout, out=out)
-    end = "<" if layout.little_endian else ">"
-    words = _template_words(layout.template, _runs(layout.structural))
-    differ = np.zeros(b, dtype=np.uint64)
-    scratch = np.empty(b, dtype=np.uint64)
+    view = _record_view(layout.template, np.asarray(layout.structural, dtype=np.int64).tobytes(),
+                        layout.offsets, layout.counts, layout.little_endian)
+    match = np.empty(b, dtype=bool)
+    same = np.empty(b, dtype=bool)
     nsec = np.empty(b, dtype=np.int64)
     if out is None:
         sec = np.empty(b, dtype=np.int64)
@@ -263,23 +279,26 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
             raise ValueError("decode_at: out arrays do not fit the batch and layout")
     raw = [v.view(f"V{8 * v.shape[1]}").reshape(b) if v.shape[1] else None for v in values]
     for first, count, stride in runs:
-        base = int(starts[first])
         rows = slice(first, first + count)
-        acc, tmp = differ[rows], scratch[rows]
-        for off, dtype, value in words:
-            np.bitwise_xor(strided(buf, base + off, count, stride, dtype), value, out=tmp, casting="unsafe")
-            acc |= tmp
-        sec[rows] = strided(buf, base + 4, count, stride, end + "i4")
-        nsec[rows] = strided(buf, base + 8, count, stride, end + "u4")
-        for dest, off, width in zip(raw, layout.offsets, layout.counts, strict=True):
-            if dest is not None:  # the 8·width bytes as they are (no per-element float work)
-                dest[rows] = strided(buf, base + off, count, stride, f"V{8 * width}")
+        rec = np.ndarray((count,), dtype=view.dtype, buffer=buf, offset=int(starts[first]), strides=(stride,))
+        ok, tmp = match[rows], same[rows]
+        for k, (name, value) in enumerate(view.checks):
+            np.equal(rec[name], value, out=ok if k == 0 else tmp)
+            if k:
+                ok &= tmp
+        sec[rows] = rec["sec"]
+        nsec[rows] = rec["nsec"]
+        for dest, name in zip(raw, view.arrays, strict=True):
+            if dest is not None and name is not None:  # the 8·count bytes as they are
+                dest[rows] = rec[name]
+    if not view.checks:
+        match[:] = True
     if not layout.little_endian:  # copied as they are: to native byte order
         for v in values:
             v.byteswap(inplace=True)
     sec *= 1_000_000_000
     sec += nsec
-    return differ == 0, sec, values
+    return match, sec, values
 
 
 def decode_batch(rows: np.ndarray, layout: Layout
