@@ -235,12 +235,76 @@ def _inflate(compression: str, data: memoryview, size: int, holder: list[bytearr
     return out if len(out) == size else None
 
 
-def _submit(pool: ThreadPoolExecutor, content: bytes, holder: list[bytearray] | None
-            ) -> Future[bytes | memoryview | None] | None:
+def _indexed(raw: bytes | memoryview, indexes: list[bytes], known: set[int] | frozenset[int]
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(record offsets in file order, log times) from the chunk's message indexes, or None when they
+    cannot be trusted (a channel not in ``known``, an offset that is not a message record)."""
+    offs, times = [], []
+    for content in indexes:
+        if len(content) < 6:
+            return None
+        cid, nbytes = struct.unpack_from("<HI", content, 0)
+        if cid not in known or nbytes % 16 or 6 + nbytes > len(content):
+            return None
+        pairs = np.frombuffer(content, dtype="<u8", count=nbytes // 8, offset=6).reshape(-1, 2)
+        times.append(pairs[:, 0])
+        offs.append(pairs[:, 1])
+    if not offs:
+        return None
+    off = np.concatenate(offs).view(np.int64)  # (a fresh array: viewed, not copied; < 0 is refused)
+    order = np.argsort(off, kind="stable")
+    off = off[order]
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    if off.size and (off[0] < 0 or off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
+        return None
+    return off, np.concatenate(times).view(np.int64)[order]
+
+
+def _indexed_batch(raw: bytes | memoryview, indexes: list[bytes] | None, known: set[int] | frozenset[int],
+                   pos: int) -> MessageBatch | None:
+    """The chunk's messages located through its message indexes (no record walk), or None when the
+    indexes cannot be trusted (:func:`_indexed`; records outside the chunk or overlapping)."""
+    located = _indexed(raw, indexes, known) if indexes else None
+    if located is None:
+        return None
+    batch = _batch(np.frombuffer(raw, dtype=np.uint8), located[0], pos, located[1])
+    ends = batch.offsets + MESSAGE_HEADER + batch.sizes
+    if (batch.sizes >= 0).all() and (ends[:-1] <= batch.offsets[1:]).all() and ends[-1] <= len(raw):
+        return batch
+    return None
+
+
+@dataclass
+class _Prepared:
+    """A chunk a worker decompressed, whose CRC matched (or it has none): its records and, when its
+    message indexes could be trusted with the channels known before it, its batch (else None)."""
+
+    raw: bytes | memoryview
+    batch: MessageBatch | None
+
+
+def _prepare(compression: str, data: memoryview, size: int, crc: int, holder: list[bytearray] | None,
+             indexes: list[bytes] | None, known: frozenset[int], pos: int) -> _Prepared | bytes | memoryview | None:
+    """A worker's share of a chunk: decompressed (None: it does not decompress to ``size`` bytes), CRC
+    checked (a mismatch: the bare records, for the scan to name), then located through its indexes.
+    The channels ``known`` are those defined before the chunk at the top level of the file: a subset of
+    what the scan knows when the chunk's turn comes, so a batch found here is the one it would find."""
+    raw = _inflate(compression, data, size, holder)
+    if raw is None or (crc and crc32(raw) != crc):
+        return raw
+    try:
+        return _Prepared(raw, _indexed_batch(raw, indexes, known, pos))
+    except Exception:  # noqa: BLE001 - (never expected) the scan then redoes the chunk in line
+        return raw
+
+
+def _submit(pool: ThreadPoolExecutor, chunk: tuple[bytes, int, list[bytes] | None, frozenset[int]],
+            holder: list[bytearray] | None) -> Future[_Prepared | bytes | memoryview | None] | None:
     """The chunk record ``content`` decompressing in ``pool``; None when it needs no worker (stored
     uncompressed, an unknown compression, a malformed header: :meth:`McapScanner._chunk` says so)."""
+    content, pos, indexes, known = chunk
     try:
-        _start, _end, size, _crc = struct.unpack_from("<QQQI", content, 0)
+        _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
         (clen,) = struct.unpack_from("<I", content, 28)
         compression = content[32:32 + clen].decode()
         (dlen,) = struct.unpack_from("<Q", content, 32 + clen)
@@ -249,7 +313,8 @@ def _submit(pool: ThreadPoolExecutor, content: bytes, holder: list[bytearray] | 
     start = 40 + clen
     if size > RECORD_LIMIT or start + dlen > len(content) or compression not in ("zstd", "lz4"):
         return None
-    return pool.submit(_inflate, compression, memoryview(content)[start:start + dlen], size, holder)
+    return pool.submit(_prepare, compression, memoryview(content)[start:start + dlen], size, crc, holder,
+                       indexes, known, pos)
 
 
 @dataclass
@@ -346,7 +411,7 @@ class McapScanner:
                 yield from self._run(step, None)
             return
         pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="mcap-inflate")
-        ahead: deque[tuple[_Step, Future[bytes | memoryview | None] | None]] = deque()
+        ahead: deque[tuple[_Step, Future[_Prepared | bytes | memoryview | None] | None]] = deque()
         steps = self._steps(fh)
         ring: list[list[bytearray]] = []  # reused buffers: one per chunk in flight, one for the chunk in use
         slot = 0
@@ -360,7 +425,7 @@ class McapScanner:
                     if step[0] == "chunk" and not self.raw_chunks:
                         if self.reuse_buffer and len(ring) < self.read_ahead + 1:
                             ring.append([bytearray()])
-                        job = _submit(pool, step[1][0], ring[slot] if self.reuse_buffer else None)
+                        job = _submit(pool, step[1], ring[slot] if self.reuse_buffer else None)
                         slot = (slot + 1) % (self.read_ahead + 1)
                     ahead.append((step, job))
                     if step[0] in ("end", "error"):
@@ -388,11 +453,12 @@ class McapScanner:
         pos = 8
         pending: tuple[bytes, int] | None = None   # a chunk waiting for the message indexes after it
         indexes: list[bytes] = []
+        known: frozenset[int] = frozenset()  # channel ids defined so far at the top level
         while True:
             head = fh.read(9)
             if len(head) < 9:
                 if pending is not None:  # its indexes may be cut off: walk it instead
-                    yield ("chunk", (pending[0], pending[1], None))
+                    yield ("chunk", (pending[0], pending[1], None, known))
                 yield ("end", (pos, "the data section (no footer)" if not head else "a record header"))
                 return
             opcode, length = _BQ.unpack(head)
@@ -403,7 +469,7 @@ class McapScanner:
             content = fh.read(length)
             if len(content) < length:
                 if pending is not None:
-                    yield ("chunk", (pending[0], pending[1], None))
+                    yield ("chunk", (pending[0], pending[1], None, known))
                 yield ("end", (pos, f"a record (opcode 0x{opcode:02x})"))
                 return
             if opcode == OP_MESSAGE_INDEX and pending is not None:
@@ -411,12 +477,14 @@ class McapScanner:
                 pos += 9 + length
                 continue
             if pending is not None:
-                yield ("chunk", (pending[0], pending[1], indexes))
+                yield ("chunk", (pending[0], pending[1], indexes, known))
                 pending, indexes = None, []
             if opcode == OP_FOOTER:
                 yield ("end", None)
                 return
             if opcode in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
+                if opcode == OP_CHANNEL and len(content) >= 2:  # (its id: the record's first field)
+                    known = known | {struct.unpack_from("<H", content, 0)[0]}
                 yield ("small", (opcode, content, pos))
             elif opcode == OP_MESSAGE:
                 if length < 22:
@@ -428,7 +496,7 @@ class McapScanner:
                 pending = (content, pos)
             pos += 9 + length
 
-    def _run(self, step: _Step, job: Future[bytes | memoryview | None] | None) -> Iterator[Item]:
+    def _run(self, step: _Step, job: Future[_Prepared | bytes | memoryview | None] | None) -> Iterator[Item]:
         """The items of one step of :meth:`_steps` (``job``: its chunk being decompressed, if any)."""
         kind, arg = step
         if kind == "small":
@@ -438,7 +506,7 @@ class McapScanner:
             self.messages_seen += 1
             yield _batch(buf, [0], arg[1])
         elif kind == "chunk":
-            content, pos, indexes = arg
+            content, pos, indexes, _known = arg
             if indexes is None:
                 yield from self._chunk(content, pos, None, job)
             else:
@@ -452,7 +520,7 @@ class McapScanner:
             raise arg
 
     def _pending(self, pending: tuple[bytes, int], indexes: list[bytes],
-                 job: Future[bytes | memoryview | None] | None = None) -> Iterator[Item]:
+                 job: Future[_Prepared | bytes | memoryview | None] | None = None) -> Iterator[Item]:
         if self.raw_chunks and indexes and all(
                 len(c) >= 6 and struct.unpack_from("<H", c, 0)[0] in self._known for c in indexes):
             raw = RawChunk(pending[0], pending[1], indexes)
@@ -476,31 +544,8 @@ class McapScanner:
             self._known.add(record.id)
         return record  # type: ignore[return-value]
 
-    def _indexed(self, raw: bytes | memoryview, indexes: list[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
-        """(record offsets in file order, log times) from the chunk's message indexes, or None when they
-        cannot be trusted (a channel not yet defined, an offset that is not a message record)."""
-        offs, times = [], []
-        for content in indexes:
-            if len(content) < 6:
-                return None
-            cid, nbytes = struct.unpack_from("<HI", content, 0)
-            if cid not in self._known or nbytes % 16 or 6 + nbytes > len(content):
-                return None
-            pairs = np.frombuffer(content, dtype="<u8", count=nbytes // 8, offset=6).reshape(-1, 2)
-            times.append(pairs[:, 0])
-            offs.append(pairs[:, 1])
-        if not offs:
-            return None
-        off = np.concatenate(offs).view(np.int64)  # (a fresh array: viewed, not copied; < 0 is refused)
-        order = np.argsort(off, kind="stable")
-        off = off[order]
-        buf = np.frombuffer(raw, dtype=np.uint8)
-        if off.size and (off[0] < 0 or off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
-            return None
-        return off, np.concatenate(times).view(np.int64)[order]
-
     def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None,
-               job: Future[bytes | memoryview | None] | None = None) -> Iterator[Item]:
+               job: Future[_Prepared | bytes | memoryview | None] | None = None) -> Iterator[Item]:
         where = f"{self.path}: chunk at byte {pos}"
         try:
             _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
@@ -513,26 +558,29 @@ class McapScanner:
         if size > RECORD_LIMIT or data_start + dlen > len(content):
             raise LogError(f"{where}: malformed chunk header; the file is damaged")
         raw: bytes | memoryview | None = None
+        prepared: _Prepared | None = None
         if job is not None:  # decompressed in the pool (None there: damaged, named below as always)
-            raw = job.result()
+            got = job.result()
+            if isinstance(got, _Prepared):
+                prepared, raw = got, got.raw
+            else:
+                raw = got
         elif self.reuse_buffer and compression == "zstd":
             raw = _zstd_into(memoryview(content)[data_start:data_start + dlen], size, self._holder)
         if raw is None:
             raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
         if len(raw) != size:
             raise LogError(f"{where}: decompressed to {len(raw)} bytes, header says {size}; damaged")
-        if crc and crc32(raw) != crc:
+        if prepared is None and crc and crc32(raw) != crc:
             raise LogError(f"{where}: CRC mismatch; the file is damaged")
-        located = self._indexed(raw, indexes) if indexes else None
-        if located is not None:
-            batch = _batch(np.frombuffer(raw, dtype=np.uint8), located[0], pos, located[1])
-            ends = batch.offsets + MESSAGE_HEADER + batch.sizes
-            # trust the index only if its records lie inside the chunk without overlapping
-            if (batch.sizes >= 0).all() and (ends[:-1] <= batch.offsets[1:]).all() and ends[-1] <= len(raw):
-                self.indexed_chunks += 1
-                self.messages_seen += len(batch)
-                yield batch
-                return
+        batch = prepared.batch if prepared is not None else None
+        if batch is None:
+            batch = _indexed_batch(raw, indexes, self._known, pos)
+        if batch is not None:
+            self.indexed_chunks += 1
+            self.messages_seen += len(batch)
+            yield batch
+            return
         offsets: list[int] = []
         off, n = 0, len(raw)
         unpack = _BQ.unpack_from
