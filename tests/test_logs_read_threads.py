@@ -16,6 +16,7 @@ from __future__ import annotations
 import struct
 import threading
 from collections.abc import Iterator
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ from mcap.records import Channel, Schema
 
 from fto_fmi.errors import LogError
 from fto_fmi.logs import cdr, read_mcap
-from fto_fmi.logs.joint_states import JointStateCollector
+from fto_fmi.logs.joint_states import JointStateCollector, decode_ahead
 from fto_fmi.logs.mcap_scan import McapScanner, MessageBatch
 from fto_fmi.logs.report import ReadReport
 
@@ -99,13 +100,20 @@ def _write_rosbags(folder: Path) -> Path:
     return mcap
 
 
-def _collect(path: Path, kind: str, threads: int) -> dict[str, JointStateCollector]:
-    """Every JointState topic of ``path`` through collectors of ``kind`` ('fast' or 'generic')."""
+def _collect(path: Path, kind: str, threads: int, ahead: list[int] | None = None
+             ) -> dict[str, JointStateCollector]:
+    """Every JointState topic of ``path`` through collectors of ``kind`` ('fast' or 'generic'), the
+    workers decoding ahead as ``read_joint_states`` has them; ``ahead`` gets the messages they decoded."""
     collectors: dict[str, JointStateCollector] = {}
     by_channel: dict[int, JointStateCollector] = {}
     schemas: dict[int, Schema] = {}
     report = ReadReport(str(path))
-    for item in McapScanner(path, report, reuse_buffer=True, threads=threads):
+    scanner = McapScanner(path, report, reuse_buffer=True, threads=threads)
+    scanner.prepare = partial(decode_ahead, by_channel)
+    for item in scanner:
+        if isinstance(item, MessageBatch) and ahead is not None:
+            ahead.append(sum(len(sub) for sub in {id(b): b for b in (item, *item.selected.values())}.values()
+                             if sub.prepared is not None))
         if isinstance(item, Schema):
             schemas[item.id] = item
         elif isinstance(item, Channel):
@@ -130,7 +138,10 @@ def _groups(coll: JointStateCollector) -> dict[tuple, tuple[bytes, ...]]:
     return out
 
 
-def _assert_fast_equals_general(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def _assert_fast_equals_general(path: Path, monkeypatch: pytest.MonkeyPatch, ahead_expected: bool) -> None:
+    """``ahead_expected``: the workers get chunks to decompress after the first layouts are known (else
+    nothing is decoded ahead: chunks stored uncompressed need no worker, a one-chunk log's first chunk
+    comes before any layout is known)."""
     one_by_one = []
     real = cdr.parse_joint_state
 
@@ -139,7 +150,8 @@ def _assert_fast_equals_general(path: Path, monkeypatch: pytest.MonkeyPatch) -> 
         return real(data, where)
 
     monkeypatch.setattr(cdr, "parse_joint_state", counting)
-    fast = _collect(path, "fast", threads=2)
+    ahead: list[int] = []
+    fast = _collect(path, "fast", threads=2, ahead=ahead)
     monkeypatch.undo()
     general = _collect(path, "generic", threads=0)
     assert fast.keys() == general.keys() and fast
@@ -151,19 +163,25 @@ def _assert_fast_equals_general(path: Path, monkeypatch: pytest.MonkeyPatch) -> 
         assert len(want) >= 2 if topic == "/ground_truth/tau_ext" else len(want) >= 5
         for key in want:
             assert got[key] == want[key], (topic, key)
-    # the fallback took only the messages whose layout was new in their batch; the rest went strided
-    assert 0 < len(one_by_one) < sum(c.seen for c in fast.values()) // 10
+    # the fallback took only the messages whose layout was new in their batch; the rest went strided,
+    # most of them decoded ahead by the workers
+    total = sum(c.seen for c in fast.values())
+    assert 0 < len(one_by_one) < total // 10
+    assert sum(ahead) > total // 2 if ahead_expected else sum(ahead) == 0
 
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_fast_read_equals_mcap_ros2_decoder_on_its_writers_log(tmp_path: Path, compression: str,
                                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    _assert_fast_equals_general(_write_ros2(tmp_path / "ros2.mcap", compression), monkeypatch)
+    _assert_fast_equals_general(_write_ros2(tmp_path / "ros2.mcap", compression), monkeypatch,
+                                compression != "none")
 
 
 def test_fast_read_equals_mcap_ros2_decoder_on_a_rosbags_log(tmp_path: Path,
                                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    _assert_fast_equals_general(_write_rosbags(tmp_path / "bag"), monkeypatch)
+    path = _write_rosbags(tmp_path / "bag")
+    assert sum(1 for item in McapScanner(path) if isinstance(item, MessageBatch)) == 1  # one chunk
+    _assert_fast_equals_general(path, monkeypatch, False)
 
 
 def test_read_mcap_with_workers_equals_without(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

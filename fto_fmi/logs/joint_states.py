@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +41,7 @@ from . import cdr
 from .assemble import T0_KEY, finish_samples, relative_seconds
 from .clock import Clock, check_clock, choose_times
 from .json_guard import load_json
-from .mcap_scan import MESSAGE_HEADER, MessageBatch, MessageCounts
+from .mcap_scan import MESSAGE_HEADER, McapScanner, MessageBatch, MessageCounts
 from .report import ReadReport
 from .strided import gather
 
@@ -358,8 +359,12 @@ class JointStateCollector:
         if idx.size == 0:
             return
         every = idx.size == b
-        match, st, (p, v, e) = cdr.decode_at(batch.buf, batch.offsets[idx] + MESSAGE_HEADER, layout,
-                                             batch.runs() if every else True)
+        ahead = _decoded_ahead(batch, layout) if every else None
+        if ahead is not None:
+            match, st, (p, v, e) = ahead
+        else:
+            match, st, (p, v, e) = cdr.decode_at(batch.buf, batch.offsets[idx] + MESSAGE_HEADER, layout,
+                                                 batch.runs() if every else True)
         if match.all():
             good = idx
         elif match.any():
@@ -377,8 +382,17 @@ class JointStateCollector:
         decoded arrays), in message order; True when every message matched ``layout`` (else nothing is
         kept and the caller decodes as usual)."""
         index, stamps, log_times, p, v, e = room
-        match, _st, _values = cdr.decode_at(batch.buf, batch.offsets + MESSAGE_HEADER, layout, batch.runs(),
-                                            out=(stamps, [p, v, e]))
+        ahead = _decoded_ahead(batch, layout)
+        if ahead is not None:  # decoded by a scanner's worker: copied in if it all matched
+            match, st, values = ahead
+            if not match.all():
+                return False
+            stamps[:] = st
+            for dest, src in zip((p, v, e), values, strict=True):
+                dest[:] = src
+        else:
+            match, _st, _values = cdr.decode_at(batch.buf, batch.offsets + MESSAGE_HEADER, layout, batch.runs(),
+                                                out=(stamps, [p, v, e]))
         if not match.all():
             return False  # (the reserved rows are overwritten by the next batch)
         np.add(np.arange(len(batch), dtype=np.int64), k0, out=index)
@@ -479,6 +493,34 @@ class JointStateCollector:
         return chosen, st, lt, pos, vel, eff
 
 
+def _decoded_ahead(batch: MessageBatch, layout: cdr.Layout
+                   ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]] | None:
+    """What :func:`decode_ahead` decoded for this batch with exactly ``layout`` (what
+    :func:`cdr.decode_at` returns for it: the same bytes, the same layout), else None."""
+    ahead = batch.prepared
+    if ahead is None or ahead[0] is not layout:
+        return None
+    return ahead[1]  # type: ignore[no-any-return]
+
+
+def decode_ahead(by_channel: Mapping[int, JointStateCollector], batch: MessageBatch) -> None:
+    """A scanner worker's head start (:attr:`McapScanner.prepare`): each channel's messages in ``batch``
+    of a fast collector, all of one byte length with a layout known, decoded with the first layout known
+    for it — the one the collector tries first (``sub.prepared = (layout, decode_at's result)``). The
+    collector uses the result only for that very layout (:func:`_decoded_ahead`), so what is read here
+    from the collectors (which the main thread changes meanwhile) may be stale without harm."""
+    for cid in batch.channels():
+        coll = by_channel.get(cid)
+        if coll is None or coll.kind != "fast":
+            continue
+        sub = batch.select(cid)
+        if len(sub) == 0 or int(sub.sizes.min()) != int(sub.sizes.max()):
+            continue
+        known = coll.layouts.get(int(sub.sizes[0]))
+        if known:  # (only ever appended to: the first stays the first)
+            sub.prepared = (known[0], cdr.decode_at(sub.buf, sub.offsets + MESSAGE_HEADER, known[0], sub.runs()))
+
+
 def collector_kind(channel: Channel, schema: Schema | None) -> str | None:
     """How a channel can be read as JointState: 'fast', 'generic', 'rosbags', 'json', or None (it cannot)."""
     if channel.message_encoding == "json":
@@ -554,7 +596,10 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
         strings: dict[int, str] = {}
         keep_ids: set[int] = set()
         hints: dict[int, int] = {}  # channel id → messages the summary announces
-        for item in make_items(keep_ids):
+        items = make_items(keep_ids)
+        if isinstance(items, McapScanner) and items.threads:  # workers decode ahead what they can
+            items.prepare = partial(decode_ahead, by_channel)
+        for item in items:
             if isinstance(item, Schema):
                 schemas[item.id] = item
             elif isinstance(item, Channel):
@@ -590,7 +635,7 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
             elif isinstance(item, MessageCounts):
                 hints = item.by_channel
             elif isinstance(item, MessageBatch):
-                for cid in np.flatnonzero(np.bincount(item.channel_ids)).tolist():
+                for cid in item.channels():
                     if cid in by_channel:
                         by_channel[cid].add(item.select(cid), report)
                     elif cid in strings:

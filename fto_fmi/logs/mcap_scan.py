@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import struct
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -66,6 +66,11 @@ class MessageBatch:
     file_offset: int         #: where the chunk record starts in the file, bytes
     #: :func:`~fto_fmi.logs.strided.even_runs` of ``offsets`` once known (None: irregular)
     runs_cache: Any = field(default=_UNKNOWN, repr=False, compare=False)
+    #: :meth:`select` results by channel id, once made (a worker may make them ahead: :meth:`split`)
+    selected: dict[int, MessageBatch] = field(default_factory=dict, repr=False, compare=False)
+    #: what a reader's worker-side hook (:attr:`McapScanner.prepare`) worked out ahead for this batch
+    #: (e.g. its messages decoded), for the reader to use or ignore; None: nothing
+    prepared: Any = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return int(self.offsets.size)
@@ -79,11 +84,22 @@ class MessageBatch:
 
     def select(self, channel_id: int) -> MessageBatch:
         """The messages of one channel, in file order."""
+        got = self.selected.get(channel_id)
+        if got is not None:
+            return got
         keep = self.channel_ids == channel_id
         if keep.all():
             return self
-        return MessageBatch(self.buf, self.offsets[keep], self.channel_ids[keep], self.log_times[keep],
-                            self.sizes[keep], self.file_offset)
+        got = MessageBatch(self.buf, self.offsets[keep], self.channel_ids[keep], self.log_times[keep],
+                           self.sizes[keep], self.file_offset)
+        self.selected[channel_id] = got
+        return got
+
+    def channels(self) -> list[int]:
+        """The channel ids of the batch's messages, ascending."""
+        if len(self) and int(self.channel_ids.min()) == int(self.channel_ids.max()):
+            return [int(self.channel_ids[0])]
+        return np.flatnonzero(np.bincount(self.channel_ids)).tolist()  # type: ignore[no-any-return]
 
     def payload(self, i: int) -> bytes:
         """Message data of record i."""
@@ -284,22 +300,36 @@ class _Prepared:
 
 
 def _prepare(compression: str, data: memoryview, size: int, crc: int, holder: list[bytearray] | None,
-             indexes: list[bytes] | None, known: frozenset[int], pos: int) -> _Prepared | bytes | memoryview | None:
+             indexes: list[bytes] | None, known: frozenset[int], pos: int,
+             prepare: Callable[[MessageBatch], None] | None = None) -> _Prepared | bytes | memoryview | None:
     """A worker's share of a chunk: decompressed (None: it does not decompress to ``size`` bytes), CRC
     checked (a mismatch: the bare records, for the scan to name), then located through its indexes.
-    The channels ``known`` are those defined before the chunk at the top level of the file: a subset of
-    what the scan knows when the chunk's turn comes, so a batch found here is the one it would find."""
+    The channels ``known`` are those defined before the chunk at the top level of the file and those the
+    scan knew when it handed the chunk out: a subset of what it knows when the chunk's turn comes, so a
+    batch found here is the one it would find.
+    The batch is split by channel (each with its runs) and handed to the reader's ``prepare`` hook."""
     raw = _inflate(compression, data, size, holder)
     if raw is None or (crc and crc32(raw) != crc):
         return raw
     try:
-        return _Prepared(raw, _indexed_batch(raw, indexes, known, pos))
+        batch = _indexed_batch(raw, indexes, known, pos)
     except Exception:  # noqa: BLE001 - (never expected) the scan then redoes the chunk in line
         return raw
+    if batch is not None:
+        for cid in batch.channels():
+            batch.select(cid).runs()
+        if prepare is not None:
+            try:
+                prepare(batch)
+            except Exception:  # noqa: BLE001 - a hook's failure costs only its head start
+                for sub in (batch, *batch.selected.values()):
+                    sub.prepared = None
+    return _Prepared(raw, batch)
 
 
 def _submit(pool: ThreadPoolExecutor, chunk: tuple[bytes, int, list[bytes] | None, frozenset[int]],
-            holder: list[bytearray] | None) -> Future[_Prepared | bytes | memoryview | None] | None:
+            holder: list[bytearray] | None, prepare: Callable[[MessageBatch], None] | None = None
+            ) -> Future[_Prepared | bytes | memoryview | None] | None:
     """The chunk record ``content`` decompressing in ``pool``; None when it needs no worker (stored
     uncompressed, an unknown compression, a malformed header: :meth:`McapScanner._chunk` says so)."""
     content, pos, indexes, known = chunk
@@ -314,7 +344,7 @@ def _submit(pool: ThreadPoolExecutor, chunk: tuple[bytes, int, list[bytes] | Non
     if size > RECORD_LIMIT or start + dlen > len(content) or compression not in ("zstd", "lz4"):
         return None
     return pool.submit(_prepare, compression, memoryview(content)[start:start + dlen], size, crc, holder,
-                       indexes, known, pos)
+                       indexes, known, pos, prepare)
 
 
 @dataclass
@@ -376,6 +406,9 @@ class McapScanner:
         self.reuse_buffer = reuse_buffer
         self.counts = counts  #: first yield the summary's :class:`MessageCounts`, when the file has one
         self._holder = [bytearray()]  #: the reused buffer (a list: a worker may replace a small one)
+        #: a reader's hook run in the worker on each batch it locates ahead (sets ``batch.prepared``;
+        #: must only read shared state, and its result must be one the reader checks before use)
+        self.prepare: Callable[[MessageBatch], None] | None = None
         #: worker threads decompressing the next chunks while the current one is used (0: none, in line)
         self.threads = max(int(threads), 0)
         #: chunks decompressed ahead of the one in use (each a reused buffer with ``reuse_buffer``)
@@ -425,7 +458,9 @@ class McapScanner:
                     if step[0] == "chunk" and not self.raw_chunks:
                         if self.reuse_buffer and len(ring) < self.read_ahead + 1:
                             ring.append([bytearray()])
-                        job = _submit(pool, step[1], ring[slot] if self.reuse_buffer else None)
+                        content, pos, indexes, known = step[1]  # + channels met inside earlier chunks
+                        job = _submit(pool, (content, pos, indexes, known | frozenset(self._known)),
+                                      ring[slot] if self.reuse_buffer else None, self.prepare)
                         slot = (slot + 1) % (self.read_ahead + 1)
                     ahead.append((step, job))
                     if step[0] in ("end", "error"):
