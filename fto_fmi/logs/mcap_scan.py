@@ -5,6 +5,13 @@ size). Messages are not decoded here: each chunk becomes a :class:`MessageBatch`
 bytes plus NumPy arrays of record offsets, channel ids, log times and payload lengths) that readers slice
 with vectorised operations. Used by the JointState reader, by :meth:`McapWriter.copy_from` and by ``info``.
 
+With ``threads`` (the JointState reader's :data:`READ_THREADS`), the next chunks are read ahead (a few
+chunks in memory, not one) and decompressed, CRC-checked and located through their message indexes in a
+thread pool (zstandard, lz4 and NumPy's loops release the GIL), where a reader's hook
+(:attr:`McapScanner.prepare`) may also decode them ahead; chunks are still handed out, and their damage
+raised, in file order — the first damaged chunk's one-line error, after every item before it, as without
+workers (a worker that fails leaves the chunk to the scan, which names the damage as it always has).
+
 Damage: bad magic → :class:`LogError`; a file that ends inside a record (a recorder killed mid-write) →
 :class:`LogError` naming the byte offset, or, with ``allow_truncated=True``, a counted warning
 (``truncated``) and the complete records before it.
