@@ -335,3 +335,28 @@ def test_a_scan_left_early_stops_its_workers(tmp_path: Path) -> None:
     assert len(first_batch) and _workers()
     scan.close()  # type: ignore[attr-defined]
     assert not _workers()
+
+
+def test_a_failing_head_start_hook_changes_nothing(tmp_path: Path) -> None:
+    """A reader's worker-side hook that raises (here after marking the batch) costs only its head start:
+    the items are the same as without workers, none keeps the hook's mark."""
+    path = tmp_path / "hook.mcap"
+    _many_chunks(path)
+    calls = []
+
+    def failing(batch: MessageBatch) -> None:
+        calls.append(len(batch))
+        batch.prepared = "half done"
+        raise RuntimeError("hook failed")
+
+    scanner = McapScanner(path, reuse_buffer=True, threads=2)
+    scanner.prepare = failing
+    got = []
+    for item in scanner:
+        if isinstance(item, MessageBatch):
+            assert item.prepared is None
+            got.append((item.offsets.tobytes(), item.channel_ids.tobytes(), item.sizes.tobytes()))
+    want = [(i.offsets.tobytes(), i.channel_ids.tobytes(), i.sizes.tobytes())
+            for i in McapScanner(path, reuse_buffer=True) if isinstance(i, MessageBatch)]
+    assert got == want and 0 < len(calls) <= len(want)  # (chunks before their channels are known: in line)
+    assert not _workers()
