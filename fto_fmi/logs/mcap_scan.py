@@ -5,6 +5,13 @@ size). Messages are not decoded here: each chunk becomes a :class:`MessageBatch`
 bytes plus NumPy arrays of record offsets, channel ids, log times and payload lengths) that readers slice
 with vectorised operations. Used by the JointState reader, by :meth:`McapWriter.copy_from` and by ``info``.
 
+With ``threads`` (the JointState reader's :data:`READ_THREADS`), the next chunks are read ahead (a few
+chunks in memory, not one) and decompressed, CRC-checked and located through their message indexes in a
+thread pool (zstandard, lz4 and NumPy's loops release the GIL), where a reader's hook
+(:attr:`McapScanner.prepare`) may also decode them ahead; chunks are still handed out, and their damage
+raised, in file order — the first damaged chunk's one-line error, after every item before it, as without
+workers (a worker that fails leaves the chunk to the scan, which names the damage as it always has).
+
 Damage: bad magic → :class:`LogError`; a file that ends inside a record (a recorder killed mid-write) →
 :class:`LogError` naming the byte offset, or, with ``allow_truncated=True``, a counted warning
 (``truncated``) and the complete records before it.
@@ -12,8 +19,11 @@ Damage: bad magic → :class:`LogError`; a file that ends inside a record (a rec
 
 from __future__ import annotations
 
+import os
 import struct
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -32,6 +42,9 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 
 OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 0x07, 0x0C, 0x0F
 #: Message record: opcode u8, length u64, channel u16, sequence u32, log_time u64, publish_time u64, data
 MESSAGE_HEADER = 31
+#: Worker threads a JointState read decompresses chunks in, ahead of the decoding (one per core, up to 2:
+#: the main thread decodes meanwhile).
+READ_THREADS = max(min(os.cpu_count() or 1, 2), 1)
 #: Largest record this reader loads (a corrupt length field must not allocate the machine away).
 RECORD_LIMIT = 1 << 30
 
@@ -41,6 +54,8 @@ except ImportError:  # pragma: no cover - isal is a dependency; a platform witho
     from zlib import crc32
 
 _BQ = struct.Struct("<BQ")
+#: A step of the scan (:meth:`McapScanner._steps`): its kind and what it needs.
+_Step = tuple[str, Any]
 _UNKNOWN: Any = object()  #: MessageBatch.runs_cache before it is computed
 
 
@@ -58,6 +73,11 @@ class MessageBatch:
     file_offset: int         #: where the chunk record starts in the file, bytes
     #: :func:`~fto_fmi.logs.strided.even_runs` of ``offsets`` once known (None: irregular)
     runs_cache: Any = field(default=_UNKNOWN, repr=False, compare=False)
+    #: :meth:`select` results by channel id, once made (a worker may make them ahead: :meth:`split`)
+    selected: dict[int, MessageBatch] = field(default_factory=dict, repr=False, compare=False)
+    #: what a reader's worker-side hook (:attr:`McapScanner.prepare`) worked out ahead for this batch
+    #: (e.g. its messages decoded), for the reader to use or ignore; None: nothing
+    prepared: Any = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return int(self.offsets.size)
@@ -71,11 +91,22 @@ class MessageBatch:
 
     def select(self, channel_id: int) -> MessageBatch:
         """The messages of one channel, in file order."""
+        got = self.selected.get(channel_id)
+        if got is not None:
+            return got
         keep = self.channel_ids == channel_id
         if keep.all():
             return self
-        return MessageBatch(self.buf, self.offsets[keep], self.channel_ids[keep], self.log_times[keep],
-                            self.sizes[keep], self.file_offset)
+        got = MessageBatch(self.buf, self.offsets[keep], self.channel_ids[keep], self.log_times[keep],
+                           self.sizes[keep], self.file_offset)
+        self.selected[channel_id] = got
+        return got
+
+    def channels(self) -> list[int]:
+        """The channel ids of the batch's messages, ascending."""
+        if len(self) and int(self.channel_ids.min()) == int(self.channel_ids.max()):
+            return [int(self.channel_ids[0])]
+        return np.flatnonzero(np.bincount(self.channel_ids)).tolist()  # type: ignore[no-any-return]
 
     def payload(self, i: int) -> bytes:
         """Message data of record i."""
@@ -189,6 +220,140 @@ def _decompress(compression: str, data: bytes, size: int, where: str) -> bytes:
     raise LogError(f"{where}: unsupported chunk compression {compression!r} (zstd, lz4 or none)")
 
 
+def _zstd_into(data: memoryview, size: int, holder: list[bytearray]) -> memoryview | None:
+    """A zstd chunk decompressed into the reused buffer ``holder[0]`` (a larger one replaces it when it
+    is too small; no fresh pages per chunk), or None when it does not decompress to exactly ``size``
+    bytes — then :func:`_decompress` decompresses it again and names the problem as it always has."""
+    import zstandard
+
+    if len(holder[0]) < size:
+        holder[0] = bytearray(max(size, 1))
+    out = memoryview(holder[0])[:size]
+    try:
+        with zstandard.ZstdDecompressor().stream_reader(data, read_size=max(len(data), 1)) as reader:
+            done = 0
+            while done < size:
+                got = reader.readinto(out[done:])
+                if not got:
+                    return None
+                done += got
+            if reader.read(1):
+                return None  # more than the header says
+    except Exception:  # noqa: BLE001 - zstandard raises its own and ValueError; the fallback names it
+        return None
+    return out
+
+
+def _inflate(compression: str, data: memoryview, size: int, holder: list[bytearray] | None
+             ) -> bytes | memoryview | None:
+    """A chunk's records decompressed (in a worker thread: zstandard and lz4 release the GIL), or None
+    when they do not decompress to exactly ``size`` bytes (the scan then decompresses in line and names
+    the damage as without workers)."""
+    try:
+        if compression == "zstd" and holder is not None:
+            return _zstd_into(data, size, holder)
+        out = _decompress(compression, bytes(data), size, "")
+    except Exception:  # noqa: BLE001 - any failure is named by the in-line decompression
+        return None
+    return out if len(out) == size else None
+
+
+def _indexed(raw: bytes | memoryview, indexes: list[bytes], known: set[int] | frozenset[int]
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(record offsets in file order, log times) from the chunk's message indexes, or None when they
+    cannot be trusted (a channel not in ``known``, an offset that is not a message record)."""
+    offs, times = [], []
+    for content in indexes:
+        if len(content) < 6:
+            return None
+        cid, nbytes = struct.unpack_from("<HI", content, 0)
+        if cid not in known or nbytes % 16 or 6 + nbytes > len(content):
+            return None
+        pairs = np.frombuffer(content, dtype="<u8", count=nbytes // 8, offset=6).reshape(-1, 2)
+        times.append(pairs[:, 0])
+        offs.append(pairs[:, 1])
+    if not offs:
+        return None
+    off = np.concatenate(offs).view(np.int64)  # (a fresh array: viewed, not copied; < 0 is refused)
+    order = np.argsort(off, kind="stable")
+    off = off[order]
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    if off.size and (off[0] < 0 or off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
+        return None
+    return off, np.concatenate(times).view(np.int64)[order]
+
+
+def _indexed_batch(raw: bytes | memoryview, indexes: list[bytes] | None, known: set[int] | frozenset[int],
+                   pos: int) -> MessageBatch | None:
+    """The chunk's messages located through its message indexes (no record walk), or None when the
+    indexes cannot be trusted (:func:`_indexed`; records outside the chunk or overlapping)."""
+    located = _indexed(raw, indexes, known) if indexes else None
+    if located is None:
+        return None
+    batch = _batch(np.frombuffer(raw, dtype=np.uint8), located[0], pos, located[1])
+    ends = batch.offsets + MESSAGE_HEADER + batch.sizes
+    if (batch.sizes >= 0).all() and (ends[:-1] <= batch.offsets[1:]).all() and ends[-1] <= len(raw):
+        return batch
+    return None
+
+
+@dataclass
+class _Prepared:
+    """A chunk a worker decompressed, whose CRC matched (or it has none): its records and, when its
+    message indexes could be trusted with the channels known before it, its batch (else None)."""
+
+    raw: bytes | memoryview
+    batch: MessageBatch | None
+
+
+def _prepare(compression: str, data: memoryview, size: int, crc: int, holder: list[bytearray] | None,
+             indexes: list[bytes] | None, known: frozenset[int], pos: int,
+             prepare: Callable[[MessageBatch], None] | None = None) -> _Prepared | bytes | memoryview | None:
+    """A worker's share of a chunk: decompressed (None: it does not decompress to ``size`` bytes), CRC
+    checked (a mismatch: the bare records, for the scan to name), then located through its indexes.
+    The channels ``known`` are those defined before the chunk at the top level of the file and those the
+    scan knew when it handed the chunk out: a subset of what it knows when the chunk's turn comes, so a
+    batch found here is the one it would find.
+    The batch is split by channel (each with its runs) and handed to the reader's ``prepare`` hook."""
+    raw = _inflate(compression, data, size, holder)
+    if raw is None or (crc and crc32(raw) != crc):
+        return raw
+    try:
+        batch = _indexed_batch(raw, indexes, known, pos)
+    except Exception:  # noqa: BLE001 - (never expected) the scan then redoes the chunk in line
+        return raw
+    if batch is not None:
+        for cid in batch.channels():
+            batch.select(cid).runs()
+        if prepare is not None:
+            try:
+                prepare(batch)
+            except Exception:  # noqa: BLE001 - a hook's failure costs only its head start
+                for sub in (batch, *batch.selected.values()):
+                    sub.prepared = None
+    return _Prepared(raw, batch)
+
+
+def _submit(pool: ThreadPoolExecutor, chunk: tuple[bytes, int, list[bytes] | None, frozenset[int]],
+            holder: list[bytearray] | None, prepare: Callable[[MessageBatch], None] | None = None
+            ) -> Future[_Prepared | bytes | memoryview | None] | None:
+    """The chunk record ``content`` decompressing in ``pool``; None when it needs no worker (stored
+    uncompressed, an unknown compression, a malformed header: :meth:`McapScanner._chunk` says so)."""
+    content, pos, indexes, known = chunk
+    try:
+        _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
+        (clen,) = struct.unpack_from("<I", content, 28)
+        compression = content[32:32 + clen].decode()
+        (dlen,) = struct.unpack_from("<Q", content, 32 + clen)
+    except (struct.error, UnicodeDecodeError):
+        return None
+    start = 40 + clen
+    if size > RECORD_LIMIT or start + dlen > len(content) or compression not in ("zstd", "lz4"):
+        return None
+    return pool.submit(_prepare, compression, memoryview(content)[start:start + dlen], size, crc, holder,
+                       indexes, known, pos, prepare)
+
+
 @dataclass
 class RawChunk:
     """A chunk passed through undecoded (``raw_chunks=True``): its record content, still compressed, and
@@ -234,7 +399,7 @@ class McapScanner:
 
     def __init__(self, path: str | Path, report: ReadReport | None = None, *,
                  allow_truncated: bool = False, raw_chunks: bool = False, reuse_buffer: bool = False,
-                 counts: bool = False) -> None:
+                 counts: bool = False, threads: int = 0) -> None:
         self.path = Path(path)
         self.raw_chunks = raw_chunks  #: yield indexed chunks of known channels as RawChunk, undecoded
         self.report = report or ReadReport(str(path))
@@ -247,7 +412,14 @@ class McapScanner:
         #: is done with a chunk's batches (copies out what it keeps) before it asks for the next item
         self.reuse_buffer = reuse_buffer
         self.counts = counts  #: first yield the summary's :class:`MessageCounts`, when the file has one
-        self._buffer: bytearray | None = None
+        self._holder = [bytearray()]  #: the reused buffer (a list: a worker may replace a small one)
+        #: a reader's hook run in the worker on each batch it locates ahead (sets ``batch.prepared``;
+        #: must only read shared state, and its result must be one the reader checks before use)
+        self.prepare: Callable[[MessageBatch], None] | None = None
+        #: worker threads decompressing the next chunks while the current one is used (0: none, in line)
+        self.threads = max(int(threads), 0)
+        #: chunks decompressed ahead of the one in use (each a reused buffer with ``reuse_buffer``)
+        self.read_ahead = max(self.threads, 1) + 1
 
     def _truncated(self, where: int, what: str) -> None:
         msg = (f"{self.path}: file ends inside {what} at byte {where} (after {self.messages_seen} "
@@ -271,60 +443,133 @@ class McapScanner:
             fh.close()
 
     def _scan(self, fh: BinaryIO) -> Iterator[Item]:
+        """The items of the file's records in order; with :attr:`threads`, the next chunks are read ahead
+        and decompressed in a thread pool while the current one's items are used (each chunk is still
+        checked and yielded in file order, so the first damage met is the error raised, as without)."""
+        if self.threads <= 0:
+            for step in self._steps(fh):
+                yield from self._run(step, None)
+            return
+        pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="mcap-inflate")
+        ahead: deque[tuple[_Step, Future[_Prepared | bytes | memoryview | None] | None]] = deque()
+        steps = self._steps(fh)
+        ring: list[list[bytearray]] = []  # reused buffers: one per chunk in flight, one for the chunk in use
+        slot = 0
+        try:
+            while True:
+                while len(ahead) <= self.read_ahead:
+                    step = next(steps, None)
+                    if step is None:
+                        break
+                    job = None
+                    if step[0] == "chunk" and not self.raw_chunks:
+                        if self.reuse_buffer and len(ring) < self.read_ahead + 1:
+                            ring.append([bytearray()])
+                        content, pos, indexes, known = step[1]  # + channels met inside earlier chunks
+                        job = _submit(pool, (content, pos, indexes, known | frozenset(self._known)),
+                                      ring[slot] if self.reuse_buffer else None, self.prepare)
+                        slot = (slot + 1) % (self.read_ahead + 1)
+                    ahead.append((step, job))
+                    if step[0] in ("end", "error"):
+                        break
+                if not ahead:
+                    return
+                step, job = ahead.popleft()
+                yield from self._run(step, job)
+                if step[0] in ("end", "error"):
+                    return
+        finally:
+            for _step, job in ahead:  # (a job running writes into a ring buffer: let it finish first)
+                if job is not None:
+                    job.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def _steps(self, fh: BinaryIO) -> Iterator[_Step]:
+        """The file's records as steps for :meth:`_run`, read ahead of their use; damage found while
+        reading is a step too (raised when its turn comes, after every record before it)."""
         magic = fh.read(8)
         if magic != MAGIC:
-            raise LogError(f"{self.path}: not an MCAP file (bad magic bytes {magic[:8]!r}); "
-                           "check the file name and format")
+            yield ("error", LogError(f"{self.path}: not an MCAP file (bad magic bytes {magic[:8]!r}); "
+                                     "check the file name and format"))
+            return
         pos = 8
         pending: tuple[bytes, int] | None = None   # a chunk waiting for the message indexes after it
         indexes: list[bytes] = []
+        known: frozenset[int] = frozenset()  # channel ids defined so far at the top level
         while True:
             head = fh.read(9)
             if len(head) < 9:
                 if pending is not None:  # its indexes may be cut off: walk it instead
-                    yield from self._chunk(pending[0], pending[1], None)
-                self._truncated(pos, "the data section (no footer)" if not head else "a record header")
+                    yield ("chunk", (pending[0], pending[1], None, known))
+                yield ("end", (pos, "the data section (no footer)" if not head else "a record header"))
                 return
             opcode, length = _BQ.unpack(head)
             if length > RECORD_LIMIT:
-                raise LogError(f"{self.path}: record at byte {pos} claims {length} bytes; the file is "
-                               "damaged")
+                yield ("error", LogError(f"{self.path}: record at byte {pos} claims {length} bytes; the file "
+                                         "is damaged"))
+                return
             content = fh.read(length)
             if len(content) < length:
                 if pending is not None:
-                    yield from self._chunk(pending[0], pending[1], None)
-                self._truncated(pos, f"a record (opcode 0x{opcode:02x})")
+                    yield ("chunk", (pending[0], pending[1], None, known))
+                yield ("end", (pos, f"a record (opcode 0x{opcode:02x})"))
                 return
             if opcode == OP_MESSAGE_INDEX and pending is not None:
                 indexes.append(content)
                 pos += 9 + length
                 continue
             if pending is not None:
-                yield from self._pending(pending, indexes)
+                yield ("chunk", (pending[0], pending[1], indexes, known))
                 pending, indexes = None, []
             if opcode == OP_FOOTER:
-                self.complete = True
+                yield ("end", None)
                 return
             if opcode in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
-                yield self._small(opcode, content, pos)
+                if opcode == OP_CHANNEL and len(content) >= 2:  # (its id: the record's first field)
+                    known = known | {struct.unpack_from("<H", content, 0)[0]}
+                yield ("small", (opcode, content, pos))
             elif opcode == OP_MESSAGE:
                 if length < 22:
-                    raise LogError(f"{self.path}: message record at byte {pos} too short; the file is damaged")
-                buf = np.frombuffer(head + content, dtype=np.uint8)
-                self.messages_seen += 1
-                yield _batch(buf, [0], pos)
+                    yield ("error", LogError(f"{self.path}: message record at byte {pos} too short; the file "
+                                             "is damaged"))
+                    return
+                yield ("message", (head + content, pos))
             elif opcode == OP_CHUNK:
                 pending = (content, pos)
             pos += 9 + length
 
-    def _pending(self, pending: tuple[bytes, int], indexes: list[bytes]) -> Iterator[Item]:
+    def _run(self, step: _Step, job: Future[_Prepared | bytes | memoryview | None] | None) -> Iterator[Item]:
+        """The items of one step of :meth:`_steps` (``job``: its chunk being decompressed, if any)."""
+        kind, arg = step
+        if kind == "small":
+            yield self._small(*arg)
+        elif kind == "message":
+            buf = np.frombuffer(arg[0], dtype=np.uint8)
+            self.messages_seen += 1
+            yield _batch(buf, [0], arg[1])
+        elif kind == "chunk":
+            content, pos, indexes, _known = arg
+            if indexes is None:
+                yield from self._chunk(content, pos, None, job)
+            else:
+                yield from self._pending((content, pos), indexes, job)
+        elif kind == "end":
+            if arg is None:
+                self.complete = True
+            else:
+                self._truncated(*arg)
+        else:
+            raise arg
+
+    def _pending(self, pending: tuple[bytes, int], indexes: list[bytes],
+                 job: Future[_Prepared | bytes | memoryview | None] | None = None) -> Iterator[Item]:
         if self.raw_chunks and indexes and all(
                 len(c) >= 6 and struct.unpack_from("<H", c, 0)[0] in self._known for c in indexes):
             raw = RawChunk(pending[0], pending[1], indexes)
             self.messages_seen += sum(raw.channel_counts().values())
             yield raw
         else:
-            yield from self._chunk(pending[0], pending[1], indexes)
+            yield from self._chunk(pending[0], pending[1], indexes, job)
 
     def expand(self, raw: RawChunk) -> Iterator[Item]:
         """The records of a :class:`RawChunk`, decoded as if ``raw_chunks`` were off."""
@@ -341,30 +586,8 @@ class McapScanner:
             self._known.add(record.id)
         return record  # type: ignore[return-value]
 
-    def _indexed(self, raw: bytes | memoryview, indexes: list[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
-        """(record offsets in file order, log times) from the chunk's message indexes, or None when they
-        cannot be trusted (a channel not yet defined, an offset that is not a message record)."""
-        offs, times = [], []
-        for content in indexes:
-            if len(content) < 6:
-                return None
-            cid, nbytes = struct.unpack_from("<HI", content, 0)
-            if cid not in self._known or nbytes % 16 or 6 + nbytes > len(content):
-                return None
-            pairs = np.frombuffer(content, dtype="<u8", count=nbytes // 8, offset=6).reshape(-1, 2)
-            times.append(pairs[:, 0])
-            offs.append(pairs[:, 1])
-        if not offs:
-            return None
-        off = np.concatenate(offs).view(np.int64)  # (a fresh array: viewed, not copied; < 0 is refused)
-        order = np.argsort(off, kind="stable")
-        off = off[order]
-        buf = np.frombuffer(raw, dtype=np.uint8)
-        if off.size and (off[0] < 0 or off[-1] + MESSAGE_HEADER > len(raw) or (buf[off] != OP_MESSAGE).any()):
-            return None
-        return off, np.concatenate(times).view(np.int64)[order]
-
-    def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None) -> Iterator[Item]:
+    def _chunk(self, content: bytes, pos: int, indexes: list[bytes] | None,
+               job: Future[_Prepared | bytes | memoryview | None] | None = None) -> Iterator[Item]:
         where = f"{self.path}: chunk at byte {pos}"
         try:
             _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
@@ -377,24 +600,29 @@ class McapScanner:
         if size > RECORD_LIMIT or data_start + dlen > len(content):
             raise LogError(f"{where}: malformed chunk header; the file is damaged")
         raw: bytes | memoryview | None = None
-        if self.reuse_buffer and compression == "zstd":
-            raw = self._into_buffer(memoryview(content)[data_start:data_start + dlen], size)
+        prepared: _Prepared | None = None
+        if job is not None:  # decompressed in the pool (None there: damaged, named below as always)
+            got = job.result()
+            if isinstance(got, _Prepared):
+                prepared, raw = got, got.raw
+            else:
+                raw = got
+        elif self.reuse_buffer and compression == "zstd":
+            raw = _zstd_into(memoryview(content)[data_start:data_start + dlen], size, self._holder)
         if raw is None:
             raw = _decompress(compression, content[data_start:data_start + dlen], size, where)
         if len(raw) != size:
             raise LogError(f"{where}: decompressed to {len(raw)} bytes, header says {size}; damaged")
-        if crc and crc32(raw) != crc:
+        if prepared is None and crc and crc32(raw) != crc:
             raise LogError(f"{where}: CRC mismatch; the file is damaged")
-        located = self._indexed(raw, indexes) if indexes else None
-        if located is not None:
-            batch = _batch(np.frombuffer(raw, dtype=np.uint8), located[0], pos, located[1])
-            ends = batch.offsets + MESSAGE_HEADER + batch.sizes
-            # trust the index only if its records lie inside the chunk without overlapping
-            if (batch.sizes >= 0).all() and (ends[:-1] <= batch.offsets[1:]).all() and ends[-1] <= len(raw):
-                self.indexed_chunks += 1
-                self.messages_seen += len(batch)
-                yield batch
-                return
+        batch = prepared.batch if prepared is not None else None
+        if batch is None:
+            batch = _indexed_batch(raw, indexes, self._known, pos)
+        if batch is not None:
+            self.indexed_chunks += 1
+            self.messages_seen += len(batch)
+            yield batch
+            return
         offsets: list[int] = []
         off, n = 0, len(raw)
         unpack = _BQ.unpack_from
@@ -417,29 +645,6 @@ class McapScanner:
             off = end
         if offsets:
             yield self._emit(raw, offsets, pos)
-
-    def _into_buffer(self, data: memoryview, size: int) -> memoryview | None:
-        """A zstd chunk decompressed into the reused buffer (no fresh pages per chunk), or None when it does
-        not decompress to exactly ``size`` bytes — then :func:`_decompress` decompresses it again and names
-        the problem as it always has."""
-        import zstandard
-
-        if self._buffer is None or len(self._buffer) < size:
-            self._buffer = bytearray(max(size, 1))
-        out = memoryview(self._buffer)[:size]
-        try:
-            with zstandard.ZstdDecompressor().stream_reader(data, read_size=max(len(data), 1)) as reader:
-                done = 0
-                while done < size:
-                    got = reader.readinto(out[done:])
-                    if not got:
-                        return None
-                    done += got
-                if reader.read(1):
-                    return None  # more than the header says
-        except Exception:  # noqa: BLE001 - zstandard raises its own and ValueError; the fallback names it
-            return None
-        return out
 
     def _emit(self, raw: bytes | memoryview, offsets: list[int], pos: int) -> MessageBatch:
         self.messages_seen += len(offsets)
