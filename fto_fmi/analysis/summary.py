@@ -8,14 +8,17 @@ which read the summaries of logs done earlier). Times in s, torques in N·m (N f
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import numpy as np
+import orjson
 
 #: A JSON-ready value as the logs' readers and the observers describe themselves (kept as is).
 JsonDict = dict[str, Any]
@@ -174,17 +177,21 @@ class LogSummary:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON-ready data of ``summary.json``."""
-        data: dict[str, Any] = to_json_data(self)
+        data: dict[str, Any] = json_data(self)
         return data
 
     def to_json(self) -> str:
         """Strict, indented JSON text (NaN/Inf written as null)."""
-        return dump_json(to_json_data(self))
+        return dump_json(self)
 
     @classmethod
     def from_json(cls, text: str) -> LogSummary:
         """The summary of a ``summary.json`` text."""
         return from_json_data(cls, json.loads(text))
+
+
+#: The classes with fields marked ``reference`` (left out of a log without a reference torque).
+REFERENCE_CLASSES: tuple[type, ...] = (JointSummary,)
 
 
 # ------------------------------------------------------------------ JSON form
@@ -221,8 +228,135 @@ def to_json_data(obj: object, reference: bool = True) -> Any:
 
 
 def dump_json(obj: object) -> str:
-    """Strict, indented JSON text of ``obj`` (dataclasses as in :func:`to_json_data`; NaN/Inf as null)."""
+    """Strict, indented JSON text of ``obj`` (dataclasses as in :func:`to_json_data`; NaN/Inf as null).
+
+    In one pass through orjson (:func:`fast_json_text`); what orjson cannot take (an integer beyond 64 bits,
+    a non-string key, a lone surrogate, an unknown type) goes the walk of :func:`to_json_data` and
+    ``json.dumps``, whose text the fast pass reproduces byte for byte."""
+    try:
+        return fast_json_text(obj)
+    except (TypeError, ValueError, orjson.JSONEncodeError):
+        return slow_json_text(obj)
+
+
+def slow_json_text(obj: object) -> str:
+    """:func:`dump_json`'s text by the recursive walk and the standard library's (pure-Python, indented)
+    encoder: the reference the fast pass equals."""
     return json.dumps(to_json_data(obj), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+
+
+def json_data(obj: object) -> Any:
+    """:func:`to_json_data` of ``obj`` through orjson (its text read back: the same values, floats exact)
+    where orjson takes it, else by the walk."""
+    try:
+        return orjson.loads(_orjson_bytes(obj, 0))
+    except (TypeError, ValueError, orjson.JSONEncodeError):
+        return to_json_data(obj)
+
+
+@functools.cache
+def _field_plan(cls: type) -> tuple[tuple[str, str, bool, bool], ...]:
+    """Per field of the dataclass ``cls``: (attribute, JSON name, marked ``reference``, marked ``omit_none``)."""
+    return tuple((f.name, _json_name(f), bool(f.metadata.get("reference")), bool(f.metadata.get("omit_none")))
+                 for f in dataclasses.fields(cls))
+
+
+def _fields_dict(obj: object, reference: bool) -> dict[str, Any]:
+    """The dataclass ``obj`` as :func:`to_json_data` lays it out one level deep (values left to orjson)."""
+    out: dict[str, Any] = {}
+    for attr, key, ref_only, omit_none in _field_plan(type(obj)):
+        value = getattr(obj, attr)
+        if (ref_only and not reference) or (omit_none and value is None):
+            continue
+        out[key] = value
+    return out
+
+
+def _log_dict(summary: LogSummary) -> dict[str, Any]:
+    """A :class:`LogSummary` one level deep, its observers' joints laid out with its ``reference`` flag (the
+    only fields that depend on it are :class:`JointSummary`'s: see :data:`REFERENCE_CLASSES`)."""
+    reference = bool(summary.reference)
+    out = _fields_dict(summary, reference)
+    if not reference:
+        observers = {}
+        for name, obs in summary.observers.items():
+            od = _fields_dict(obs, reference) if dataclasses.is_dataclass(obs) else obs
+            if isinstance(od, dict) and isinstance(od.get("joints"), dict):
+                od["joints"] = {jn: _fields_dict(js, reference) if isinstance(js, JointSummary) else js
+                                for jn, js in od["joints"].items()}
+            observers[name] = od
+        out["observers"] = observers
+    return out
+
+
+def _orjson_default(obj: object) -> Any:
+    """What orjson hands back: a dataclass (``OPT_PASSTHROUGH_DATACLASS``), a NumPy array or scalar."""
+    if isinstance(obj, LogSummary):
+        return _log_dict(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return _fields_dict(obj, True)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"Object of type {type(obj).__name__} is not JSON serializable")
+
+
+def _orjson_bytes(obj: object, option: int) -> bytes:
+    return orjson.dumps(obj, default=_orjson_default, option=option | orjson.OPT_PASSTHROUGH_DATACLASS)
+
+
+#: Bytes of a JSON number.
+_NUMBER_BYTES = frozenset(b"0123456789.eE+-")
+_NUMBER = re.compile(rb"-?[0-9]+(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?")
+#: Where orjson's float text differs from Python's ``repr`` (the same shortest digits): an exponent below
+#: -4 (orjson 1e-7, Python 1e-07) and the decade [1e-5, 1e-4) (orjson 0.00001, Python 1e-05).
+_FLOAT_MARKERS = (b"e-", b"0.0000")
+
+
+def _is_value(raw: bytes, a: int, b: int) -> bool:
+    """Whether raw[a:b] is a whole value of the indented text: after a key's ": " or alone on its line
+    (an array item), then an optional comma and the line's end. A string's content never is: it holds no
+    raw line break, and its closing quote follows it."""
+    after = raw[b:b + 2]
+    if not (after[:1] in (b"", b"\n") or (after[:1] == b"," and after[1:2] in (b"", b"\n"))):
+        return False
+    if raw[max(a - 2, 0):a] == b": ":
+        return True
+    line = raw.rfind(b"\n", 0, a) + 1
+    return raw[line:a].strip(b" ") == b""
+
+
+def _python_floats(raw: bytes) -> bytes:
+    """orjson's indented text with every float written as Python's ``repr`` writes it (what ``json.dumps``
+    writes); found by the markers where the two differ (``bytes.find``: no scan per byte in Python)."""
+    spans: dict[int, int] = {}
+    for marker in _FLOAT_MARKERS:
+        i = raw.find(marker)
+        while i >= 0:
+            a, b = i, i + len(marker)
+            while a > 0 and raw[a - 1] in _NUMBER_BYTES:
+                a -= 1
+            while b < len(raw) and raw[b] in _NUMBER_BYTES:
+                b += 1
+            if _NUMBER.fullmatch(raw, a, b) and _is_value(raw, a, b):
+                spans[a] = b
+            i = raw.find(marker, b)
+    if not spans:
+        return raw
+    parts, at = [], 0
+    for a in sorted(spans):
+        b = spans[a]
+        parts += [raw[at:a], repr(float(raw[a:b])).encode()]
+        at = b
+    parts.append(raw[at:])
+    return b"".join(parts)
+
+
+def fast_json_text(obj: object) -> str:
+    """:func:`slow_json_text`'s text in one orjson pass (dataclasses through :func:`_orjson_default`), the
+    floats rewritten as Python writes them; raises what orjson raises on what it cannot take."""
+    return _python_floats(_orjson_bytes(obj, orjson.OPT_INDENT_2)).decode("utf-8") + "\n"
 
 
 def _convert(tp: Any, value: Any) -> Any:
