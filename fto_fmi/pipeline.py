@@ -83,11 +83,14 @@ class Estimates:
 def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Observer], *,
              backend: Backend = "core", max_step: float | None = None, chunk: int = CHUNK,
              score_window: tuple[float, float] | None = None,
-             progress: Callable[[int], None] | None = None) -> Estimates:
+             progress: Callable[[int], None] | None = None, threads: bool = True) -> Estimates:
     """Run every observer over ``samples`` (joints mapped to the robot by name), re-initialised at the
     source's resets (``samples.meta["resets"]``); score against the reference torque when there is one
     (the :data:`RESETTLE` s after each reset left out).
-    ``progress(k)`` is told the samples done, per chunk."""
+    ``progress(k)`` is told the samples done, per chunk. ``threads``: on the compiled core, each observer
+    in a thread of its own beside the robot terms, and the scores of each estimate in threads too (see
+    :func:`_run_in_threads`); False: one after the other (where other work keeps the cores busy, e.g. a
+    batch worker). The same numbers either way."""
     from .metrics import NOISE_START, error_scores, quiet_mask, window_mask
 
     samples = check_joints(robot, samples)
@@ -101,34 +104,84 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
     out = {obs.name: np.empty((len(samples), robot.n)) for obs in observers}
     resets = set(samples.reset_indices().tolist())
     bounds = sorted(set(range(0, len(samples), chunk)) | resets | {len(samples)})
-    # the compiled core releases the GIL (ctypes): the observers of a chunk run side by side in threads
-    pool = ThreadPoolExecutor(len(streams)) if backend == "core" and len(streams) > 1 else None
-    try:
-        for start, stop in zip(bounds[:-1], bounds[1:], strict=True):
+    spans = list(zip(bounds[:-1], bounds[1:], strict=True))
+    ref = samples.tau_ext_ref
+    if backend == "core" and threads:
+        _run_in_threads(samples, robot, observers, streams, families, out, spans, resets, progress)
+    else:
+        for start, stop in spans:
             if start in resets:  # the source saw a restart or a gap here: start afresh, as the listener does
                 for stream in streams:
                     stream.reset()
             block = samples.take(slice(start, stop))
             terms = compute_terms(robot, block, families)
-            runs = (pool.map(lambda st: st.run(terms), streams) if pool is not None  # noqa: B023 - used at once
-                    else (st.run(terms) for st in streams))
-            for obs, est in zip(observers, list(runs), strict=True):
-                out[obs.name][start:stop] = est
+            for obs, stream in zip(observers, streams, strict=True):
+                out[obs.name][start:stop] = stream.run(terms)
             if progress is not None:
                 progress(len(block))
-    finally:
-        if pool is not None:
-            pool.shutdown()
     result = Estimates(samples, out, {obs.name: obs.describe() for obs in observers})
-    ref = samples.tau_ext_ref
     if ref is not None:  # scored outside the re-settling after each reset (see RESETTLE)
         mask = window_mask(samples.t, score_window) & ~resettle_mask(samples)
         t = samples.t
         quiet = quiet_mask(ref, t) & (t >= t[0] + NOISE_START)  # residual_noise_std's samples, once
-        for name, est in out.items():
-            rms, peak, noise = error_scores(est, ref, mask, quiet)
+        # one thread per estimate (NumPy releases the GIL in the long array operations; each estimate's
+        # scores are its own: the same numbers as one after the other)
+        def score(est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            return error_scores(est, ref, mask, quiet)
+
+        if threads and len(out) > 1:
+            with ThreadPoolExecutor(len(out), thread_name_prefix="fto-score") as pool:
+                scores = list(pool.map(score, out.values()))
+        else:
+            scores = [score(est) for est in out.values()]
+        for name, (rms, peak, noise) in zip(out, scores, strict=True):
             result.metrics[name] = {"rmse": rms.tolist(), "peak_error": peak.tolist(), "noise_std": noise.tolist()}
     return result
+
+
+#: Chunks of robot terms computed ahead of the slowest observer (bounds the memory of terms in flight).
+LOOKAHEAD = 2
+
+
+def _run_in_threads(samples: JointSamples, robot: RobotModel, observers: Sequence[Observer], streams: Sequence,
+                    families: set[str], out: dict[str, np.ndarray], spans: Sequence[tuple[int, int]],
+                    resets: set[int], progress: Callable[[int], None] | None) -> None:
+    """The compiled core's observers over every chunk, each in a thread of its own that takes the chunks in
+    order (the core releases the GIL: the observers run side by side, and the robot terms of the next
+    chunks are computed here meanwhile, at most :data:`LOOKAHEAD` chunks ahead of the slowest); each
+    observer's estimate written into ``out`` by its thread. The same calls on the same terms in the same
+    order per observer as one after the other: the same numbers. ``progress`` hears a chunk once every
+    observer is done with it; the first error (in chunk, then observer order) is raised, nothing more run."""
+    from collections import deque
+
+    def run(stream, terms, dest: np.ndarray, reset: bool) -> None:  # noqa: ANN001 - a core.Stream
+        if reset:  # the source saw a restart or a gap here: start afresh, as the listener does
+            stream.reset()
+        dest[:] = stream.run(terms)
+
+    pools = [ThreadPoolExecutor(1, thread_name_prefix=f"fto-{obs.name}") for obs in observers]
+    window: deque[tuple[int, list]] = deque()
+
+    def finish_one() -> None:
+        n, futures = window.popleft()
+        for fut in futures:
+            fut.result()
+        if progress is not None:
+            progress(n)
+
+    try:
+        for start, stop in spans:
+            block = samples.take(slice(start, stop))
+            terms = compute_terms(robot, block, families)
+            window.append((len(block), [pool.submit(run, stream, terms, out[obs.name][start:stop], start in resets)
+                                        for obs, stream, pool in zip(observers, streams, pools, strict=True)]))
+            while len(window) > LOOKAHEAD:
+                finish_one()
+        while window:
+            finish_one()
+    finally:
+        for pool in pools:
+            pool.shutdown(cancel_futures=True)
 
 
 class StreamingEstimator:

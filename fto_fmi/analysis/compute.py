@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -146,60 +147,83 @@ def _level_score(d: dict[str, object]) -> LevelScore:
                       median_delay=_optional_float(d["median_delay"]), max_delay=_optional_float(d["max_delay"]))
 
 
+def _observer_summary(obs_name: str, est: Estimates, episodes: list[Episode], options: AnalyzeOptions,
+                      loud: float, blank: np.ndarray) -> tuple[Detection, ObserverSummary]:
+    """Detection and scores of one observer's estimate (``loud``: the largest reference torque in the
+    lead-in, N·m; ``blank``: the re-settling samples after resets)."""
+    s = est.samples
+    names = s.joint_names
+    ref = s.tau_ext_ref
+    tau = est.tau_ext[obs_name]
+    det = detect(s.t, tau, names, options.detection, blank=blank)
+    if loud > options.ref_level:
+        det.warnings.append(
+            f"the {options.detection.lead_in:g} s lead-in is not quiet (reference torque up to {loud:.3g} N·m): "
+            "thresholds measured on it are too high; start the analysis on a quiet span (--start, --lead-in) "
+            "or give --contact and --collision"
+        )
+    scores = score_detection(det.events, episodes, names, options.grace) if ref is not None else None
+    floors = lead_in_noise(s.t, tau, options)
+    joints: dict[str, JointSummary] = {}
+    for j, jn in enumerate(names):
+        entry = JointSummary(
+            events={lvl: sum(1 for e in det.events if e.joint == j and e.level == lvl)
+                    for lvl in ("contact", "collision")},
+            lead_in_noise=floors[j])
+        if ref is not None and scores is not None:
+            m = est.metrics[obs_name]
+            sigma = float(m["noise_std"][j])
+            entry.rmse, entry.peak_error, entry.noise_std = m["rmse"][j], m["peak_error"][j], _finite(sigma)
+            eps_j = [e for e in episodes if e.joint == j]
+            bands = [max(options.settle_fraction * abs(ep.peak),
+                         options.settle_sigmas * (sigma if math.isfinite(sigma) else 0.0)) for ep in eps_j]
+            settles = _joint_settling(tau[:, j], ref[:, j], s.t, eps_j, bands)
+            entry.settling_time_median = _median([x.settling_time for x in settles])
+            entry.release_time_median = _median([x.release_time for x in settles])
+            entry.episodes = settles[:MAX_LISTED]
+            entry.detection = {lvl: _level_score(d) for lvl, d in scores[jn].items()}
+        joints[jn] = entry
+    return det, ObserverSummary(
+        params=dict(est.params[obs_name]),
+        thresholds=det.thresholds.describe(names) if det.thresholds is not None else None,
+        armed_at=det.armed_at, warnings=det.warnings, joints=joints, events_total=len(det.events),
+        events=[e.to_dict() for e in det.events[:MAX_LISTED]])
+
+
 def run_analysis(samples: JointSamples, options: AnalyzeOptions, progress: Progress | None = None,
-                 log: str | None = None, name: str = "") -> Analysis:
+                 log: str | None = None, name: str = "", threads: bool = True) -> Analysis:
     """Estimate with every observer, detect, score: the summary of one record (nothing written).
 
-    ``log`` and ``name`` are what the summary records as the input and its output folder name."""
+    ``log`` and ``name`` are what the summary records as the input and its output folder name;
+    ``threads``: the observers, and then each observer's detection and scores, side by side in threads
+    (see :func:`~fto_fmi.pipeline.estimate`); False: one after the other. The same summary either way."""
     robot = robot_from_args(options.robot, options.urdf, joint_names=options.joints, samples=samples,
                             params=options.robot_params)
     observers = build_observers({nm: options.params.get(nm, {}) for nm in options.observers}, robot.n)
     backend = options.backend or default_backend()
-    est = estimate(samples, robot, observers, backend=backend, max_step=options.max_step, progress=progress)
+    est = estimate(samples, robot, observers, backend=backend, max_step=options.max_step, progress=progress,
+                   threads=threads)
     s = est.samples
     names = s.joint_names
     ref = s.tau_ext_ref
     resets = s.reset_indices().tolist()
     episodes = reference_episodes(s.t, ref, options.ref_level, resets) if ref is not None else []
-    detections: dict[str, Detection] = {}
-    per_observer: dict[str, ObserverSummary] = {}
     loud = lead_in_disturbance(s.t, ref, options.detection) if ref is not None else 0.0
     blank = resettle_mask(s)
-    for obs_name, tau in est.tau_ext.items():
-        det = detect(s.t, tau, names, options.detection, blank=blank)
-        if loud > options.ref_level:
-            det.warnings.append(
-                f"the {options.detection.lead_in:g} s lead-in is not quiet (reference torque up to {loud:.3g} N·m): "
-                "thresholds measured on it are too high; start the analysis on a quiet span (--start, --lead-in) "
-                "or give --contact and --collision"
-            )
-        detections[obs_name] = det
-        scores = score_detection(det.events, episodes, names, options.grace) if ref is not None else None
-        floors = lead_in_noise(s.t, tau, options)
-        joints: dict[str, JointSummary] = {}
-        for j, jn in enumerate(names):
-            entry = JointSummary(
-                events={lvl: sum(1 for e in det.events if e.joint == j and e.level == lvl)
-                        for lvl in ("contact", "collision")},
-                lead_in_noise=floors[j])
-            if ref is not None and scores is not None:
-                m = est.metrics[obs_name]
-                sigma = float(m["noise_std"][j])
-                entry.rmse, entry.peak_error, entry.noise_std = m["rmse"][j], m["peak_error"][j], _finite(sigma)
-                eps_j = [e for e in episodes if e.joint == j]
-                bands = [max(options.settle_fraction * abs(ep.peak),
-                             options.settle_sigmas * (sigma if math.isfinite(sigma) else 0.0)) for ep in eps_j]
-                settles = _joint_settling(tau[:, j], ref[:, j], s.t, eps_j, bands)
-                entry.settling_time_median = _median([x.settling_time for x in settles])
-                entry.release_time_median = _median([x.release_time for x in settles])
-                entry.episodes = settles[:MAX_LISTED]
-                entry.detection = {lvl: _level_score(d) for lvl, d in scores[jn].items()}
-            joints[jn] = entry
-        per_observer[obs_name] = ObserverSummary(
-            params=dict(est.params[obs_name]),
-            thresholds=det.thresholds.describe(names) if det.thresholds is not None else None,
-            armed_at=det.armed_at, warnings=det.warnings, joints=joints, events_total=len(det.events),
-            events=[e.to_dict() for e in det.events[:MAX_LISTED]])
+
+    def one(obs_name: str) -> tuple[Detection, ObserverSummary]:
+        return _observer_summary(obs_name, est, episodes, options, loud, blank)
+
+    # one thread per observer: NumPy releases the GIL in the long array operations, and each observer's
+    # detection and scores are its own (the same numbers as one after the other); in the observers' order
+    names_in_order = list(est.tau_ext)
+    if threads and len(names_in_order) > 1:
+        with ThreadPoolExecutor(len(names_in_order), thread_name_prefix="fto-detect") as pool:
+            done = list(pool.map(one, names_in_order))
+    else:
+        done = [one(nm) for nm in names_in_order]
+    detections = {nm: det for nm, (det, _) in zip(names_in_order, done, strict=True)}
+    per_observer = {nm: summ for nm, (_, summ) in zip(names_in_order, done, strict=True)}
     fit = model_fit(s.t, est.tau_ext, ref, names, options.detection.lead_in, options.detection.skip)
     dt = np.diff(s.t)
     summary = LogSummary(

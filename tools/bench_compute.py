@@ -1,0 +1,133 @@
+"""Benchmark: one log's compute (estimate + detect + score, FTO/ESO/GMO) one after the other vs in threads,
+and the summary's JSON by the walk vs in one orjson pass, in one process; the outputs must be equal.
+
+1. Makes a ``--samples``-sample 2-DOF MCAP with ``tools/make_sample_logs.py`` (not timed) unless ``--log``
+   names one, and reads it once (not timed: the read is :mod:`fto_fmi.logs`' benchmark's).
+2. Runs :func:`fto_fmi.analysis.compute.run_analysis` with ``threads=False`` (each observer, then each
+   observer's detection and scores, one after the other) and ``threads=True`` (the observers in threads
+   beside the robot terms, then detection and scores per observer in threads) ``--repeat`` times each,
+   alternating which goes first (a burst of other load falls on both), and checks that the estimates are
+   bit-identical and the summaries' JSON byte-identical.
+3. Times the summary's JSON text (:func:`~fto_fmi.analysis.summary.slow_json_text`: ``to_json_data`` +
+   ``json.dumps(indent=2)``; :func:`~fto_fmi.analysis.summary.fast_json_text`: orjson) and its data
+   (``to_json_data`` vs ``json_data``), checking they are equal.
+
+Reports the best wall and the best CPU time (user + sys of the process: every thread) of each side, their
+ratios and the load average; goal (issue 15): estimate + detect + score <= 0.5 CPU-s, the summary's JSON
+<= 0.05 s. The last line is one JSON object.
+
+    .venv/bin/python tools/bench_compute.py [--samples 1000000] [--repeat 3] [--log FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OBSERVERS = ("FTO", "ESO", "GMO")
+GOAL_COMPUTE_CPU_S = 0.5
+GOAL_JSON_S = 0.05
+
+
+def _cpu() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def _timed(func: Callable[[], object]) -> tuple[object, float, float]:
+    t, c = time.perf_counter(), _cpu()
+    value = func()
+    return value, time.perf_counter() - t, _cpu() - c
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Make/read the log, time both sides alternately, check equality, print the ratios and the JSON line."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each side (best reported)")
+    ap.add_argument("--log", type=Path, help="use this MCAP instead of generating one")
+    args = ap.parse_args(argv)
+    if args.repeat < 1 or args.samples < 1000:
+        ap.error("--repeat must be >= 1 and --samples >= 1000")
+    from fto_fmi.analysis import AnalyzeOptions, read_samples
+    from fto_fmi.analysis.compute import run_analysis
+    from fto_fmi.analysis.summary import fast_json_text, json_data, slow_json_text, to_json_data
+
+    with tempfile.TemporaryDirectory(prefix="bench_compute.") as tmp:
+        log = args.log
+        if log is None:
+            log = Path(tmp) / "long.mcap"
+            subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples",
+                            str(args.samples), "--out", str(log)], check=True, stdout=subprocess.DEVNULL)
+        opts = AnalyzeOptions(observers=OBSERVERS)
+        samples = read_samples(log, opts)
+    load_before = os.getloadavg()
+    runs: dict[bool, list[tuple[float, float]]] = {False: [], True: []}
+    results: dict[bool, object] = {}
+    for r in range(args.repeat):
+        for threads in ((False, True) if r % 2 == 0 else (True, False)):
+            res, wall, cpu = _timed(lambda: run_analysis(samples, opts, name="long", threads=threads))  # noqa: B023
+            runs[threads].append((wall, cpu))
+            results[threads] = res
+    serial, threaded = results[False], results[True]
+    for name in OBSERVERS:
+        if not np.array_equal(serial.estimates.tau_ext[name], threaded.estimates.tau_ext[name]):  # type: ignore[attr-defined]
+            raise SystemExit(f"bench_compute: {name}'s estimates differ between the two paths")
+    summary = threaded.summary  # type: ignore[attr-defined]
+    if slow_json_text(serial.summary) != slow_json_text(summary):  # type: ignore[attr-defined]
+        raise SystemExit("bench_compute: the summaries differ between the two paths")
+    json_runs: dict[str, list[tuple[float, float]]] = {k: [] for k in ("walk_text", "orjson_text", "walk_data",
+                                                                         "orjson_data")}
+    funcs = {"walk_text": slow_json_text, "orjson_text": fast_json_text, "walk_data": to_json_data,
+             "orjson_data": json_data}
+    for _ in range(args.repeat):
+        for key, func in funcs.items():
+            _, wall, cpu = _timed(lambda: func(summary))  # noqa: B023
+            json_runs[key].append((wall, cpu))
+    if fast_json_text(summary) != slow_json_text(summary) or json_data(summary) != to_json_data(summary):
+        raise SystemExit("bench_compute: the summary's JSON differs between the walk and orjson")
+    load = os.getloadavg()
+
+    def best(rs: list[tuple[float, float]]) -> tuple[float, float]:
+        return min(w for w, _ in rs), min(c for _, c in rs)
+
+    (sw, sc), (tw, tc) = best(runs[False]), best(runs[True])
+    print(f"run_analysis ({','.join(OBSERVERS)}) of {len(samples)} samples, best of {args.repeat}: one after the "
+          f"other wall {sw:.3f} s CPU {sc:.3f} s; threads wall {tw:.3f} s CPU {tc:.3f} s "
+          f"(wall {sw / tw:.2f}x, CPU ratio {tc / sc:.2f}; goal {GOAL_COMPUTE_CPU_S} CPU-s, ratio "
+          f"{tc / GOAL_COMPUTE_CPU_S:.2f}); estimates bit-identical, summaries byte-identical")
+    jb = {k: best(v) for k, v in json_runs.items()}
+    print(f"summary JSON text: walk + json.dumps {jb['walk_text'][0]:.4f} s (CPU {jb['walk_text'][1]:.4f}), "
+          f"orjson {jb['orjson_text'][0]:.4f} s (CPU {jb['orjson_text'][1]:.4f}; "
+          f"{jb['walk_text'][0] / jb['orjson_text'][0]:.1f}x, goal {GOAL_JSON_S} s, ratio "
+          f"{jb['orjson_text'][0] / GOAL_JSON_S:.2f}); data: walk {jb['walk_data'][0]:.4f} s, orjson "
+          f"{jb['orjson_data'][0]:.4f} s; byte-identical")
+    print(f"  load average (1 min) {load_before[0]:.2f} before, {load[0]:.2f} after, on {os.cpu_count()} CPUs")
+    print(json.dumps({
+        "bench": "compute", "samples": len(samples), "observers": list(OBSERVERS), "repeat": args.repeat,
+        "serial_wall_s": round(sw, 3), "serial_cpu_s": round(sc, 3), "threads_wall_s": round(tw, 3),
+        "threads_cpu_s": round(tc, 3), "wall_speedup": round(sw / tw, 3), "cpu_ratio": round(tc / sc, 3),
+        "serial_runs": [[round(w, 3), round(c, 3)] for w, c in runs[False]],
+        "threads_runs": [[round(w, 3), round(c, 3)] for w, c in runs[True]],
+        "goal_compute_cpu_s": GOAL_COMPUTE_CPU_S, "compute_cpu_ratio_to_goal": round(tc / GOAL_COMPUTE_CPU_S, 3),
+        "json_text_walk_s": round(jb["walk_text"][0], 4), "json_text_orjson_s": round(jb["orjson_text"][0], 4),
+        "json_text_speedup": round(jb["walk_text"][0] / jb["orjson_text"][0], 2),
+        "json_data_walk_s": round(jb["walk_data"][0], 4), "json_data_orjson_s": round(jb["orjson_data"][0], 4),
+        "goal_json_s": GOAL_JSON_S, "json_ratio_to_goal": round(jb["orjson_text"][0] / GOAL_JSON_S, 3),
+        "identical": True, "cpus": os.cpu_count(), "load_1min_before": round(load_before[0], 2),
+        "load_1min": round(load[0], 2)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
