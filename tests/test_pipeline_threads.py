@@ -99,3 +99,35 @@ def test_run_analysis_summary_is_byte_identical_with_and_without_threads(marked)
     # each observer analysed alone (no pool) gives its part of the summary
     alone = run_analysis(marked, replace(opts, observers=("ESO",)), name="x")
     assert slow_json_text(alone.summary.observers["ESO"]) == slow_json_text(a.summary.observers["ESO"])
+
+
+def test_batch_workers_compute_one_after_the_other(marked, tmp_path, monkeypatch) -> None:
+    """Inside one_thread_each (a pool's or a Dask worker's task) run_analysis takes no threads; outside it
+    does; the summaries are the same."""
+    from fto_fmi.analysis import compute
+    from fto_fmi.analysis.batch import LogTask, run_task
+    from fto_fmi.logs.mcap_io import McapWriter
+
+    used: list[bool] = []
+    real = pipeline._run_in_threads
+
+    def spy(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        used.append(True)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "_run_in_threads", spy)
+    opts = AnalyzeOptions(observers=("FTO", "GMO"), plots=False)
+    threaded = run_analysis(marked, opts, name="x")
+    assert used == [True]
+    with compute.one_thread_each():
+        serial = run_analysis(marked, opts, name="x")
+        assert run_analysis(marked, opts, name="x", threads=True) is not None  # told: threads
+    assert used == [True, True]
+    assert slow_json_text(threaded.summary) == slow_json_text(serial.summary)
+    log = tmp_path / "m.mcap"
+    with McapWriter(log) as writer:
+        writer.write_samples(marked)
+    outcome = run_task(LogTask(str(log), str(tmp_path / "out"), "m", opts))
+    assert outcome.error is None and outcome.summary is not None
+    assert used == [True, True]  # the pool's task: no compute threads
+    assert run_analysis(marked, opts, name="x") is not None and used == [True, True, True]  # context left

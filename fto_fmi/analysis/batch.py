@@ -14,6 +14,7 @@ from typing import Any
 
 from .. import __version__
 from ..errors import FtoError, ParameterError
+from .compute import one_thread_each
 from .log import analyze_log
 from .options import AnalyzeOptions, Progress
 from .progress import StageListener
@@ -102,10 +103,11 @@ def run_task(task: LogTask) -> LogOutcome:
     """Analyse one log in a worker process of a pool; an :class:`FtoError` becomes the outcome's one-line
     error. The pool keeps the cores busy with one log per worker, so the log's writers run one after the
     other in the worker (``threads=False``: no sink threads, no forked figures competing with the other
-    workers)."""
+    workers; nor compute threads: :func:`~fto_fmi.analysis.compute.one_thread_each`)."""
     try:
-        return LogOutcome(task.path, task.name, analyze_log(task.path, task.out, task.name, task.options,
-                                                            threads=False))
+        with one_thread_each():
+            return LogOutcome(task.path, task.name, analyze_log(task.path, task.out, task.name, task.options,
+                                                                threads=False))
     except FtoError as exc:
         return LogOutcome(task.path, task.name, error=str(exc))
 

@@ -5,9 +5,11 @@ Nothing is written here (see :mod:`fto_fmi.analysis.sinks`). Times in s, torques
 
 from __future__ import annotations
 
+import contextvars
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -46,6 +48,23 @@ class Analysis:
     def samples(self) -> JointSamples:
         """The analysed samples (cropped, joints in the robot's order)."""
         return self.estimates.samples
+
+
+#: Whether :func:`run_analysis` uses threads when not told (see :func:`one_thread_each`).
+_THREADS: contextvars.ContextVar[bool] = contextvars.ContextVar("fto_compute_threads", default=True)
+
+
+@contextmanager
+def one_thread_each() -> Iterator[None]:
+    """Inside: :func:`run_analysis` runs its observers, detection and scores one after the other unless told
+    otherwise — what a batch worker wants, whose cores the other workers keep busy (threads there only add
+    switches between them: a worker's task thread waited ~70 ms per 20 000-sample log on its compute threads).
+    For the calling thread only (a context variable)."""
+    token = _THREADS.set(False)
+    try:
+        yield
+    finally:
+        _THREADS.reset(token)
 
 
 def read_samples(path: str | Path, options: AnalyzeOptions) -> JointSamples:
@@ -191,12 +210,15 @@ def _observer_summary(obs_name: str, est: Estimates, episodes: list[Episode], op
 
 
 def run_analysis(samples: JointSamples, options: AnalyzeOptions, progress: Progress | None = None,
-                 log: str | None = None, name: str = "", threads: bool = True) -> Analysis:
+                 log: str | None = None, name: str = "", threads: bool | None = None) -> Analysis:
     """Estimate with every observer, detect, score: the summary of one record (nothing written).
 
     ``log`` and ``name`` are what the summary records as the input and its output folder name;
     ``threads``: the observers, and then each observer's detection and scores, side by side in threads
-    (see :func:`~fto_fmi.pipeline.estimate`); False: one after the other. The same summary either way."""
+    (see :func:`~fto_fmi.pipeline.estimate`); False: one after the other; None: True, except inside
+    :func:`one_thread_each`. The same summary either way."""
+    if threads is None:
+        threads = _THREADS.get()
     robot = robot_from_args(options.robot, options.urdf, joint_names=options.joints, samples=samples,
                             params=options.robot_params)
     observers = build_observers({nm: options.params.get(nm, {}) for nm in options.observers}, robot.n)

@@ -24,6 +24,7 @@ from typing import Any
 
 from ..errors import FtoError, ParameterError
 from .batch import LogOutcome, LogTask
+from .compute import one_thread_each
 from .log import analyze_log
 from .memory import MMAP_THRESHOLD, TRIM_THRESHOLD
 from .store import PROCESS_LOCAL, OutputRoot, display_name, filesystem, protocol
@@ -45,8 +46,10 @@ def run_payload_task(task: LogTask, payload: bytes | None) -> LogOutcome:
             local.write_bytes(payload)
             path = str(local)
         # one log per worker thread: the cluster keeps the cores busy, so the log's writers run one after
-        # the other here (no sink threads, no forked figures) instead of competing with the other workers
-        summary = analyze_log(path, task.out, task.name, task.options, as_log=task.path, threads=False)
+        # the other here (no sink threads, no forked figures), and so do its observers, detection and
+        # scores, instead of competing with the other workers
+        with one_thread_each():
+            summary = analyze_log(path, task.out, task.name, task.options, as_log=task.path, threads=False)
         return LogOutcome(task.path, task.name, summary)
     except FtoError as exc:
         return LogOutcome(task.path, task.name, error=str(exc))
