@@ -106,3 +106,19 @@ def test_reference_classes_are_the_ones_with_reference_fields() -> None:
               if isinstance(cls, type) and dataclasses.is_dataclass(cls) and cls.__module__ == S.__name__
               and any(f.metadata.get("reference") for f in dataclasses.fields(cls))}
     assert marked == set(S.REFERENCE_CLASSES)
+
+
+def test_from_json_reads_back_what_was_written(summaries) -> None:
+    """--resume and the fleet table read summaries back: the same typed summary, the same text again (the
+    type hints resolved once per class, ``Any`` values taken as they are)."""
+    for summary in summaries:
+        text = summary.to_json()
+        back = S.LogSummary.from_json(text)
+        assert back.to_json() == text
+        assert back == S.LogSummary.from_json(text)
+        assert isinstance(back.resets, S.Resets) and isinstance(back.read_report, S.ReadReport)
+        joint = next(iter(next(iter(back.observers.values())).joints.values()))
+        assert isinstance(joint, S.JointSummary)
+        if summary.reference:
+            assert back == summary
+            assert joint.detection and all(isinstance(v, S.LevelScore) for v in joint.detection.values())

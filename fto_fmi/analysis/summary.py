@@ -361,8 +361,8 @@ def fast_json_text(obj: object) -> str:
 
 def _convert(tp: Any, value: Any) -> Any:
     """``value`` (JSON data) as type ``tp`` (dataclasses, list[X], dict[str, X], X | None, plain types)."""
-    if value is None:
-        return None
+    if value is None or tp is Any:  # (Any: as it is, which the steps below would also give, slower)
+        return value
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         options = [a for a in typing.get_args(tp) if a is not type(None)]
@@ -380,9 +380,16 @@ def _convert(tp: Any, value: Any) -> Any:
     return value
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, resolved once per class (~15 ms each time otherwise: the string
+    annotations are evaluated anew)."""
+    return typing.get_type_hints(cls)
+
+
 def from_json_data(cls: type[T], data: dict[str, Any]) -> T:
     """An instance of the dataclass ``cls`` from its :func:`to_json_data` form (missing fields: defaults)."""
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     kwargs = {}
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]  # T is a dataclass (not expressible)
         key = _json_name(f)
