@@ -88,9 +88,8 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
     source's resets (``samples.meta["resets"]``); score against the reference torque when there is one
     (the :data:`RESETTLE` s after each reset left out).
     ``progress(k)`` is told the samples done, per chunk. ``threads``: on the compiled core, each observer
-    in a thread of its own beside the robot terms, and the scores of each estimate in threads too (see
-    :func:`_run_in_threads`); False: one after the other (where other work keeps the cores busy, e.g. a
-    batch worker). The same numbers either way."""
+    in a thread of its own beside the robot terms (see :func:`_run_in_threads`); False: one after the
+    other (where other work keeps the cores busy, e.g. a batch worker). The same numbers either way."""
     from .metrics import NOISE_START, error_scores, quiet_mask, window_mask
 
     samples = check_joints(robot, samples)
@@ -124,16 +123,9 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
         mask = window_mask(samples.t, score_window) & ~resettle_mask(samples)
         t = samples.t
         quiet = quiet_mask(ref, t) & (t >= t[0] + NOISE_START)  # residual_noise_std's samples, once
-        # one thread per estimate (NumPy releases the GIL in the long array operations; each estimate's
-        # scores are its own: the same numbers as one after the other)
-        def score(est: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            return error_scores(est, ref, mask, quiet)
-
-        if threads and len(out) > 1:
-            with ThreadPoolExecutor(len(out), thread_name_prefix="fto-score") as pool:
-                scores = list(pool.map(score, out.values()))
-        else:
-            scores = [score(est) for est in out.values()]
+        # one estimate after the other, also with threads: each call holds ~4 error arrays of the record's
+        # size (3 at once would raise the peak RSS by ~50 MB at 10^6 samples for ~0.1 s of wall)
+        scores = [error_scores(est, ref, mask, quiet) for est in out.values()]
         for name, (rms, peak, noise) in zip(out, scores, strict=True):
             result.metrics[name] = {"rmse": rms.tolist(), "peak_error": peak.tolist(), "noise_std": noise.tolist()}
     return result

@@ -50,6 +50,10 @@ class Analysis:
         return self.estimates.samples
 
 
+#: Observers detected and scored at once (each holds ~35 MB of [N] arrays at 10^6 samples: 3 at once raised
+#: the peak RSS by ~70 MB, 2 by about half that, for most of the wall gain on 2 cores).
+DETECT_THREADS = 2
+
 #: Whether :func:`run_analysis` uses threads when not told (see :func:`one_thread_each`).
 _THREADS: contextvars.ContextVar[bool] = contextvars.ContextVar("fto_compute_threads", default=True)
 
@@ -240,7 +244,7 @@ def run_analysis(samples: JointSamples, options: AnalyzeOptions, progress: Progr
     # detection and scores are its own (the same numbers as one after the other); in the observers' order
     names_in_order = list(est.tau_ext)
     if threads and len(names_in_order) > 1:
-        with ThreadPoolExecutor(len(names_in_order), thread_name_prefix="fto-detect") as pool:
+        with ThreadPoolExecutor(min(len(names_in_order), DETECT_THREADS), thread_name_prefix="fto-detect") as pool:
             done = list(pool.map(one, names_in_order))
     else:
         done = [one(nm) for nm in names_in_order]
