@@ -164,7 +164,12 @@ def _run_in_threads(samples: JointSamples, robot: RobotModel, observers: Sequenc
     try:
         for start, stop in spans:
             block = samples.take(slice(start, stop))
-            terms = compute_terms(robot, block, families)
+            try:
+                terms = compute_terms(robot, block, families)
+            except BaseException:
+                while window:  # an earlier chunk's error first, as one chunk after the other would raise it
+                    finish_one()
+                raise
             window.append((len(block), [pool.submit(run, stream, terms, out[obs.name][start:stop], start in resets)
                                         for obs, stream, pool in zip(observers, streams, pools, strict=True)]))
             while len(window) > LOOKAHEAD:

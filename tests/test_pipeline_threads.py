@@ -131,3 +131,31 @@ def test_batch_workers_compute_one_after_the_other(marked, tmp_path, monkeypatch
     assert outcome.error is None and outcome.summary is not None
     assert used == [True, True]  # the pool's task: no compute threads
     assert run_analysis(marked, opts, name="x") is not None and used == [True, True, True]  # context left
+
+
+def test_an_earlier_chunks_error_comes_before_a_later_chunks_terms_error(paper_run: SimRun, monkeypatch) -> None:
+    """Terms that fail on chunk 2 while an observer failed on chunk 1: the observer's error, as one chunk
+    after the other raises it; the terms' error alone is raised as it is."""
+    from fto_fmi.errors import ParameterError
+
+    real = pipeline.compute_terms
+    calls = [0]
+
+    def flaky(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        calls[0] += 1
+        if calls[0] == 2:
+            raise ParameterError("terms failed here")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "compute_terms", flaky)
+    s = paper_run.samples.take(slice(0, 3000))
+    for threads in (True, False):
+        calls[0] = 0
+        obs = [make_observer("FTO", 2), make_observer("GMO", 2, K=[1e9, 1e9])]
+        with pytest.raises(CoreError, match=r"GMO: sample \d+: the observer state diverged"):
+            estimate(s, Planar2Link(), obs, chunk=200, threads=threads)
+        calls[0] = 0
+        told: list[int] = []
+        with pytest.raises(ParameterError, match="terms failed here"):
+            estimate(s, Planar2Link(), _observers(), chunk=200, threads=threads, progress=told.append)
+        assert told == [200]  # the chunk before the failure was finished and told
