@@ -1,7 +1,7 @@
 """The summary's one-pass JSON (orjson, :func:`fto_fmi.analysis.summary.fast_json_text`) is the recursive
-walk's text (:func:`slow_json_text`: ``to_json_data`` + ``json.dumps(indent=2)``) byte for byte, and
-:func:`json_data` is :func:`to_json_data`, on real summaries and on values built to hit every difference
-between orjson's and Python's float text."""
+walk's text (:func:`slow_json_text`: ``walk_json_data`` + ``json.dumps(indent=2)``) byte for byte, and
+:func:`json_data` / :func:`to_json_data` are :func:`walk_json_data`, on real summaries and on values built
+to hit every difference between orjson's and Python's float text."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ def _same(obj: object) -> str:
     fast, slow = S.fast_json_text(obj), S.slow_json_text(obj)
     assert fast == slow
     assert S.dump_json(obj) == slow
-    assert S.json_data(obj) == S.to_json_data(obj)
+    assert S.json_data(obj) == S.walk_json_data(obj) == S.to_json_data(obj)
     return slow
 
 
@@ -46,7 +46,7 @@ def test_real_summaries_are_byte_identical(summaries) -> None:
     bare = _same(without)
     assert '"rmse"' not in bare  # the reference-only fields are left out
     assert with_ref.to_json() == text
-    assert with_ref.to_dict() == S.to_json_data(with_ref)
+    assert with_ref.to_dict() == S.walk_json_data(with_ref)
 
 
 def test_batch_of_logs_with_and_without_reference(summaries) -> None:
@@ -96,7 +96,7 @@ def test_what_orjson_cannot_take_goes_the_walk() -> None:
             S.fast_json_text(obj)
     assert S.dump_json(cases[0]) == S.slow_json_text(cases[0])
     assert S.dump_json(cases[1]) == S.slow_json_text(cases[1]) == '{\n  "1": "int key"\n}\n'
-    assert S.json_data(cases[0]) == S.to_json_data(cases[0])
+    assert S.json_data(cases[0]) == S.walk_json_data(cases[0])
     with pytest.raises(TypeError, match="not JSON serializable"):
         S.dump_json({"set": {1, 2}})  # neither path takes it: the same error as before
 
@@ -122,3 +122,20 @@ def test_from_json_reads_back_what_was_written(summaries) -> None:
         if summary.reference:
             assert back == summary
             assert joint.detection and all(isinstance(v, S.LevelScore) for v in joint.detection.values())
+
+
+def test_to_json_data_hands_on_what_the_walk_hands_on() -> None:
+    """A dataclass holding values orjson does not take (a path, a datetime, a set): to_json_data gives the
+    walk's data (they handed on as they are), and without the reference fields when asked."""
+    import datetime
+    from pathlib import Path
+
+    stamp = datetime.datetime(2026, 1, 2, 3, 4, 5)
+    info = S.ReadReport(counters={"a": 1}, warnings=["w"], source="s", info={"path": Path("/x"), "at": stamp})
+    data = S.to_json_data(info)
+    assert data == S.walk_json_data(info)
+    assert data["info"]["path"] == Path("/x") and data["info"]["at"] == stamp
+    joint = S.JointSummary(events={"contact": 1}, lead_in_noise=0.5, rmse=1e-7)
+    assert S.to_json_data(joint, reference=False) == S.walk_json_data(joint, reference=False) == {
+        "events": {"contact": 1}, "lead_in_noise": 0.5}
+    assert S.to_json_data(joint)["rmse"] == 1e-7

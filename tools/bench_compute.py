@@ -8,9 +8,9 @@ and the summary's JSON by the walk vs in one orjson pass, in one process; the ou
    beside the robot terms, then detection and scores per observer in threads) ``--repeat`` times each,
    alternating which goes first (a burst of other load falls on both), and checks that the estimates are
    bit-identical and the summaries' JSON byte-identical.
-3. Times the summary's JSON text (:func:`~fto_fmi.analysis.summary.slow_json_text`: ``to_json_data`` +
+3. Times the summary's JSON text (:func:`~fto_fmi.analysis.summary.slow_json_text`: ``walk_json_data`` +
    ``json.dumps(indent=2)``; :func:`~fto_fmi.analysis.summary.fast_json_text`: orjson) and its data
-   (``to_json_data`` vs ``json_data``), checking they are equal.
+   (``walk_json_data`` vs ``json_data``), checking they are equal.
 
 Reports the best wall and the best CPU time (user + sys of the process: every thread) of each side, their
 ratios and the load average; goal (issue 15): estimate + detect + score <= 0.5 CPU-s, the summary's JSON
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--repeat must be >= 1 and --samples >= 1000")
     from fto_fmi.analysis import AnalyzeOptions, read_samples
     from fto_fmi.analysis.compute import run_analysis
-    from fto_fmi.analysis.summary import fast_json_text, json_data, slow_json_text, to_json_data
+    from fto_fmi.analysis.summary import fast_json_text, json_data, slow_json_text, walk_json_data
 
     with tempfile.TemporaryDirectory(prefix="bench_compute.") as tmp:
         log = args.log
@@ -88,13 +88,13 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("bench_compute: the summaries differ between the two paths")
     json_runs: dict[str, list[tuple[float, float]]] = {k: [] for k in ("walk_text", "orjson_text", "walk_data",
                                                                          "orjson_data")}
-    funcs = {"walk_text": slow_json_text, "orjson_text": fast_json_text, "walk_data": to_json_data,
+    funcs = {"walk_text": slow_json_text, "orjson_text": fast_json_text, "walk_data": walk_json_data,
              "orjson_data": json_data}
     for _ in range(args.repeat):
         for key, func in funcs.items():
             _, wall, cpu = _timed(lambda: func(summary))  # noqa: B023
             json_runs[key].append((wall, cpu))
-    if fast_json_text(summary) != slow_json_text(summary) or json_data(summary) != to_json_data(summary):
+    if fast_json_text(summary) != slow_json_text(summary) or json_data(summary) != walk_json_data(summary):
         raise SystemExit("bench_compute: the summary's JSON differs between the walk and orjson")
     load = os.getloadavg()
 

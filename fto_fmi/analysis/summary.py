@@ -1,8 +1,9 @@
 """The per-log summary as typed data, and its strict JSON form (``summary.json``).
 
 Every class here is a plain dataclass; :func:`to_json_data` turns one into JSON-ready data (dicts in field
-order, NaN/Inf as null) and :func:`from_json_data` reads it back (used by ``--resume`` and the fleet table,
-which read the summaries of logs done earlier). Times in s, torques in N·m (N for a prismatic joint).
+order, NaN/Inf as null; in one orjson pass, equal to the recursive walk :func:`walk_json_data`) and
+:func:`from_json_data` reads it back (used by ``--resume`` and the fleet table, which read the summaries of
+logs done earlier). Times in s, torques in N·m (N for a prismatic joint).
 """
 
 from __future__ import annotations
@@ -201,9 +202,18 @@ def _json_name(f: dataclasses.Field[Any]) -> str:
 
 
 def to_json_data(obj: object, reference: bool = True) -> Any:
-    """JSON-ready data of ``obj``: dataclasses as dicts in field order (fields marked ``reference`` left
-    out when ``reference`` is False, fields marked ``omit_none`` left out when None), numpy values as
-    Python data, non-finite floats as None."""
+    """JSON-ready data of ``obj`` (as :func:`walk_json_data` gives it): a dataclass through orjson in one
+    pass (:func:`json_data`), anything else, or ``reference=False``, by the walk."""
+    if reference and dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return json_data(obj)
+    return walk_json_data(obj, reference)
+
+
+def walk_json_data(obj: object, reference: bool = True) -> Any:
+    """JSON-ready data of ``obj`` by a recursive walk: dataclasses as dicts in field order (fields marked
+    ``reference`` left out when ``reference`` is False, fields marked ``omit_none`` left out when None),
+    numpy values as Python data, non-finite floats as None; anything else as it is. The reference the
+    one-pass forms (:func:`json_data`, :func:`fast_json_text`) equal."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         if isinstance(obj, LogSummary):
             reference = obj.reference
@@ -212,16 +222,16 @@ def to_json_data(obj: object, reference: bool = True) -> Any:
             value = getattr(obj, f.name)
             if (f.metadata.get("reference") and not reference) or (f.metadata.get("omit_none") and value is None):
                 continue
-            out[_json_name(f)] = to_json_data(value, reference)
+            out[_json_name(f)] = walk_json_data(value, reference)
         return out
     if isinstance(obj, dict):
-        return {str(k): to_json_data(v, reference) for k, v in obj.items()}
+        return {str(k): walk_json_data(v, reference) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [to_json_data(v, reference) for v in obj]
+        return [walk_json_data(v, reference) for v in obj]
     if isinstance(obj, np.ndarray):
-        return to_json_data(obj.tolist(), reference)
+        return walk_json_data(obj.tolist(), reference)
     if isinstance(obj, np.generic):
-        return to_json_data(obj.item(), reference)
+        return walk_json_data(obj.item(), reference)
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
@@ -231,7 +241,7 @@ def dump_json(obj: object) -> str:
     """Strict, indented JSON text of ``obj`` (dataclasses as in :func:`to_json_data`; NaN/Inf as null).
 
     In one pass through orjson (:func:`fast_json_text`); what orjson cannot take (an integer beyond 64 bits,
-    a non-string key, a lone surrogate, an unknown type) goes the walk of :func:`to_json_data` and
+    a non-string key, a lone surrogate, an unknown type) goes the walk of :func:`walk_json_data` and
     ``json.dumps``, whose text the fast pass reproduces byte for byte."""
     try:
         return fast_json_text(obj)
@@ -240,18 +250,20 @@ def dump_json(obj: object) -> str:
 
 
 def slow_json_text(obj: object) -> str:
-    """:func:`dump_json`'s text by the recursive walk and the standard library's (pure-Python, indented)
-    encoder: the reference the fast pass equals."""
-    return json.dumps(to_json_data(obj), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+    """:func:`dump_json`'s text by the recursive walk (:func:`walk_json_data`) and the standard library's
+    (pure-Python, indented) encoder: the reference the fast pass equals."""
+    return json.dumps(walk_json_data(obj), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
 
 
 def json_data(obj: object) -> Any:
-    """:func:`to_json_data` of ``obj`` through orjson (its text read back: the same values, floats exact)
-    where orjson takes it, else by the walk."""
+    """:func:`walk_json_data` of ``obj`` through orjson (its text read back: the same values, floats exact)
+    where orjson takes it, else by the walk. (Where the walk would hand an object on as it is and orjson
+    has a form of its own for it — an Enum, a UUID — this gives orjson's; such a summary's JSON text could
+    not be written either way.)"""
     try:
         return orjson.loads(_orjson_bytes(obj, 0))
     except (TypeError, ValueError, orjson.JSONEncodeError):
-        return to_json_data(obj)
+        return walk_json_data(obj)
 
 
 @functools.cache
@@ -303,7 +315,9 @@ def _orjson_default(obj: object) -> Any:
 
 
 def _orjson_bytes(obj: object, option: int) -> bytes:
-    return orjson.dumps(obj, default=_orjson_default, option=option | orjson.OPT_PASSTHROUGH_DATACLASS)
+    # (datetimes to the hook too, which refuses them: the walk hands them on as they are)
+    return orjson.dumps(obj, default=_orjson_default,
+                        option=option | orjson.OPT_PASSTHROUGH_DATACLASS | orjson.OPT_PASSTHROUGH_DATETIME)
 
 
 #: Bytes of a JSON number.
