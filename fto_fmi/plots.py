@@ -190,24 +190,26 @@ def _save(fig: object, path: str | Path, fmt: str, dpi: int) -> Path:
 
 
 def _save_png(fig: object, path: Path, dpi: int) -> None:
-    """The figure as an RGB PNG (zlib level :data:`PNG_COMPRESS_LEVEL`): drawn once on its Agg canvas, the
-    alpha channel dropped (the figure is opaque: every pixel's alpha is 255), so the encoder has a quarter
-    less to filter and compress (~20 % less CPU than matplotlib's RGBA PNG, a smaller file, the same pixels)."""
+    """The figure as a PNG file (:func:`png_of`)."""
+    path.write_bytes(png_of(fig, dpi))
+
+
+def png_of(fig: object, dpi: int) -> bytes:
+    """The figure as RGB PNG bytes (zlib level :data:`PNG_COMPRESS_LEVEL`, :mod:`fto_fmi.plots_png`'s
+    encoder): drawn once on its Agg canvas at ``dpi``, the alpha channel dropped (the figure is opaque:
+    every pixel's alpha is 255), so the encoder has a quarter less to filter and compress (a smaller
+    file, the same pixels as matplotlib's RGBA PNG); a transparent figure keeps its alpha."""
     import matplotlib
-    from PIL import Image, PngImagePlugin
+
+    from .plots_png import png_bytes
 
     fig.set_dpi(dpi)  # type: ignore[attr-defined]
     canvas = fig.canvas  # type: ignore[attr-defined]
     canvas.draw()
     rgba = np.asarray(canvas.buffer_rgba())
-    if rgba[..., 3].min() < 255:  # a transparent figure: keep its alpha
-        image = Image.fromarray(rgba, "RGBA")
-    else:
-        image = Image.fromarray(rgba, "RGBA").convert("RGB")
-    info = PngImagePlugin.PngInfo()
-    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
-    image.save(path, format="png", compress_level=PNG_COMPRESS_LEVEL, pnginfo=info,
-               dpi=(dpi, dpi))
+    pixels = rgba if rgba[..., 3].min() < 255 else rgba[..., :3]
+    return png_bytes(pixels, dpi, {"Software": f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"},
+                     PNG_COMPRESS_LEVEL)
 
 
 #: The figures of this thread, one per layout, kept for the next figure of that layout (see

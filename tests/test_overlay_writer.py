@@ -167,3 +167,20 @@ def test_a_chunk_in_progress_is_topped_up_then_full_chunks_follow(tmp_path: Path
     per_chunk = -(-4096 // width)
     fto = sizes[1:1 + -(-1000 // per_chunk)]  # after the chunk of /robot_description (its channel comes first)
     assert fto[:-1] == [per_chunk * width] * (len(fto) - 1) and sum(fto) == 1000 * width
+
+
+def test_the_overlay_is_not_fsynced_other_mcap_files_are(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The overlay is written into the log's staging folder, published whole by a rename: no ``fsync`` of
+    its own (as no other output of the folder); a plain McapWriter (the live recorder's) still flushes to
+    the disk before its rename."""
+    import fto_fmi.logs.mcap_io as mcap_io
+    from fto_fmi.analysis.sinks.overlay import OverlayWriter
+
+    synced: list[int] = []
+    monkeypatch.setattr(mcap_io.os, "fsync", lambda fd: synced.append(fd))
+    with OverlayWriter(tmp_path / "overlay.mcap") as out:
+        out.estimates(NAMES, _stamps(50, 3), _stamps(50, 3), {"FTO": np.ones((50, 2))})
+        out.finish([], {"FTO": {"k1": 1.0}}, {"FTO": None}, "c")
+    assert synced == [] and (tmp_path / "overlay.mcap").is_file()
+    _write(tmp_path / "plain.mcap", 20, 10, split=None)
+    assert len(synced) == 1 and (tmp_path / "plain.mcap").is_file()

@@ -145,7 +145,7 @@ def fleet_figure(rows: dict[str, list[Any]], dpi: int = 100) -> bytes:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from ..plots import PNG_COMPRESS_LEVEL
+    from ..plots import png_of
 
     first = rows["observer"][0]
     keep = [i for i, o in enumerate(rows["observer"]) if o == first]
@@ -207,9 +207,7 @@ def fleet_figure(rows: dict[str, list[Any]], dpi: int = 100) -> bytes:
         ax.grid(True, axis="y", alpha=0.3)
     ax_noise.legend(title="joint", fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0),
                     borderaxespad=0.0)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
-    return buf.getvalue()
+    return png_of(fig, dpi)
 
 
 

@@ -87,11 +87,13 @@ class McapWriter:
 
     def __init__(self, path: str | Path, *, compression: str = "zstd", chunk_size: int = 1 << 20,
                  profile: str = "ros2", level: int | None = None, crc: bool = True,
-                 zstd_params: Mapping[str, int | str] | None = None) -> None:
+                 zstd_params: Mapping[str, int | str] | None = None, durable: bool = True) -> None:
         """``level``: the zstd level (default 1; negative levels are faster, compress less); ``zstd_params``:
         zstd's compression parameters instead (keywords of ``zstandard.ZstdCompressionParameters``, the
         strategy by name, e.g. ``"fast"``); ``crc``: the chunks' CRC-32 of their records (0, "not computed"
-        in the MCAP spec, without it)."""
+        in the MCAP spec, without it); ``durable``: the file is flushed to the disk (``fsync``) before it
+        takes its name — off for a file in a staging folder that is published whole afterwards (the
+        folder's rename is what makes it appear)."""
         if compression not in ("zstd", "lz4", ""):
             raise ParameterError(f"mcap writer: compression must be 'zstd', 'lz4' or '', got {compression!r}")
         if chunk_size < 1024:
@@ -101,6 +103,7 @@ class McapWriter:
         self.chunk_size = int(chunk_size)
         self.level = 1 if level is None else int(level)
         self.crc = bool(crc)
+        self.durable = bool(durable)
         self.zstd_params = None if zstd_params is None else dict(zstd_params)
         self._zstd: Any = None
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
@@ -569,7 +572,8 @@ class McapWriter:
             self._write_record(Footer(summary_start, offset_start, 0))
             self._fh.write(MAGIC)
             self._fh.flush()
-            os.fsync(self._fh.fileno())
+            if self.durable:
+                os.fsync(self._fh.fileno())
             self._fh.close()
             os.replace(self._tmp, self.path)
         except BaseException:

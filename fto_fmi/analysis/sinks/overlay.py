@@ -64,14 +64,17 @@ class OverlayWriter:
     """``overlay.mcap`` written as the analysis goes (:func:`write_overlay` for what it holds): the input
     first (:meth:`copy_input` or :meth:`input_samples` chunk by chunk), the estimates chunk by chunk
     (:meth:`estimates`), the events and the metadata at the end (:meth:`finish`). Chunks: 4 MiB, zstd with
-    :data:`OVERLAY_ZSTD_PARAMS`, no CRC (an overlay is a working file, rewritten at every analysis).
+    :data:`OVERLAY_ZSTD_PARAMS`, no CRC (an overlay is a working file, rewritten at every analysis), no
+    ``fsync`` before its rename (it is written into the log's staging folder, which is published whole by
+    a rename, as every other output of the folder: flushing its ~100 MB to the disk first cost
+    0.3–0.45 s of wall time on the benchmark log).
     As a context manager: an error inside the block leaves no file."""
 
     def __init__(self, target: Path) -> None:
         from ...logs.mcap_io import McapWriter
 
         self.writer = McapWriter(target, compression=OVERLAY_COMPRESSION, zstd_params=OVERLAY_ZSTD_PARAMS,
-                                 chunk_size=OVERLAY_CHUNK, crc=False)
+                                 chunk_size=OVERLAY_CHUNK, crc=False, durable=False)
         self._description_written = False
 
     def copy_input(self, source: Path, *, allow_truncated: bool, truncated: bool) -> dict[str, int]:
