@@ -24,6 +24,10 @@ if TYPE_CHECKING:
 TABLE_BATCH = 1 << 16
 CSV_FILE = "estimates.csv"
 PARQUET_FILE = "estimates.parquet"
+#: zstd level of estimates.parquet's pages: -1 takes ~20 % fewer instructions than level 1 for the Parquet
+#: file (callgrind, 200 000 rows × 9 columns of noisy random walks) and gives the same size on the benchmark
+#: log (19.2 MB; level -3: 19.4 MB).
+PARQUET_ZSTD_LEVEL = -1
 
 
 def estimate_columns(t: np.ndarray, joint_names: Sequence[str], units: Mapping[str, str],
@@ -63,7 +67,8 @@ def _parquet_writer(path: Path, columns: Sequence[str]) -> Any:
     schema = pa.schema([(name, pa.float64()) for name in columns])
     return pq.ParquetWriter(str(path), schema, use_dictionary=False,
                             column_encoding={name: "BYTE_STREAM_SPLIT" for name in columns},
-                            compression="zstd", compression_level=1, write_statistics=list(columns[:1]))
+                            compression="zstd", compression_level=PARQUET_ZSTD_LEVEL,
+                            write_statistics=list(columns[:1]))
 
 
 class TableWriter:
@@ -76,9 +81,9 @@ class TableWriter:
     pyarrow's CSV writer on the benchmark log. The whole-record sink and the chunked analysis both write
     through this class, so their CSV text is the same byte for byte. Parquet (with pyarrow installed):
     plain encoding, no dictionary — the floats are all distinct —, the floats' bytes split into streams
-    (BYTE_STREAM_SPLIT), zstd level 1, a row group per batch, written in a second thread beside the CSV
-    text (both writers release the GIL): 3x cheaper than the default dictionary + snappy pages and 20 %
-    smaller on the benchmark log."""
+    (BYTE_STREAM_SPLIT), zstd level -1 (:data:`PARQUET_ZSTD_LEVEL`), a row group per batch, written in a
+    second thread beside the CSV text (both writers release the GIL): 3x cheaper than the default
+    dictionary + snappy pages and 20 % smaller on the benchmark log."""
 
     def __init__(self, folder: Path, columns: Sequence[str], parquet: bool, csv: bool = True) -> None:
         from .csv_text import CsvText
