@@ -1,7 +1,7 @@
 """The figures' own PNG encoder (fto_fmi.plots_png): Pillow decodes its files to the very pixels encoded
 (RGB and RGBA, noise and flat areas, one-pixel images, odd sizes), with the dpi and the Software text
-matplotlib writes; the figures saved through it — a joint figure, the fleet figure — have the pixels of
-matplotlib's own ``savefig`` PNG of the same figure; bad arrays are one-line errors."""
+matplotlib writes; the figures saved through it — a joint figure, the overview, the fleet figure — have the
+pixels of matplotlib's own ``savefig`` PNG of the same figure; bad arrays are one-line errors."""
 
 from __future__ import annotations
 
@@ -57,7 +57,9 @@ def _savefig_pixels(fig: object, dpi: int) -> np.ndarray:
         return np.asarray(im.convert("RGB"))
 
 
-def test_a_joint_figure_has_the_pixels_of_matplotlibs_png(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("figure", ["joint", "overview"])
+def test_the_log_figures_have_the_pixels_of_matplotlibs_png(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                            figure: str) -> None:
     seen: list[np.ndarray] = []
     real = plots.png_of
 
@@ -69,9 +71,12 @@ def test_a_joint_figure_has_the_pixels_of_matplotlibs_png(tmp_path: Path, monkey
     n = 200_000
     t = np.arange(n) * 1e-3
     rng = np.random.default_rng(5)
-    ref = np.where((t > 50) & (t < 60), 2.0, 0.0)[:, None]
-    est = {"FTO": ref + rng.normal(0, 0.05, (n, 1)), "GMO": ref + rng.normal(0, 0.08, (n, 1))}
-    path = plots.joint_figure(tmp_path / "j.png", t, 0, "j0", est, reference=ref, title="τ̂ − τ [N·m]")
+    ref = np.where((t > 50) & (t < 60), 2.0, 0.0)[:, None] * [1.0, -0.5]
+    est = {"FTO": ref + rng.normal(0, 0.05, (n, 2)), "GMO": ref + rng.normal(0, 0.08, (n, 2))}
+    if figure == "joint":
+        path = plots.joint_figure(tmp_path / "j.png", t, 0, "j0", est, reference=ref, title="τ̂ − τ [N·m]")
+    else:
+        path = plots.overview_figure(tmp_path / "o.png", t, ["j0", "j1"], est["FTO"], "FTO", reference=ref)
     plots.forget_figures()
     with Image.open(path) as im:
         assert im.mode == "RGB" and im.info["Software"].startswith("Matplotlib version")
