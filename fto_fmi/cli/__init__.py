@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import importlib
 import os
 import re
 import signal
@@ -15,12 +14,13 @@ from typing import NoReturn
 
 from .. import __version__
 from ..errors import FtoError
+from .commands import COMMANDS, LazySubParsers, declare_all
 
 DESCRIPTION = ("Finite-time disturbance observer (Cao, Gan & Dai 2019) for robot arms: analyse logs, listen on "
                "a CAN bus, reproduce the paper's study, build the FMUs.")
 
 #: Subcommand modules of this package, in the order ``--help`` lists them.
-SUBCOMMANDS: tuple[str, ...] = ("reproduce", "tune", "analyze", "info", "sim_arm", "listen", "vcan", "fmu")
+SUBCOMMANDS: tuple[str, ...] = tuple(module for _, module, _ in COMMANDS)
 
 
 _INVALID_CHOICE = re.compile(r"invalid choice: '([^']*)' \(choose from (.*)\)")
@@ -59,20 +59,22 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> Parser:
-    """The top-level parser with every subcommand registered."""
+    """The top-level parser with every subcommand declared (a command's module is imported on its first use)."""
     parser = Parser(prog="fto-fmi", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in SUBCOMMANDS:
-        importlib.import_module(f"{__name__}.{name}").add_parser(sub)
-    for command in sub.choices.values():
-        # --debug after the subcommand too; descriptions come from docstrings: no reST markup on screen
-        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                             help="show tracebacks on errors")
-        if command.description:
-            command.description = command.description.replace("``", "")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, action=LazySubParsers)
+    sub.finish = _finish_command
+    declare_all(sub)  # each command's module is imported when it is used: see commands.py
     return parser
+
+
+def _finish_command(command: argparse.ArgumentParser) -> None:
+    """--debug after the subcommand too; descriptions come from docstrings: no reST markup on screen."""
+    command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                         help="show tracebacks on errors")
+    if command.description:
+        command.description = command.description.replace("``", "")
 
 
 def _terminate(signum: int, frame: FrameType | None) -> None:

@@ -40,8 +40,7 @@ if TYPE_CHECKING:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``analyze``."""
-    p = sub.add_parser("analyze", help="estimate external torques and detect collisions in logs",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("analyze", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("logs", nargs="+", metavar="LOG",
                    help="MCAP, rosbag2 folder or .db3, CAN log (.log/.asc/.blf/.trc) or CSV/Parquet: paths, "
                         "globs or fsspec URLs (s3://bucket/robot-*/*.mcap, gs://..., file://...)")

@@ -41,8 +41,7 @@ def _tool(name: str) -> ModuleType:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``fmu`` with its ``build`` and ``variables`` actions."""
-    p = sub.add_parser("fmu", help="build the FMI 2.0/3.0 co-simulation FMUs, or list their variables",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("fmu", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     actions = p.add_subparsers(dest="fmu_action", metavar="ACTION", required=True)
     b = actions.add_parser("build", help="compile the four FMUs")
     b.add_argument("-o", "--out", type=Path, default=ROOT / "fmu" / "dist",

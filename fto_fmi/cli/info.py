@@ -25,8 +25,7 @@ from ._common import add_log_arguments, add_result_options, emit, existing_files
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``info``."""
-    p = sub.add_parser("info", help="show what is in a log (topics/frames, counts, rates, joints)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("info", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("logs", nargs="+", metavar="LOG",
                    help="MCAP, rosbag2 folder or .db3, CAN log or CSV/Parquet file")
     add_log_arguments(p)

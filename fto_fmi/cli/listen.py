@@ -47,8 +47,7 @@ MAX_LAG_LIMIT = 10.0
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``listen``."""
-    p = sub.add_parser("listen", help="estimate external torque live from CAN frames, flag collisions",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser("listen", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_arguments(p)
     p.add_argument("--joint-map", metavar="FILE",
                    help="joint map TOML (default: the simulated arm's; for --robot/--urdf other than planar2, "
@@ -81,6 +80,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     p.add_argument("--summary", metavar="FILE", help="write the exit summary as JSON")
     add_result_options(p, "the exit summary (as --summary writes it)")
     p.set_defaults(func=run)
+
+
+def _import_before_listening(recording: bool) -> None:
+    """Modules the receive loop would import on first use while frames arrive (tens of ms each: the listener
+    falls behind the bus), imported before the listener announces itself (tests/test_listen_late_imports.py
+    finds any other)."""
+    import numpy.ma  # noqa: F401 - np.median imports it: the detector's noise thresholds after the lead-in
+
+    if recording:
+        import zstandard  # noqa: F401 - the MCAP recorder's chunk compressor, on its first chunk
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
         if args.log_frames:
             from ..live.frame_log import FrameLog
             frame_log = FrameLog(args.log_frames)
+        _import_before_listening(recording=recorder is not None)
         period = None if args.rate is None else 1.0 / args.rate
         listener = LiveEstimator(CycleAssembler(jm, db, period=period), estimator, detector=config,
                                  joint_timeout=args.joint_timeout, send=args.send, recorder=recorder,

@@ -25,8 +25,7 @@ if TYPE_CHECKING:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``reproduce``."""
-    p = sub.add_parser("reproduce", help="reproduce the paper's Table 1 and Figures 3-4",
-                       description=__doc__)
+    p = sub.add_parser("reproduce", description=__doc__)
     p.add_argument("--seeds", type=int, default=5, help="number of noise seeds (0 .. N-1), default 5")
     p.add_argument("--observers", default=",".join(PAPER_OBSERVERS),
                    help="comma-separated observers, default %(default)s (also FTO_reduced, FTO_basic, STA)")

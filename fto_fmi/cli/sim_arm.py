@@ -32,8 +32,7 @@ if TYPE_CHECKING:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``sim-arm``."""
-    p = sub.add_parser("sim-arm", help="the simulated arm on a CAN bus (feedback + ground-truth frames)",
-                       description=__doc__)
+    p = sub.add_parser("sim-arm", description=__doc__)
     add_bus_arguments(p)
     from ..live.transmitter import SCENARIO_NAMES
 

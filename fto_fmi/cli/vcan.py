@@ -43,8 +43,7 @@ def _add_options(p: argparse.ArgumentParser) -> None:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``vcan``."""
-    p = sub.add_parser("vcan", help="a virtual SocketCAN interface (vcan0) for sim-arm / listen, here or in "
-                       "a User-Mode Linux guest", description=__doc__,
+    p = sub.add_parser("vcan", description=__doc__,
                        usage="fto-fmi vcan {up,down,run} [options] [-- COMMAND…]")
     p.add_argument("action", choices=("up", "down", "run"),
                    help="up: create and raise; down: delete; run: boot a UML guest with vcan0 and run COMMAND")
