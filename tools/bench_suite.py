@@ -8,8 +8,9 @@ time of the whole process tree, the xdist worker count, the load average and the
     .venv/bin/python tools/bench_suite.py --root /tmp/old       # another checkout of the project (its package
                                                                 # and tests first on PYTHONPATH; same venv)
 
-The suite runs as a subprocess of this one: ``python -m pytest -q -n WORKERS --dist loadgroup --durations=0``
-(WORKERS as the Makefile's ``PYTEST_WORKERS``: unset, the project's default count). Figures:
+The suite runs as a subprocess of this one, by the command of the checkout's ``make test`` (its Makefile's
+recipe as ``make -n test`` prints it, with ``--durations=0`` added; ``--workers`` is its ``PYTEST_WORKERS``).
+Figures:
 
 - ``wall_s``: from the start of pytest to its end (s);
 - ``cpu_s``: user + system CPU of pytest and every process it waited for (its xdist workers and the
@@ -18,7 +19,7 @@ The suite runs as a subprocess of this one: ``python -m pytest -q -n WORKERS --d
 - ``cores_busy``: ``cpu_s / wall_s``, how many cores the suite kept busy on average;
 - ``load_start`` / ``load_mean`` / ``load_end``: the 1-minute load average before, sampled every 5 s during,
   and after the run;
-- ``workers``: the xdist worker count pytest reported (``created: N/N workers``; 0 without xdist).
+- ``workers``: the xdist workers of the run (``-n``; for ``auto`` as the checkout's conftest counts them).
 
 The last line is one JSON object with these figures, the test counts and the slowest tests.
 """
@@ -30,6 +31,7 @@ import json
 import os
 import re
 import resource
+import shlex
 import subprocess
 import sys
 import threading
@@ -40,7 +42,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SLOWEST = 20
 _DURATION = re.compile(r"^\s*([0-9.]+)s (call|setup|teardown)\s+(\S+)")
-_WORKERS = re.compile(r"created: (\d+)/\d+ workers")
 _COUNTS = re.compile(r"(\d+) (passed|failed|skipped|errors?|xfailed|xpassed|deselected)")
 
 
@@ -56,40 +57,45 @@ class LoadSampler(threading.Thread):
         super().__init__(daemon=True)
         self.every = every
         self.samples: list[float] = []
-        self._stop = threading.Event()
+        self._done = threading.Event()
 
     def run(self) -> None:
-        while not self._stop.wait(self.every):
+        while not self._done.wait(self.every):
             self.samples.append(load1())
 
     def stop(self) -> None:
-        self._stop.set()
+        self._done.set()
         self.join()
 
 
-def pytest_command(workers: str | None, args: Sequence[str]) -> list[str]:
-    """The pytest command line ``make test`` runs, with every duration reported."""
-    command = [sys.executable, "-m", "pytest", "-q", "--durations=0", "-rN"]
-    if workers is None:
-        workers = os.environ.get("PYTEST_WORKERS")
-    if workers is None:  # the Makefile's default
-        command += ["-n", _makefile_workers(), "--dist", "loadgroup"]
-    elif workers != "0":
-        command += ["-n", workers, "--dist", "loadgroup"]
-    else:
-        command += ["-p", "no:xdist"]
-    return command + list(args)
+def pytest_command(root: Path, workers: str | None, args: Sequence[str]) -> list[str]:
+    """The command ``make test`` runs in ``root`` (its Makefile's recipe, ``make -n``; PYTEST_WORKERS=``workers``
+    when given), this interpreter for the venv's, every duration reported, ``args`` appended."""
+    make = ["make", "-n", "-s", "-C", str(root), "--no-print-directory", "test"]
+    if workers is not None:
+        make.append(f"PYTEST_WORKERS={workers}")
+    recipe = subprocess.run(make, capture_output=True, text=True, check=True).stdout
+    line = next(ln for ln in reversed(recipe.splitlines()) if " -m pytest " in ln)
+    words = shlex.split(line)
+    at = words.index("-m") - 1  # the venv's python (relative to the root): this one, the same venv
+    return [*words[:at], sys.executable, *words[at + 1:], "--durations=0", "-rN", *args]
 
 
-def _makefile_workers() -> str:
-    """``PYTEST_WORKERS`` as the Makefile of the project sets it by default."""
-    found = re.search(r"^PYTEST_WORKERS \?= (.+)$", (ROOT / "Makefile").read_text(), re.MULTILINE)
-    value = found.group(1).strip() if found else "auto"
-    if value.startswith("$("):  # computed by make: ask make
-        out = subprocess.run(["make", "-s", "-C", str(ROOT), "--no-print-directory", "print-test-workers"],
-                             capture_output=True, text=True, check=False).stdout.strip()
-        return out or "auto"
-    return value
+def worker_count(root: Path, command: Sequence[str]) -> int:
+    """The xdist workers ``command`` starts: its ``-n`` number, or for ``auto`` what the root's conftest answers
+    (``tests/worker_count.py``) or else pytest-xdist's default (the physical cores)."""
+    words = list(command)
+    value = words[words.index("-n") + 1] if "-n" in words else "0"
+    if value.isdigit():
+        return int(value)
+    module = root / "tests" / "worker_count.py"
+    if module.exists():
+        code = "import sys; sys.path.insert(0, sys.argv[1]); import worker_count; print(worker_count.auto_workers())"
+        return int(subprocess.run([sys.executable, "-c", code, str(module.parent)], capture_output=True, text=True,
+                                  check=True).stdout)
+    import psutil
+
+    return int(psutil.cpu_count(logical=False) or os.cpu_count() or 1)
 
 
 def slowest(output: str, n: int = SLOWEST) -> list[dict[str, object]]:
@@ -113,8 +119,14 @@ def counts(output: str) -> dict[str, int]:
 
 
 def run_suite(command: Sequence[str], root: Path) -> dict[str, object]:
-    """Run ``command`` in ``root`` and measure it."""
+    """Run ``command`` (words; a leading ``env -u VAR``, as the Makefile's, honoured) in ``root``, measure it."""
     env = dict(os.environ)
+    command = list(command)
+    if command[:1] == ["env"]:
+        while len(command) > 2 and command[1] == "-u":
+            env.pop(command[2], None)
+            del command[1:3]
+        command = command[1:]
     if root != ROOT:
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH", "")) if p)
     sampler = LoadSampler()
@@ -128,11 +140,10 @@ def run_suite(command: Sequence[str], root: Path) -> dict[str, object]:
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     output = proc.stdout + proc.stderr
-    found = _WORKERS.search(output)
     samples = sampler.samples or [start_load]
     return {"root": str(root), "command": " ".join(command[1:]), "returncode": proc.returncode,
             "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "cores_busy": round(cpu / wall, 2),
-            "workers": int(found.group(1)) if found else 0, "cores": os.cpu_count(),
+            "workers": worker_count(root, command), "cores": os.cpu_count(),
             "load_start": round(start_load, 2), "load_mean": round(sum(samples) / len(samples), 2),
             "load_end": round(load1(), 2), "counts": counts(output), "slowest": slowest(output),
             "tail": output.strip().splitlines()[-3:], "output": output}
@@ -146,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("pytest_args", nargs=argparse.REMAINDER, help="pytest arguments (default: the suite)")
     args = parser.parse_args(argv)
     root = args.root.resolve()
-    figures = run_suite(pytest_command(args.workers, args.pytest_args), root)
+    figures = run_suite(pytest_command(root, args.workers, args.pytest_args), root)
     output = str(figures.pop("output"))
     if args.save:
         args.save.write_text(output)
