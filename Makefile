@@ -28,9 +28,8 @@ reproduce: $(STAMP)
 # module-scoped fixtures on one worker. The suite builds the four FMUs itself, once per run, beside the other
 # builds (fmu/dist is used when `make fmu` made it from the current sources): not first on one core
 PYTEST_WORKERS ?= auto
-# `auto`: two workers per core (tests/worker_count.py: many tests wait on real time or a subprocess). Bytecode
-# caches on (PYTHONDONTWRITEBYTECODE unset): else every worker re-rewrites every test module's asserts and every
-# CLI subprocess compiles the package anew (collection 10 -> 4 CPU-s per worker)
+# Bytecode caches on (PYTHONDONTWRITEBYTECODE unset): else every worker re-rewrites every test module's asserts
+# and every CLI subprocess compiles the package anew (collection 10 -> 4 CPU-s per worker)
 test: $(STAMP)
 	env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup
 

@@ -5,8 +5,6 @@
 - a test that uses a fixture of module, class or package scope runs on the same worker as the other tests of
   its module (an ``xdist_group`` named after the module, added here unless the test names a group itself),
   so such a fixture (a booted guest, generated logs, a cluster) is made once, not once per worker;
-- ``-n auto`` starts :data:`worker_count.PER_CORE` workers per core: many tests wait on real time or on a
-  subprocess and leave their core idle (:mod:`worker_count`);
 - artefacts every worker needs (the FMU builds) are made once per run in a folder shared by the workers, and
   compiled ones (the Panda's FMUs, the sanitizer builds) are kept between runs keyed by the hash of their
   sources (:mod:`run_cache`); a C file several builds compile alike is compiled once (:mod:`cc_cache`);
@@ -22,7 +20,6 @@ import shutil
 import cc_cache
 import pytest
 import run_cache
-import worker_count
 
 from fto_fmi.sim import SimRun, paper_scenario
 
@@ -55,11 +52,6 @@ def _use_cc_cache() -> None:
     os.environ[cc_cache.REAL_ENV] = real
     os.environ[cc_cache.OBJECTS_ENV] = str(run_cache.build_dir() / "cc-objects")
     os.environ["CC"] = str(cc_cache.write_shim(run_cache.run_dir()))
-
-
-def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """``-n auto``: more workers than cores, for the tests that wait (see :mod:`worker_count`)."""
-    return worker_count.auto_workers()
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

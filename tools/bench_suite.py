@@ -19,7 +19,7 @@ Figures:
 - ``cores_busy``: ``cpu_s / wall_s``, how many cores the suite kept busy on average;
 - ``load_start`` / ``load_mean`` / ``load_end``: the 1-minute load average before, sampled every 5 s during,
   and after the run;
-- ``workers``: the xdist workers of the run (``-n``; for ``auto`` as the checkout's conftest counts them).
+- ``workers``: the xdist workers of the run (``-n``; for ``auto`` pytest-xdist's count).
 
 The last line is one JSON object with these figures, the test counts and the slowest tests.
 """
@@ -81,18 +81,13 @@ def pytest_command(root: Path, workers: str | None, args: Sequence[str]) -> list
     return [*words[:at], sys.executable, *words[at + 1:], "--durations=0", "-rN", *args]
 
 
-def worker_count(root: Path, command: Sequence[str]) -> int:
-    """The xdist workers ``command`` starts: its ``-n`` number, or for ``auto`` what the root's conftest answers
-    (``tests/worker_count.py``) or else pytest-xdist's default (the physical cores)."""
+def worker_count(command: Sequence[str]) -> int:
+    """The xdist workers ``command`` starts: its ``-n`` number, or for ``auto`` pytest-xdist's count (psutil's
+    physical cores); 0 without ``-n``."""
     words = list(command)
     value = words[words.index("-n") + 1] if "-n" in words else "0"
     if value.isdigit():
         return int(value)
-    module = root / "tests" / "worker_count.py"
-    if module.exists():
-        code = "import sys; sys.path.insert(0, sys.argv[1]); import worker_count; print(worker_count.auto_workers())"
-        return int(subprocess.run([sys.executable, "-c", code, str(module.parent)], capture_output=True, text=True,
-                                  check=True).stdout)
     import psutil
 
     return int(psutil.cpu_count(logical=False) or os.cpu_count() or 1)
@@ -143,7 +138,7 @@ def run_suite(command: Sequence[str], root: Path) -> dict[str, object]:
     samples = sampler.samples or [start_load]
     return {"root": str(root), "command": " ".join(command[1:]), "returncode": proc.returncode,
             "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "cores_busy": round(cpu / wall, 2),
-            "workers": worker_count(root, command), "cores": os.cpu_count(),
+            "workers": worker_count(command), "cores": os.cpu_count(),
             "load_start": round(start_load, 2), "load_mean": round(sum(samples) / len(samples), 2),
             "load_end": round(load1(), 2), "counts": counts(output), "slowest": slowest(output),
             "tail": output.strip().splitlines()[-3:], "output": output}
