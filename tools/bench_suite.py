@@ -1,0 +1,172 @@
+#!/usr/bin/env python3
+"""Benchmark the test suite: run it (or a named subset) as ``make test`` does and print its wall time, the CPU
+time of the whole process tree, the xdist worker count, the load average and the 20 slowest tests.
+
+    .venv/bin/python tools/bench_suite.py                       # the whole suite, as `make test`
+    .venv/bin/python tools/bench_suite.py tests/test_cli.py     # a subset (any pytest arguments)
+    .venv/bin/python tools/bench_suite.py --workers 2           # a given worker count (0: no xdist)
+    .venv/bin/python tools/bench_suite.py --root /tmp/old       # another checkout of the project (its package
+                                                                # and tests first on PYTHONPATH; same venv)
+
+The suite runs as a subprocess of this one, by the command of the checkout's ``make test`` (its Makefile's
+recipe as ``make -n test`` prints it, with ``--durations=0`` added; ``--workers`` is its ``PYTEST_WORKERS``).
+Figures:
+
+- ``wall_s``: from the start of pytest to its end (s);
+- ``cpu_s``: user + system CPU of pytest and every process it waited for (its xdist workers and the
+  subprocesses they waited for: ``getrusage(RUSAGE_CHILDREN)``), in CPU-seconds. On a machine shared with
+  others this is the figure to compare; wall time depends on their load;
+- ``cores_busy``: ``cpu_s / wall_s``, how many cores the suite kept busy on average;
+- ``load_start`` / ``load_mean`` / ``load_end``: the 1-minute load average before, sampled every 5 s during,
+  and after the run;
+- ``workers``: the xdist workers of the run (``-n``; for ``auto`` pytest-xdist's count).
+
+The last line is one JSON object with these figures, the test counts and the slowest tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import resource
+import shlex
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SLOWEST = 20
+_DURATION = re.compile(r"^\s*([0-9.]+)s (call|setup|teardown)\s+(\S+)")
+_COUNTS = re.compile(r"(\d+) (passed|failed|skipped|errors?|xfailed|xpassed|deselected)")
+
+
+def load1() -> float:
+    """The 1-minute load average."""
+    return os.getloadavg()[0]
+
+
+class LoadSampler(threading.Thread):
+    """The 1-minute load average every ``every`` s until :meth:`stop`."""
+
+    def __init__(self, every: float = 5.0) -> None:
+        super().__init__(daemon=True)
+        self.every = every
+        self.samples: list[float] = []
+        self._done = threading.Event()
+
+    def run(self) -> None:
+        while not self._done.wait(self.every):
+            self.samples.append(load1())
+
+    def stop(self) -> None:
+        self._done.set()
+        self.join()
+
+
+def pytest_command(root: Path, workers: str | None, args: Sequence[str]) -> list[str]:
+    """The command ``make test`` runs in ``root`` (its Makefile's recipe, ``make -n``; PYTEST_WORKERS=``workers``
+    when given), this interpreter for the venv's, every duration reported, ``args`` appended."""
+    make = ["make", "-n", "-s", "-C", str(root), "--no-print-directory", "test"]
+    if workers is not None:
+        make.append(f"PYTEST_WORKERS={workers}")
+    recipe = subprocess.run(make, capture_output=True, text=True, check=True).stdout
+    line = next(ln for ln in reversed(recipe.splitlines()) if " -m pytest " in ln)
+    words = shlex.split(line)
+    at = words.index("-m") - 1  # the venv's python (relative to the root): this one, the same venv
+    return [*words[:at], sys.executable, *words[at + 1:], "--durations=0", "-rN", *args]
+
+
+def worker_count(command: Sequence[str]) -> int:
+    """The xdist workers ``command`` starts: its ``-n`` number, or for ``auto`` pytest-xdist's count (psutil's
+    physical cores); 0 without ``-n``."""
+    words = list(command)
+    value = words[words.index("-n") + 1] if "-n" in words else "0"
+    if value.isdigit():
+        return int(value)
+    import psutil
+
+    return int(psutil.cpu_count(logical=False) or os.cpu_count() or 1)
+
+
+def slowest(output: str, n: int = SLOWEST) -> list[dict[str, object]]:
+    """The ``n`` longest phases (call, setup, teardown) from pytest's ``--durations=0`` report."""
+    rows = []
+    for line in output.splitlines():
+        found = _DURATION.match(line)
+        if found:
+            rows.append({"s": float(found.group(1)), "phase": found.group(2), "test": found.group(3)})
+    rows.sort(key=lambda r: -float(r["s"]))  # type: ignore[arg-type]
+    return rows[:n]
+
+
+def counts(output: str) -> dict[str, int]:
+    """Test counts from pytest's last summary line."""
+    lines = [ln for ln in output.splitlines() if re.search(r"\d+ (passed|failed)", ln)]
+    if not lines:
+        return {}
+    return {kind.rstrip("s") if kind.startswith("error") else kind: int(num)
+            for num, kind in _COUNTS.findall(lines[-1])}
+
+
+def run_suite(command: Sequence[str], root: Path) -> dict[str, object]:
+    """Run ``command`` (words; a leading ``env -u VAR``, as the Makefile's, honoured) in ``root``, measure it."""
+    env = dict(os.environ)
+    command = list(command)
+    if command[:1] == ["env"]:
+        while len(command) > 2 and command[1] == "-u":
+            env.pop(command[2], None)
+            del command[1:3]
+        command = command[1:]
+    if root != ROOT:
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH", "")) if p)
+    sampler = LoadSampler()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start_load = load1()
+    sampler.start()
+    t0 = time.monotonic()
+    proc = subprocess.run(list(command), cwd=root, env=env, capture_output=True, text=True, check=False)
+    wall = time.monotonic() - t0
+    sampler.stop()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    output = proc.stdout + proc.stderr
+    samples = sampler.samples or [start_load]
+    return {"root": str(root), "command": " ".join(command[1:]), "returncode": proc.returncode,
+            "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "cores_busy": round(cpu / wall, 2),
+            "workers": worker_count(command), "cores": os.cpu_count(),
+            "load_start": round(start_load, 2), "load_mean": round(sum(samples) / len(samples), 2),
+            "load_end": round(load1(), 2), "counts": counts(output), "slowest": slowest(output),
+            "tail": output.strip().splitlines()[-3:], "output": output}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--workers", help="xdist workers (a number, 'auto', or 0 for none; default: as make test)")
+    parser.add_argument("--root", type=Path, default=ROOT, help="the checkout to test (default: this one)")
+    parser.add_argument("--save", type=Path, help="write pytest's whole output (every duration) to this file")
+    parser.add_argument("pytest_args", nargs=argparse.REMAINDER, help="pytest arguments (default: the suite)")
+    args = parser.parse_args(argv)
+    root = args.root.resolve()
+    figures = run_suite(pytest_command(root, args.workers, args.pytest_args), root)
+    output = str(figures.pop("output"))
+    if args.save:
+        args.save.write_text(output)
+    print(f"{figures['command']}  (in {root})")
+    print(f"wall {figures['wall_s']:.1f} s, CPU {figures['cpu_s']:.1f} s ({figures['cores_busy']:.2f} of "
+          f"{figures['cores']} cores busy), {figures['workers']} workers, load {figures['load_start']:.2f} -> "
+          f"mean {figures['load_mean']:.2f} -> {figures['load_end']:.2f}; {figures['counts']}")
+    for row in figures["slowest"]:  # type: ignore[attr-defined]
+        print(f"  {row['s']:7.2f} s {row['phase']:<8} {row['test']}")
+    for line in figures["tail"]:  # type: ignore[attr-defined]
+        print(f"  | {line}")
+    print(json.dumps(figures))
+    return int(figures["returncode"])  # type: ignore[call-overload]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
