@@ -35,18 +35,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from bench_logs import make_sample_log
+
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_S = 2.2
 GOAL_BYTES = 350 * 10**6
 #: s, the same benchmark before issue 15 (every output, idle machine)
 BASELINE_S = 6.6
 OBSERVERS = "fto,eso,gmo"
-
-
-def _make_log(samples: int, path: Path) -> None:
-    cmd = [sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples", str(samples),
-           "--out", str(path)]
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
 def _tree_rss(pid: int) -> int:
@@ -172,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
         log = args.log or work / "long.mcap"
         if args.log is None:
             t = time.perf_counter()
-            _make_log(args.samples, log)
+            make_sample_log(args.samples, log)
             print(f"made {log} ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t:.1f} s")
         load_before = os.getloadavg()
         runs = [_run_child(log, work / f"out{k}") for k in range(args.repeat)]

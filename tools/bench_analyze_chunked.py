@@ -27,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_logs import make_sample_log
+
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_BYTES = 10**9
 GOAL_SAMPLES = 10**8
@@ -75,8 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             log = work / "long.mcap"
             t = time.perf_counter()
-            subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples", str(n),
-                            "--out", str(log)], check=True, stdout=subprocess.DEVNULL)
+            make_sample_log(n, log)
             made = time.perf_counter() - t
             paths = [("chunked", ["--chunked", "always"] + ([] if full else ["--no-csv", "--no-overlay"]))]
             if n <= args.memory_max:

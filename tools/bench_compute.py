@@ -24,14 +24,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from bench_logs import given_or_made_log
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSERVERS = ("FTO", "ESO", "GMO")
@@ -64,11 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     from fto_fmi.analysis.summary import fast_json_text, json_data, slow_json_text, walk_json_data
 
     with tempfile.TemporaryDirectory(prefix="bench_compute.") as tmp:
-        log = args.log
-        if log is None:
-            log = Path(tmp) / "long.mcap"
-            subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples",
-                            str(args.samples), "--out", str(log)], check=True, stdout=subprocess.DEVNULL)
+        log = given_or_made_log(args.log, args.samples, Path(tmp))
         opts = AnalyzeOptions(observers=OBSERVERS)
         samples = read_samples(log, opts)
     load_before = os.getloadavg()

@@ -27,11 +27,11 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_logs import make_sample_log
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_SPEEDUP = 1.7
@@ -71,8 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     work = Path(tempfile.mkdtemp(prefix="bench_fleet."))
     try:
         one = work / "log.mcap"
-        subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples",
-                        str(args.samples), "--out", str(one)], check=True, stdout=subprocess.DEVNULL)
+        make_sample_log(args.samples, one)
         (work / "in").mkdir()
         paths = []
         for k in range(args.logs):

@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_logs import export_package, given_or_made_log
+
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "0b2c665"
 GOALS = {"read": 1.0, "estimate_detect_score": 0.6}
@@ -56,17 +58,6 @@ out = {"cpu": {"read": read, "estimate_detect_score": eds}, "rss": rss, "package
 with open(sys.argv[2], "wb") as fh:
     pickle.dump(out, fh)
 """
-
-
-def _export(rev: str, dest: Path) -> Path:
-    """The package at ``rev`` under ``dest`` with this tree's compiled core beside it; returns ``dest``."""
-    dest.mkdir(parents=True, exist_ok=True)
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "fto_fmi"], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
-    for lib in (ROOT / "fto_fmi").glob("_fto_core*"):
-        shutil.copy2(lib, dest / "fto_fmi" / lib.name)
-    return dest
 
 
 def _child(src: Path | None, log: Path, out: Path) -> dict[str, object]:
@@ -105,12 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--repeat must be >= 1")
     work = Path(tempfile.mkdtemp(prefix="bench_read."))
     try:
-        log = args.log
-        if log is None:
-            log = work / "long.mcap"
-            subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples",
-                            str(args.samples), "--out", str(log)], check=True, stdout=subprocess.DEVNULL)
-        base_src = _export(args.baseline, work / "baseline")
+        log = given_or_made_log(args.log, args.samples, work)
+        base_src = export_package(args.baseline, work / "baseline", with_core=True)
         load_before = os.getloadavg()
         t0 = time.perf_counter()
         runs: dict[str, list[dict[str, object]]] = {"baseline": [], "this": []}

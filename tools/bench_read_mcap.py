@@ -24,7 +24,6 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,20 +31,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from bench_logs import export_package, given_or_made_log
+
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "9fd3a90"
 GOAL_WALL_S = 0.5
 ARRAYS = ("t", "q", "qd", "tau", "tau_ext_ref")
-
-
-def _export(rev: str, dest: Path) -> Path:
-    """The package at ``rev`` as ``dest/fto_fmi_base``; returns ``dest``."""
-    dest.mkdir(parents=True, exist_ok=True)
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "fto_fmi"], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
-    (dest / "fto_fmi").rename(dest / "fto_fmi_base")
-    return dest
 
 
 def _cpu() -> float:
@@ -93,12 +84,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--repeat must be >= 1")
     work = Path(tempfile.mkdtemp(prefix="bench_read_mcap."))
     try:
-        log = args.log
-        if log is None:
-            log = work / "long.mcap"
-            subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples",
-                            str(args.samples), "--out", str(log)], check=True, stdout=subprocess.DEVNULL)
-        sys.path.insert(0, str(_export(args.baseline, work / "baseline")))
+        log = given_or_made_log(args.log, args.samples, work)
+        sys.path.insert(0, str(export_package(args.baseline, work / "baseline", name="fto_fmi_base")))
         readers = {"baseline": importlib.import_module("fto_fmi_base.logs.mcap_io").read_mcap,
                    "this": importlib.import_module("fto_fmi.logs.mcap_io").read_mcap}
         first = {side: read(str(log)) for side, read in readers.items()}  # warm-up (imports, page cache)

@@ -27,8 +27,6 @@ import json
 import os
 import resource
 import shutil
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -36,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from bench_logs import given_or_made_log
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSERVERS = ("FTO", "ESO", "GMO")
@@ -101,11 +100,7 @@ def main(argv: list[str] | None = None) -> int:
 
     work = Path(tempfile.mkdtemp(prefix="bench_sinks."))
     try:
-        log = args.log
-        if log is None:
-            log = work / "long.mcap"
-            subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples",
-                            str(args.samples), "--out", str(log)], check=True, stdout=subprocess.DEVNULL)
+        log = given_or_made_log(args.log, args.samples, work)
         opts = an.AnalyzeOptions(observers=OBSERVERS)
         analysis = an.run_analysis(an.read_samples(log, opts), opts, name="long")
         job = LogJob(log, log.name, opts)

@@ -1,0 +1,45 @@
+"""What the analysis benchmarks share: the generated sample log, and an earlier revision of the package to
+time against.
+
+- :func:`make_sample_log`: a ``samples``-sample 2-DOF MCAP by ``tools/make_sample_logs.py`` (the paper motion
+  forth and back at 1 kHz, JointState + ground truth), not timed by the caller.
+- :func:`given_or_made_log`: the ``--log`` a benchmark was given, else such a log made in its work folder.
+- :func:`export_package`: ``fto_fmi`` at a git revision, unpacked under a folder (optionally renamed, to be
+  imported beside this tree's), with this tree's compiled core copied in where it is to run.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_sample_log(samples: int, path: Path) -> Path:
+    """Write the ``samples``-sample sample MCAP to ``path``; returns ``path``."""
+    subprocess.run([sys.executable, str(ROOT / "tools" / "make_sample_logs.py"), "--samples", str(samples),
+                    "--out", str(path)], check=True, stdout=subprocess.DEVNULL)
+    return path
+
+
+def given_or_made_log(log: Path | None, samples: int, work: Path) -> Path:
+    """``log`` if given, else a ``samples``-sample sample log made as ``work/long.mcap``."""
+    return log if log is not None else make_sample_log(samples, work / "long.mcap")
+
+
+def export_package(rev: str, dest: Path, name: str = "fto_fmi", with_core: bool = False) -> Path:
+    """The package ``fto_fmi`` at git revision ``rev`` as ``dest/name``; ``with_core``: this tree's compiled
+    observer core copied into it (a revision's sources alone have none). Returns ``dest``."""
+    dest.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "fto_fmi"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    if name != "fto_fmi":
+        (dest / "fto_fmi").rename(dest / name)
+    if with_core:
+        for lib in (ROOT / "fto_fmi").glob("_fto_core*"):
+            shutil.copy2(lib, dest / name / lib.name)
+    return dest
