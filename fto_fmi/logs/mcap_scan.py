@@ -27,7 +27,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, NamedTuple
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -334,6 +334,28 @@ def _prepare(compression: str, data: memoryview, size: int, crc: int, holder: li
     return _Prepared(raw, batch)
 
 
+class ChunkHeader(NamedTuple):
+    """The fixed fields of a Chunk record's content, ahead of its (compressed) records."""
+
+    start_ns: int     #: message start time, ns
+    end_ns: int       #: message end time, ns
+    size: int         #: uncompressed size, bytes
+    crc: int          #: CRC-32 of the uncompressed records (0: none)
+    compression: str  #: "", "zstd" or "lz4"
+    data_start: int   #: offset of the compressed records in the content
+    data_len: int     #: their length, bytes
+
+
+def chunk_header(content: bytes | memoryview) -> ChunkHeader:
+    """The header of a Chunk record's ``content``; raises ``struct.error`` or ``UnicodeDecodeError`` when it
+    is cut short or its compression name is not text (the callers name the damage)."""
+    start, end, size, crc = struct.unpack_from("<QQQI", content, 0)
+    (clen,) = struct.unpack_from("<I", content, 28)
+    compression = bytes(content[32:32 + clen]).decode()
+    (dlen,) = struct.unpack_from("<Q", content, 32 + clen)
+    return ChunkHeader(start, end, size, crc, compression, 40 + clen, dlen)
+
+
 def _submit(pool: ThreadPoolExecutor, chunk: tuple[bytes, int, list[bytes] | None, frozenset[int]],
             holder: list[bytearray] | None, prepare: Callable[[MessageBatch], None] | None = None
             ) -> Future[_Prepared | bytes | memoryview | None] | None:
@@ -341,17 +363,14 @@ def _submit(pool: ThreadPoolExecutor, chunk: tuple[bytes, int, list[bytes] | Non
     uncompressed, an unknown compression, a malformed header: :meth:`McapScanner._chunk` says so)."""
     content, pos, indexes, known = chunk
     try:
-        _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
-        (clen,) = struct.unpack_from("<I", content, 28)
-        compression = content[32:32 + clen].decode()
-        (dlen,) = struct.unpack_from("<Q", content, 32 + clen)
+        head = chunk_header(content)
     except (struct.error, UnicodeDecodeError):
         return None
-    start = 40 + clen
-    if size > RECORD_LIMIT or start + dlen > len(content) or compression not in ("zstd", "lz4"):
+    start, dlen = head.data_start, head.data_len
+    if head.size > RECORD_LIMIT or start + dlen > len(content) or head.compression not in ("zstd", "lz4"):
         return None
-    return pool.submit(_prepare, compression, memoryview(content)[start:start + dlen], size, crc, holder,
-                       indexes, known, pos, prepare)
+    return pool.submit(_prepare, head.compression, memoryview(content)[start:start + dlen], head.size, head.crc,
+                       holder, indexes, known, pos, prepare)
 
 
 @dataclass
@@ -373,11 +392,8 @@ class RawChunk:
 
     def header(self) -> tuple[int, int, int, str, int]:
         """(message start time ns, end time ns, uncompressed size, compression, compressed size)."""
-        start, end, size, _crc = struct.unpack_from("<QQQI", self.content, 0)
-        (clen,) = struct.unpack_from("<I", self.content, 28)
-        compression = self.content[32:32 + clen].decode()
-        (dlen,) = struct.unpack_from("<Q", self.content, 32 + clen)
-        return start, end, size, compression, dlen
+        head = chunk_header(self.content)
+        return head.start_ns, head.end_ns, head.size, head.compression, head.data_len
 
 
 @dataclass
@@ -590,13 +606,9 @@ class McapScanner:
                job: Future[_Prepared | bytes | memoryview | None] | None = None) -> Iterator[Item]:
         where = f"{self.path}: chunk at byte {pos}"
         try:
-            _start, _end, size, crc = struct.unpack_from("<QQQI", content, 0)
-            (clen,) = struct.unpack_from("<I", content, 28)
-            compression = content[32:32 + clen].decode()
-            (dlen,) = struct.unpack_from("<Q", content, 32 + clen)
+            _start, _end, size, crc, compression, data_start, dlen = chunk_header(content)
         except (struct.error, UnicodeDecodeError):
             raise LogError(f"{where}: malformed chunk header; the file is damaged") from None
-        data_start = 40 + clen
         if size > RECORD_LIMIT or data_start + dlen > len(content):
             raise LogError(f"{where}: malformed chunk header; the file is damaged")
         raw: bytes | memoryview | None = None
