@@ -714,13 +714,92 @@ static void series_row(const fto_series *sr, size_t k, int n, fto_terms *x)
     x->Minv = sr->Minv ? sr->Minv + m : NULL;
 }
 
+/* fto_run's samples k.. for the explicit-Euler momentum observers (GMO, ESO, FTO) after a held sample `prev`
+ * (t_prev): per sample exactly the operations of check_terms, advance_checked (one step: h needs no sub-step)
+ * and estimate_checked, in their order, on the state kept in locals (no copies of z per sample): the same
+ * numbers. Returns the first sample not done — one whose time or terms are not finite, whose step is not > 0
+ * or needs sub-steps, or whose state diverges: the general loop does that one and names any problem. s->z
+ * and s->n_samples hold the state after the samples done; *prev and *t_prev their last. */
+static size_t run_momentum_euler(fto_state *s, size_t k, size_t N, const double *t, const fto_series *sr,
+                                 double *out, fto_terms *prev, double *t_prev)
+{
+    const int n = s->par.n, kind = s->par.kind;
+    const double(*g)[FTO_MAX_JOINTS] = (const double(*)[FTO_MAX_JOINTS])s->par.gain;
+    const double *ex = s->expo, max_step = s->par.max_step;
+    double z0[FTO_MAX_JOINTS], z1[FTO_MAX_JOINTS], p_prev[FTO_MAX_JOINTS], tp_prev[FTO_MAX_JOINTS];
+    double n0[FTO_MAX_JOINTS], n1[FTO_MAX_JOINTS];
+    double tp = *t_prev;
+    size_t start = k;
+    int j;
+    for (j = 0; j < n; ++j) {
+        z0[j] = s->z[0][j];
+        z1[j] = s->z[1][j];
+        p_prev[j] = prev->p[j];
+        tp_prev[j] = prev->tau_p[j];
+    }
+    for (; k < N; ++k) {
+        const double *p = sr->p + k * (size_t)n, *tau_p = sr->tau_p + k * (size_t)n;
+        const double h = t[k] - tp;
+        int ok = isfinite(t[k]) && isfinite(h) && h > 0.0;
+        if (ok && max_step > 0.0 && h > max_step) {
+            double m = ceil(h / max_step - FTO_SUBSTEP_SLACK);
+            ok = !(m > 1.0);
+        }
+        for (j = 0; ok && j < n; ++j) ok = isfinite(p[j]) && isfinite(tau_p[j]);
+        if (!ok) break;
+        if (kind == FTO_GMO) {
+            for (j = 0; j < n; ++j) {
+                const double d0 = tp_prev[j] + g[0][j] * (p_prev[j] - z0[j]);
+                n0[j] = z0[j] + h * d0;
+                ok = ok && isfinite(n0[j]);
+            }
+            if (!ok) break;
+            for (j = 0; j < n; ++j) {
+                z0[j] = n0[j];
+                out[k * (size_t)n + j] = g[0][j] * (p[j] - z0[j]);
+            }
+        } else {
+            for (j = 0; j < n; ++j) {
+                double sp[2], d0, d1;
+                spow_chain(p_prev[j] - z0[j], ex, 2, sp);
+                d0 = z1[j] + tp_prev[j] + g[0][j] * sp[0];
+                d1 = g[1][j] * sp[1];
+                n0[j] = z0[j] + h * d0;
+                n1[j] = z1[j] + h * d1;
+                ok = ok && isfinite(n0[j]) && isfinite(n1[j]);
+            }
+            if (!ok) break;
+            for (j = 0; j < n; ++j) {
+                z0[j] = n0[j];
+                z1[j] = n1[j];
+                out[k * (size_t)n + j] = z1[j];
+            }
+        }
+        for (j = 0; j < n; ++j) {
+            p_prev[j] = p[j];
+            tp_prev[j] = tau_p[j];
+        }
+        tp = t[k];
+        s->n_samples++;
+    }
+    for (j = 0; j < n; ++j) {
+        s->z[0][j] = z0[j];
+        if (kind != FTO_GMO) s->z[1][j] = z1[j];
+    }
+    if (k > start) {
+        series_row(sr, k - 1, n, prev);
+        *t_prev = tp;
+    }
+    return k;
+}
+
 int fto_run(fto_state *s, size_t N, const double *t, const fto_series *series, double *out,
             size_t *n_done, char *msg, size_t msg_len)
 {
     fto_terms prev, cur;
     double t_prev;
     size_t k;
-    int rc = FTO_OK, have_prev, n;
+    int rc = FTO_OK, have_prev, n, fast;
     if (n_done != NULL) *n_done = 0;
     if (s == NULL || series == NULL || (N > 0 && (t == NULL || out == NULL)))
         return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_run: state, time, series or output is NULL");
@@ -728,7 +807,10 @@ int fto_run(fto_state *s, size_t N, const double *t, const fto_series *series, d
     have_prev = s->has_held;
     fto_terms_view(&s->held, &prev);
     t_prev = s->t_last;
+    fast = s->par.scheme == FTO_SCHEME_EULER && series->p != NULL && series->tau_p != NULL &&
+           (s->par.kind == FTO_GMO || s->par.kind == FTO_ESO || s->par.kind == FTO_FTO);
     for (k = 0; k < N; ++k) {
+        if (fast && have_prev && (k = run_momentum_euler(s, k, N, t, series, out, &prev, &t_prev)) >= N) break;
         series_row(series, k, n, &cur);
         if (!isfinite(t[k])) {
             rc = fto_fail(msg, msg_len, FTO_ERR_INPUT, "fto_core: %s: sample %llu: time t = %g is not finite",
