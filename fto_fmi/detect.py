@@ -242,14 +242,20 @@ def hysteresis_episodes(x: np.ndarray, lower: float, upper: float) -> tuple[np.n
         run_start = np.concatenate([[0], run_start])
     if not low[-1]:
         run_end = np.concatenate([run_end, [low.size]])
-    high = np.flatnonzero(x > upper)
-    if high.size == 0 or run_start.size == 0:
+    high = x > upper
+    # the first sample above upper in or after each run: the run's first sample when it is above, else a
+    # rising edge of ``high`` (a sample above after one that is not): only the edges are listed, not every
+    # sample above
+    rises = np.flatnonzero(high[1:] > high[:-1]) + 1
+    if run_start.size == 0 or (rises.size == 0 and not high[0]):
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty
-    first_high = np.searchsorted(high, run_start, side="left")  # the first sample above upper in or after each run
-    found = first_high < high.size
+    first_rise = np.searchsorted(rises, run_start, side="left")
+    found = first_rise < rises.size
     onset = np.full(run_start.size, x.size, dtype=np.int64)
-    onset[found] = high[first_high[found]]
+    onset[found] = rises[first_rise[found]]
+    starts_high = high[run_start]
+    onset[starts_high] = run_start[starts_high]
     on = onset < run_end
     return onset[on], run_end[on]
 

@@ -154,9 +154,45 @@ def settling_times(estimate: np.ndarray, reference: np.ndarray, t: np.ndarray, s
 def error_scores(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None,
                  quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(:func:`rmse`, :func:`peak_error` on ``mask``, :func:`residual_noise_std`) of one estimate [N, n]
-    (N·m) from one error array instead of three; ``quiet`` [N] is ``residual_noise_std``'s sample
-    selection (``quiet_mask(reference, t) & (t >= t[0] + start)``), the same for every estimate of a
-    record. The same operations in the same order as the three functions: the same numbers."""
+    (N·m) in one go; ``quiet`` [N] is ``residual_noise_std``'s sample selection
+    (``quiet_mask(reference, t) & (t >= t[0] + start)``), the same for every estimate of a record. The same
+    operations on the same values in the same order as the three functions: the same numbers. With two or
+    more joints each joint's error is one contiguous column (a subtraction of the two columns, then its
+    selections): the element-wise steps and :func:`column_sums`' sequential sums of it are those of the
+    [N, n] arrays, with less memory touched."""
+    est, ref = np.asarray(estimate), np.asarray(reference)
+    keep = mask if mask is not None and not mask.all() else None
+    rows = est.shape[0] if keep is None else int(np.count_nonzero(keep))
+    if (est.ndim != 2 or est.shape != ref.shape or est.shape[1] < 2 or rows == 0 or est.dtype != np.float64
+            or ref.dtype != np.float64):
+        return _error_scores_rows(est, ref, mask, quiet)
+    n = est.shape[1]
+    some_quiet = bool(quiet.any())
+    all_quiet = some_quiet and bool(quiet.all())
+    rms, peak, noise = np.empty(n), np.empty(n), np.full(n, np.nan)
+    err = np.empty(est.shape[0])
+    work = np.empty(rows)
+    scratch = np.empty(max(rows, est.shape[0]))
+    for j in range(n):
+        np.subtract(est[:, j], ref[:, j], out=err)
+        if some_quiet:  # column_std of the quiet rows: mean = sum / N, mean square deviation, root
+            sel_q = err if all_quiet else err[quiet]
+            m = sel_q.shape[0]
+            mean = np.cumsum(sel_q, out=scratch[:m])[-1] / m
+            dev = np.subtract(sel_q, mean, out=scratch[:m])
+            np.square(dev, out=dev)
+            noise[j] = np.sqrt(np.cumsum(dev, out=dev)[-1] / m)
+        sel = err if keep is None else err[keep]
+        np.abs(sel, out=work)
+        peak[j] = np.max(work)
+        np.multiply(sel, sel, out=work)
+        rms[j] = np.cumsum(work, out=work)[-1]
+    return np.sqrt(rms / rows), peak, noise
+
+
+def _error_scores_rows(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None,
+                       quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`error_scores` on the [N, n] arrays as they are (one joint, no sample kept, other dtypes)."""
     err = np.subtract(estimate, reference)
     if quiet.any():
         noise = column_std(_masked(err, quiet))
