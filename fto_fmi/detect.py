@@ -260,6 +260,11 @@ def hysteresis_episodes(x: np.ndarray, lower: float, upper: float) -> tuple[np.n
     return onset[on], run_end[on]
 
 
+#: Mean segment length (samples) from which :func:`segment_argmax` takes one ``np.argmax`` per segment (a
+#: Python call costs about what ~150 samples of the one-pass gather do).
+LONG_SEGMENTS = 256
+
+
 def segment_argmax(x: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
     """Index of the first largest value of ``x`` [N] in each segment [starts[i], stops[i]) — what
     ``starts[i] + np.argmax(x[starts[i]:stops[i]])`` gives — for sorted, disjoint, non-empty segments, in
@@ -271,6 +276,9 @@ def segment_argmax(x: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.n
     lengths = stops - starts
     if (lengths <= 0).any():
         raise ValueError("segment_argmax: empty segment")
+    if int(lengths.sum()) >= LONG_SEGMENTS * starts.size:  # few long segments: one contiguous argmax each
+        return np.array([a + int(np.argmax(x[a:b])) for a, b in zip(starts.tolist(), stops.tolist(), strict=True)],
+                        dtype=np.int64)
     first = np.zeros(starts.size, dtype=np.int64)  # where each segment begins in the concatenation
     np.cumsum(lengths[:-1], out=first[1:])
     covered = np.repeat(starts - first, lengths)
@@ -291,8 +299,13 @@ def _arm_index(t: np.ndarray, config: DetectorConfig) -> int:
     return int(np.searchsorted(t, t[0] + config.lead_in, side="left"))
 
 
-def _lead_mask(t: np.ndarray, config: DetectorConfig) -> np.ndarray:
-    return (t >= t[0] + config.skip) & (t < t[0] + config.lead_in)
+def lead_span(t: np.ndarray, skip: float, lead_in: float) -> slice:
+    """The samples of increasing times t [N] (s) with t[0] + skip <= t < t[0] + lead_in, as a slice (what
+    that boolean mask keeps, found by bisection instead of a pass over every sample)."""
+    if t.size == 0:
+        return slice(0, 0)
+    lo = int(np.searchsorted(t, t[0] + skip, side="left"))
+    return slice(lo, max(lo, int(np.searchsorted(t, t[0] + lead_in, side="left"))))
 
 
 def lead_in_disturbance(t: np.ndarray, reference: np.ndarray, config: DetectorConfig) -> float:
@@ -300,7 +313,8 @@ def lead_in_disturbance(t: np.ndarray, reference: np.ndarray, config: DetectorCo
     explicit thresholds are used): a lead-in that is not quiet makes those thresholds meaningless."""
     if config.thresholds is not None:
         return 0.0
-    lead = np.abs(np.asarray(reference, dtype=float)[_lead_mask(np.asarray(t, dtype=float), config)])
+    span = lead_span(np.asarray(t, dtype=float), config.skip, config.lead_in)
+    lead = np.abs(np.asarray(reference, dtype=float)[span])
     return float(lead.max()) if lead.size else 0.0
 
 
@@ -336,7 +350,8 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
     arm = 0
     if thr is None:
         arm = _arm_index(t, config)
-        lead = x[_lead_mask(t, config) & quiet]
+        span = lead_span(t, config.skip, config.lead_in)
+        lead = x[span][quiet[span]]
         if arm >= t.size or lead.shape[0] < 2:
             warnings.append(f"detection off: the record ({t[-1] - t[0]:.3f} s) is shorter than the "
                             f"{config.lead_in} s lead-in needed to measure noise; "

@@ -15,7 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..detect import MAD_TO_STD, Detection, Episode, detect, lead_in_disturbance, reference_episodes, score_detection
+from ..detect import (
+    MAD_TO_STD,
+    Detection,
+    Episode,
+    detect,
+    lead_in_disturbance,
+    lead_span,
+    reference_episodes,
+    score_detection,
+)
 from ..metrics import settling_times
 from ..pipeline import RESETTLE, Estimates, build_observers, estimate, resettle_mask
 from ..plausibility import check_record, model_fit, robot_label
@@ -145,10 +154,9 @@ def lead_in_noise(t: np.ndarray, tau: np.ndarray, options: AnalyzeOptions) -> li
     """Robust σ (1.4826·MAD, N·m) per joint of τ̂_ext on the detector's lead-in [t0 + skip, t0 + lead_in)
     (None with fewer than 2 samples there): the noise floor, with or without a reference."""
     cfg = options.detection
-    mask = (t >= t[0] + cfg.skip) & (t < t[0] + cfg.lead_in)
-    if int(mask.sum()) < 2:
+    lead = tau[lead_span(t, cfg.skip, cfg.lead_in)]
+    if lead.shape[0] < 2:
         return [None] * tau.shape[1]
-    lead = tau[mask]
     with np.errstate(invalid="ignore"):
         sigma = MAD_TO_STD * np.median(np.abs(lead - np.median(lead, axis=0)), axis=0)
     return [_finite(float(s)) for s in sigma]
