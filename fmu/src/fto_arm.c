@@ -191,6 +191,30 @@ int fto_arm_terms(const fto_arm_params *a, const double q[2], const double qd[2]
     return FTO_OK;
 }
 
+int fto_arm_momentum_terms(const fto_arm_params *a, const double q[2], const double qd[2], const double tau[2],
+                           double p[2], double tau_p[2], char *msg, size_t msg_len)
+{
+    double th[5], M[4], C[4], G[2], tf[2];
+    int j;
+    if (a == NULL || q == NULL || qd == NULL || tau == NULL || p == NULL || tau_p == NULL)
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_terms: a pointer argument is NULL");
+    for (j = 0; j < FTO_ARM_N; ++j)
+        if (!(isfinite(q[j]) && isfinite(qd[j]) && isfinite(tau[j])))
+            return fto_fail(msg, msg_len, FTO_ERR_INPUT,
+                        "fto_arm: joint %d input is not finite (q = %g, qd = %g, tau = %g)", j + 1, q[j], qd[j],
+                        tau[j]);
+    fto_arm_theta(a, th);
+    mass_th(th, q, M);
+    coriolis_th(th, q, qd, C);
+    gravity_th(th, q, G);
+    fto_arm_friction(a, qd, tf);
+    for (j = 0; j < FTO_ARM_N; ++j) {
+        p[j] = M[2 * j] * qd[0] + M[2 * j + 1] * qd[1];                               /* M q̇ */
+        tau_p[j] = tau[j] + (C[j] * qd[0] + C[2 + j] * qd[1]) - G[j] - tf[j];         /* Cᵀq̇ */
+    }
+    return FTO_OK;
+}
+
 /* ------------------------------------------------------------------ plant: parameters */
 void fto_plant_pid_from_bandwidth(fto_plant_params *p, const double q_ref[2], double w)
 {

@@ -68,6 +68,10 @@ void fto_arm_forward_dynamics(const fto_arm_params *a, const double q[2], const 
  * Returns FTO_ERR_INPUT (message) for non-finite inputs. */
 int fto_arm_terms(const fto_arm_params *a, const double q[2], const double qd[2], const double tau[2],
                   fto_terms_buf *out, char *msg, size_t msg_len);
+/* The momentum family's terms of one sample only, p = M q̇ and tau_p (N·m), by fto_arm_terms' operations
+ * (the same numbers, without the velocity family's tau_a, M and M⁻¹); the same checks and errors. */
+int fto_arm_momentum_terms(const fto_arm_params *a, const double q[2], const double qd[2], const double tau[2],
+                           double p[2], double tau_p[2], char *msg, size_t msg_len);
 
 /* ---- plant ---- */
 typedef enum {

@@ -134,6 +134,17 @@ int fto_arm_series(const fto_arm_params *a, size_t N, const double *q, const dou
         *n_done = 0;
     if (a == NULL || (N > 0 && (q == NULL || qd == NULL || tau == NULL)))
         return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_series: NULL argument");
+    if (p != NULL && tau_p != NULL && tau_a == NULL && M == NULL && Minv == NULL) { /* the momentum family only */
+        for (k = 0; k < N; ++k) {
+            rc = fto_arm_momentum_terms(a, q + 2 * k, qd + 2 * k, tau + 2 * k, p + 2 * k, tau_p + 2 * k, msg,
+                                        msg_len);
+            if (rc != FTO_OK)
+                return rc;
+            if (n_done != NULL)
+                *n_done = k + 1;
+        }
+        return FTO_OK;
+    }
     for (k = 0; k < N; ++k) {
         rc = fto_arm_terms(a, q + 2 * k, qd + 2 * k, tau + 2 * k, &b, msg, msg_len);
         if (rc != FTO_OK)
