@@ -71,11 +71,15 @@ _THREADS: contextvars.ContextVar[bool] = contextvars.ContextVar("fto_compute_thr
 def one_thread_each() -> Iterator[None]:
     """Inside: :func:`run_analysis` runs its observers, detection and scores one after the other unless told
     otherwise — what a batch worker wants, whose cores the other workers keep busy (threads there only add
-    switches between them: a worker's task thread waited ~70 ms per 20 000-sample log on its compute threads).
-    For the calling thread only (a context variable)."""
+    switches between them: a worker's task thread waited ~70 ms per 20 000-sample log on its compute threads),
+    and reads its logs without read threads (:func:`fto_fmi.logs.read_threads.reads_in_line`). For the
+    calling thread only (context variables)."""
+    from ..logs.read_threads import reads_in_line
+
     token = _THREADS.set(False)
     try:
-        yield
+        with reads_in_line():  # nor read threads (the chunks decompressed in line)
+            yield
     finally:
         _THREADS.reset(token)
 

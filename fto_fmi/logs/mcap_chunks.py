@@ -48,6 +48,7 @@ from .joint_states import (
     decompress_messages,
 )
 from .mcap_scan import READ_THREADS, McapScanner, MessageBatch
+from .read_threads import read_threads
 from .report import ReadReport
 
 #: Distinct sample intervals the exact median keeps (16 B each); beyond, the record is refused.
@@ -154,7 +155,7 @@ class _Clock:
 def _batches(path: Path, topic: str, truth_topic: str, report: ReadReport, allow_truncated: bool
              ) -> Iterator[tuple[str, object]]:
     """("main" | "truth", collector of one batch) and ("description", text) in file order; ("end", scanner)."""
-    scanner = McapScanner(path, report, allow_truncated=allow_truncated, threads=READ_THREADS)
+    scanner = McapScanner(path, report, allow_truncated=allow_truncated, threads=read_threads(READ_THREADS))
     schemas: dict[int, Schema] = {}
     channels: dict[int, tuple[str, str, Schema | None]] = {}
     strings: dict[int, str] = {}

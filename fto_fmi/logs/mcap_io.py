@@ -49,6 +49,7 @@ from .joint_states import (
     read_joint_states,
 )
 from .mcap_scan import MAGIC, MESSAGE_HEADER, READ_THREADS, McapScanner, MessageBatch, RawChunk
+from .read_threads import read_threads
 from .report import ReadReport
 
 __all__ = ["ESTIMATE_PREFIX", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "LIBRARY", "ROBOT_DESCRIPTION_TOPIC",
@@ -613,7 +614,7 @@ def read_mcap(path: str | Path, *, topic: str | None = None, ground_truth_topic:
     path = Path(path)
     report = report or ReadReport(str(path))
     scanner = McapScanner(path, report, allow_truncated=allow_truncated, reuse_buffer=True, counts=True,
-                          threads=READ_THREADS)
+                          threads=read_threads(READ_THREADS))
     return read_joint_states(path, [(str(path), lambda _keep: scanner)], topic=topic,
                              ground_truth_topic=ground_truth_topic, joints=joints, clock=clock,
                              cutoff_hz=cutoff_hz, report=report, fmt="mcap", complete=lambda: scanner.complete)

@@ -39,6 +39,7 @@ from ..errors import LogError
 from ..samples import JointSamples
 from .joint_states import GROUND_TRUTH_TOPIC, Part, read_joint_states
 from .mcap_scan import READ_THREADS, McapScanner, MessageBatch
+from .read_threads import read_threads
 from .report import ReadReport
 
 #: Message ids per batch read from a .db3 (bounds memory; one NumPy decode per batch and shape).
@@ -258,7 +259,7 @@ def _part_items(file: Path, layout: BagLayout, report: ReadReport, allow_truncat
             yield from scan_db3(file, report, wanted)
         else:
             yield from McapScanner(file, report, allow_truncated=allow_truncated, reuse_buffer=True,
-                                   threads=READ_THREADS)
+                                   threads=read_threads(READ_THREADS))
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
