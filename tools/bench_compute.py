@@ -12,25 +12,36 @@ and the summary's JSON by the walk vs in one orjson pass, in one process; the ou
    ``json.dumps(indent=2)``; :func:`~fto_fmi.analysis.summary.fast_json_text`: orjson) and its data
    (``walk_json_data`` vs ``json_data``), checking they are equal.
 
+4. With ``--baseline REV``: the package at that git revision (exported as ``fto_fmi_base``, its own C core
+   compiled from that revision's ``fmu/src`` with the install's flags) against this tree, each reading the
+   log with its own reader (not timed) and running :func:`run_analysis` (threads as the CLI: default), the
+   two alternating ``--repeat`` times; the estimates must be bit-identical and the summaries' JSON
+   byte-identical (``baseline_identical``), their CPU ratio is printed.
+
 Reports the best wall and the best CPU time (user + sys of the process: every thread) of each side, their
 ratios and the load average; goal (issue 15): estimate + detect + score <= 0.5 CPU-s, the summary's JSON
 <= 0.05 s. The last line is one JSON object.
 
-    .venv/bin/python tools/bench_compute.py [--samples 1000000] [--repeat 3] [--log FILE]
+    .venv/bin/python tools/bench_compute.py [--samples 1000000] [--repeat 3] [--log FILE] [--baseline REV]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
+import subprocess
+import sys
+import sysconfig
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from bench_logs import given_or_made_log
+from bench_logs import export_package, given_or_made_log
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSERVERS = ("FTO", "ESO", "GMO")
@@ -49,12 +60,70 @@ def _timed(func: Callable[[], object]) -> tuple[object, float, float]:
     return value, time.perf_counter() - t, _cpu() - c
 
 
+#: setup.py's compiler flags for the core (the baseline's core is built with them too)
+CORE_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
+
+
+def _baseline_package(rev: str, work: Path) -> Any:
+    """``fto_fmi`` at ``rev`` imported as ``fto_fmi_base``, with its own compiled core (that revision's
+    ``fmu/src/fto_*.c``, Python's CFLAGS and :data:`CORE_FLAGS`) loaded by its ``core`` module."""
+    sys.path.insert(0, str(export_package(rev, work / "baseline", name="fto_fmi_base")))
+    src = work / "baseline_src"
+    src.mkdir()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "fmu/src"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    lib = work / "baseline_core.so"
+    cflags = (sysconfig.get_config_var("CFLAGS") or "").split()
+    subprocess.run([sysconfig.get_config_var("CC").split()[0], *cflags, "-fPIC", *CORE_FLAGS, "-shared",
+                    "-I", str(src / "fmu" / "src"), *map(str, sorted((src / "fmu" / "src").glob("fto_*.c"))),
+                    "-o", str(lib), "-lm"], check=True)
+    core = importlib.import_module("fto_fmi_base.core")
+    core._library_path = lambda: lib  # (its sources are not beside it: no freshness check either)
+    return importlib.import_module("fto_fmi_base.analysis")
+
+
+def _against_baseline(rev: str, log: Path, work: Path, repeat: int, samples: Any
+                      ) -> dict[str, object]:
+    """The baseline's run_analysis against this tree's, alternating; figures and whether they agree."""
+    from fto_fmi.analysis import AnalyzeOptions
+    from fto_fmi.analysis.compute import run_analysis
+    from fto_fmi.analysis.summary import slow_json_text
+
+    base = _baseline_package(rev, work)
+    base_summary = importlib.import_module("fto_fmi_base.analysis.summary")
+    base_opts = base.AnalyzeOptions(observers=OBSERVERS)
+    base_samples = base.read_samples(log, base_opts)
+    opts = AnalyzeOptions(observers=OBSERVERS)
+    sides: dict[str, Callable[[], object]] = {
+        "baseline": lambda: base.run_analysis(base_samples, base_opts, name="long"),
+        "this": lambda: run_analysis(samples, opts, name="long")}
+    runs: dict[str, list[tuple[float, float]]] = {"baseline": [], "this": []}
+    got: dict[str, Any] = {}
+    for r in range(repeat):
+        for side in (("baseline", "this") if r % 2 == 0 else ("this", "baseline")):
+            got[side], wall, cpu = _timed(sides[side])
+            runs[side].append((wall, cpu))
+    same = all(np.array_equal(got["baseline"].estimates.tau_ext[nm], got["this"].estimates.tau_ext[nm])
+               for nm in OBSERVERS)
+    same = same and base_summary.slow_json_text(got["baseline"].summary) == slow_json_text(got["this"].summary)
+    best = {side: (min(w for w, _ in rs), min(c for _, c in rs)) for side, rs in runs.items()}
+    return {"baseline": rev, "baseline_wall_s": round(best["baseline"][0], 3),
+            "baseline_cpu_s": round(best["baseline"][1], 3), "this_wall_s": round(best["this"][0], 3),
+            "this_cpu_s": round(best["this"][1], 3),
+            "baseline_cpu_speedup": round(best["baseline"][1] / best["this"][1], 3),
+            "baseline_runs": [[round(w, 3), round(c, 3)] for w, c in runs["baseline"]],
+            "this_runs": [[round(w, 3), round(c, 3)] for w, c in runs["this"]],
+            "baseline_identical": bool(same)}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Make/read the log, time both sides alternately, check equality, print the ratios and the JSON line."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=3, help="runs of each side (best reported)")
     ap.add_argument("--log", type=Path, help="use this MCAP instead of generating one")
+    ap.add_argument("--baseline", help="also time the package at this git revision against this tree")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.samples < 1000:
         ap.error("--repeat must be >= 1 and --samples >= 1000")
@@ -62,10 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     from fto_fmi.analysis.compute import run_analysis
     from fto_fmi.analysis.summary import fast_json_text, json_data, slow_json_text, walk_json_data
 
+    against: dict[str, object] = {}
     with tempfile.TemporaryDirectory(prefix="bench_compute.") as tmp:
         log = given_or_made_log(args.log, args.samples, Path(tmp))
         opts = AnalyzeOptions(observers=OBSERVERS)
         samples = read_samples(log, opts)
+        if args.baseline:
+            against = _against_baseline(args.baseline, log, Path(tmp), args.repeat, samples)
     load_before = os.getloadavg()
     runs: dict[bool, list[tuple[float, float]]] = {False: [], True: []}
     results: dict[bool, object] = {}
@@ -107,6 +179,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{jb['walk_text'][0] / jb['orjson_text'][0]:.1f}x, goal {GOAL_JSON_S} s, ratio "
           f"{jb['orjson_text'][0] / GOAL_JSON_S:.2f}); data: walk {jb['walk_data'][0]:.4f} s, orjson "
           f"{jb['orjson_data'][0]:.4f} s; byte-identical")
+    if against:
+        print(f"against {against['baseline']} (threads as the CLI), best of {args.repeat}: baseline CPU "
+              f"{against['baseline_cpu_s']} s wall {against['baseline_wall_s']} s; this CPU {against['this_cpu_s']} s "
+              f"wall {against['this_wall_s']} s ({against['baseline_cpu_speedup']}x less CPU); "
+              + ("estimates bit-identical, summaries byte-identical" if against["baseline_identical"]
+                 else "RESULTS DIFFER"))
     print(f"  load average (1 min) {load_before[0]:.2f} before, {load[0]:.2f} after, on {os.cpu_count()} CPUs")
     print(json.dumps({
         "bench": "compute", "samples": len(samples), "observers": list(OBSERVERS), "repeat": args.repeat,
@@ -120,8 +198,8 @@ def main(argv: list[str] | None = None) -> int:
         "json_data_walk_s": round(jb["walk_data"][0], 4), "json_data_orjson_s": round(jb["orjson_data"][0], 4),
         "goal_json_s": GOAL_JSON_S, "json_ratio_to_goal": round(jb["orjson_text"][0] / GOAL_JSON_S, 3),
         "identical": True, "cpus": os.cpu_count(), "load_1min_before": round(load_before[0], 2),
-        "load_1min": round(load[0], 2)}))
-    return 0
+        "load_1min": round(load[0], 2), **against}))
+    return 0 if against.get("baseline_identical", True) else 1
 
 
 if __name__ == "__main__":
