@@ -277,7 +277,7 @@ def segment_argmax(x: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.n
     if (lengths <= 0).any():
         raise ValueError("segment_argmax: empty segment")
     if int(lengths.sum()) >= LONG_SEGMENTS * starts.size:  # few long segments: one contiguous argmax each
-        return np.array([a + int(np.argmax(x[a:b])) for a, b in zip(starts.tolist(), stops.tolist(), strict=True)],
+        return np.array([a + int(x[a:b].argmax()) for a, b in zip(starts.tolist(), stops.tolist(), strict=True)],
                         dtype=np.int64)
     first = np.zeros(starts.size, dtype=np.int64)  # where each segment begins in the concatenation
     np.cumsum(lengths[:-1], out=first[1:])
@@ -291,8 +291,18 @@ def segment_argmax(x: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.n
 
 def _episodes(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Onset and end indices of the on-periods of a boolean array (end = len(state) if still on)."""
-    d = np.diff(state.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
-    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    state = np.asarray(state, dtype=bool)
+    if state.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    change = np.flatnonzero(state[1:] != state[:-1]) + 1  # where the state differs from the sample before
+    up = state[change]
+    onsets, ends = change[up], change[~up]
+    if state[0]:
+        onsets = np.concatenate([[0], onsets])
+    if state[-1]:
+        ends = np.concatenate([ends, [state.size]])
+    return onsets.astype(np.int64, copy=False), ends.astype(np.int64, copy=False)
 
 
 def _arm_index(t: np.ndarray, config: DetectorConfig) -> int:
@@ -513,7 +523,7 @@ def reference_episodes(t: np.ndarray, reference: np.ndarray, level: float = 0.1,
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
             onsets, ends = _episodes(col[a:b] > level)
             for k0, k1 in zip((onsets + a).tolist(), (ends + a).tolist(), strict=True):
-                kp = k0 + int(np.argmax(col[k0:k1]))
+                kp = k0 + int(col[k0:k1].argmax())
                 out.append(Episode(j, float(t[k0]), float(t[k1]) if k1 < t.size else None, float(ref[kp, j]),
                                    k0, k1))
     out.sort(key=lambda e: (e.onset_index, e.joint))

@@ -62,6 +62,12 @@ def _bad_prefix(stamps: np.ndarray) -> int:
     return cut if cut <= limit else 0
 
 
+def _goes_back(ns: np.ndarray) -> bool:
+    """Whether some time of ``ns`` [N] (int64) is below the one before it (a comparison of neighbours: no
+    [N - 1] array of differences)."""
+    return bool((ns[1:] < ns[:-1]).any())
+
+
 def choose_times(stamps: np.ndarray, log_times: np.ndarray, clock: Clock, report: ReadReport,
                  topic: str) -> tuple[np.ndarray, np.ndarray]:
     """(indices of the messages kept, their times in ns) by the rules above."""
@@ -82,8 +88,8 @@ def choose_times(stamps: np.ndarray, log_times: np.ndarray, clock: Clock, report
                      f"{topic}: the first {cut} message(s) have a zero or later-reset header.stamp (a node "
                      "publishing before its clock); dropped them (--clock log keeps them on the log time)")
     kept, times = everything[cut:], stamps[cut:]
-    if clock == "auto" and times.size > 1 and (np.diff(times) < 0).any() and not (np.diff(log_times[cut:]) < 0).any():
-        k = int(np.argmax(np.diff(times) < 0)) + 1 + cut
+    if clock == "auto" and times.size > 1 and _goes_back(times) and not _goes_back(log_times[cut:]):
+        k = int(np.argmax(times[1:] < times[:-1])) + 1 + cut
         report.count(f"log_time_used:{topic}", 1,
                      f"{topic}: header.stamp goes backwards at message {k}; used the log time instead "
                      "(--clock stamp refuses such a record)")
