@@ -16,13 +16,16 @@ and the summary's JSON by the walk vs in one orjson pass, in one process; the ou
    compiled from that revision's ``fmu/src`` with the install's flags) against this tree, each reading the
    log with its own reader (not timed) and running :func:`run_analysis` (threads as the CLI: default), the
    two alternating ``--repeat`` times; the estimates must be bit-identical and the summaries' JSON
-   byte-identical (``baseline_identical``), their CPU ratio is printed.
+   byte-identical (``baseline_identical``), their CPU ratio is printed. ``--fresh`` also runs each side
+   ``--repeat`` times in a fresh child process, alternating: the read and then the analysis as that
+   process's first calls (imports and first touches included: what ``tools/bench_analyze.py``'s ``read``
+   and ``estimate_detect_score`` stages see), best CPU and wall of each (``fresh_*`` keys).
 
 Reports the best wall and the best CPU time (user + sys of the process: every thread) of each side, their
 ratios and the load average; goal (issue 15): estimate + detect + score <= 0.5 CPU-s, the summary's JSON
 <= 0.05 s. The last line is one JSON object.
 
-    .venv/bin/python tools/bench_compute.py [--samples 1000000] [--repeat 3] [--log FILE] [--baseline REV]
+    .venv/bin/python tools/bench_compute.py [--samples 1000000] [--repeat 3] [--log FILE] [--baseline REV [--fresh]]
 """
 
 from __future__ import annotations
@@ -83,6 +86,51 @@ def _baseline_package(rev: str, work: Path) -> Any:
     return importlib.import_module("fto_fmi_base.analysis")
 
 
+#: A fresh process's read and analysis (argv: log, package, baseline core library or ""): one JSON line.
+FRESH_CHILD = """
+import importlib, json, os, sys, time
+log, package, lib = sys.argv[1:4]
+if lib:
+    from pathlib import Path
+    importlib.import_module(package + ".core")._library_path = lambda: Path(lib)
+an = importlib.import_module(package + ".analysis")
+def cpu():
+    t = os.times()
+    return t.user + t.system
+opts = an.AnalyzeOptions(observers=("FTO", "ESO", "GMO"))
+w, c = time.perf_counter(), cpu()
+samples = an.read_samples(log, opts)
+read = (time.perf_counter() - w, cpu() - c)
+w, c = time.perf_counter(), cpu()
+an.run_analysis(samples, opts, name="long")
+eds = (time.perf_counter() - w, cpu() - c)
+print(json.dumps({"read_wall_s": read[0], "read_cpu_s": read[1], "eds_wall_s": eds[0], "eds_cpu_s": eds[1],
+                  "load_1min": os.getloadavg()[0]}))
+"""
+
+
+def _fresh_runs(log: Path, work: Path, repeat: int) -> dict[str, object]:
+    """Both sides' read and analysis as a fresh process's first calls, alternating; best figures."""
+    base_path = str(work / "baseline")
+    sides = {"baseline": ("fto_fmi_base", str(work / "baseline_core.so")), "this": ("fto_fmi", "")}
+    runs: dict[str, list[dict[str, float]]] = {"baseline": [], "this": []}
+    for r in range(repeat):
+        for side in (("baseline", "this") if r % 2 == 0 else ("this", "baseline")):
+            package, lib = sides[side]
+            env = dict(os.environ, PYTHONPATH=base_path) if lib else None
+            out = subprocess.run([sys.executable, "-c", FRESH_CHILD, str(log), package, lib], check=True,
+                                 capture_output=True, text=True, env=env).stdout
+            runs[side].append(json.loads(out.splitlines()[-1]))
+    got: dict[str, object] = {}
+    for side, rs in runs.items():
+        for key in ("read_cpu_s", "read_wall_s", "eds_cpu_s", "eds_wall_s"):
+            got[f"fresh_{side}_{key}"] = round(min(x[key] for x in rs), 3)
+        got[f"fresh_{side}_read_eds_cpu_s"] = round(min(x["read_cpu_s"] + x["eds_cpu_s"] for x in rs), 3)
+    got["fresh_load_1min"] = [round(min(x["load_1min"] for rs in runs.values() for x in rs), 2),
+                              round(max(x["load_1min"] for rs in runs.values() for x in rs), 2)]
+    return got
+
+
 def _against_baseline(rev: str, log: Path, work: Path, repeat: int, samples: Any
                       ) -> dict[str, object]:
     """The baseline's run_analysis against this tree's, alternating; figures and whether they agree."""
@@ -124,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs of each side (best reported)")
     ap.add_argument("--log", type=Path, help="use this MCAP instead of generating one")
     ap.add_argument("--baseline", help="also time the package at this git revision against this tree")
+    ap.add_argument("--fresh", action="store_true", help="with --baseline: also each side in fresh processes")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.samples < 1000:
         ap.error("--repeat must be >= 1 and --samples >= 1000")
@@ -138,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
         samples = read_samples(log, opts)
         if args.baseline:
             against = _against_baseline(args.baseline, log, Path(tmp), args.repeat, samples)
+            if args.fresh:
+                against.update(_fresh_runs(log, Path(tmp), args.repeat))
     load_before = os.getloadavg()
     runs: dict[bool, list[tuple[float, float]]] = {False: [], True: []}
     results: dict[bool, object] = {}
@@ -185,6 +236,12 @@ def main(argv: list[str] | None = None) -> int:
               f"wall {against['this_wall_s']} s ({against['baseline_cpu_speedup']}x less CPU); "
               + ("estimates bit-identical, summaries byte-identical" if against["baseline_identical"]
                  else "RESULTS DIFFER"))
+    if "fresh_this_read_cpu_s" in against:
+        a = against
+        print(f"fresh processes, best of {args.repeat}: read CPU {a['fresh_baseline_read_cpu_s']} -> "
+              f"{a['fresh_this_read_cpu_s']} s, estimate+detect+score CPU {a['fresh_baseline_eds_cpu_s']} -> "
+              f"{a['fresh_this_eds_cpu_s']} s, together {a['fresh_baseline_read_eds_cpu_s']} -> "
+              f"{a['fresh_this_read_eds_cpu_s']} s (load {a['fresh_load_1min']})")
     print(f"  load average (1 min) {load_before[0]:.2f} before, {load[0]:.2f} after, on {os.cpu_count()} CPUs")
     print(json.dumps({
         "bench": "compute", "samples": len(samples), "observers": list(OBSERVERS), "repeat": args.repeat,
