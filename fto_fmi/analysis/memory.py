@@ -8,7 +8,7 @@ glibc."""
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
+import os
 
 #: glibc's mallopt parameters (malloc.h).
 M_TRIM_THRESHOLD = -1
@@ -23,13 +23,11 @@ TRIM_THRESHOLD = 1 << 20
 def return_freed_memory() -> bool:
     """Fix glibc's mmap and trim thresholds for this process (see the module docstring); False where
     that is not possible (not glibc)."""
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return False
-    try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
+    try:  # glibc's own name for itself (ctypes.util.find_library would run ldconfig in a child: ~10 ms)
+        if not os.confstr("CS_GNU_LIBC_VERSION"):
+            return False
+        mallopt = ctypes.CDLL(None).mallopt  # this process' symbols: the C library's among them
+    except (OSError, ValueError, AttributeError, TypeError):
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int

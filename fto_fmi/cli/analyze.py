@@ -29,7 +29,7 @@ from ._common import (
     parse_params,
     progress_bar,
 )
-from .analyze_progress import StageBar
+from .analyze_progress import NullBar, StageBar
 
 if TYPE_CHECKING:
     from ..analysis import AnalyzeOptions, BatchSummary, LogSummary
@@ -259,7 +259,8 @@ def run(args: argparse.Namespace) -> int:
     show = sys.stdout.isatty() and not (args.json or args.quiet)  # progress: a terminal, not --json/--quiet
     started = time.perf_counter()
     here = args.scheduler is None and args.workers is None and (args.jobs == 1 or len(paths) == 1)
-    bar = progress_bar(len(paths), "logs", unit="log", enabled=show and len(paths) > 1)
+    # a bar of the logs only when drawn: tqdm's import (~70 ms of CPU with importlib.metadata) is not paid otherwise
+    bar = progress_bar(len(paths), "logs", unit="log") if show and len(paths) > 1 else NullBar()
     stage_bar = StageBar(enabled=show and here, position=1 if len(paths) > 1 else 0)
     failures: list[LogOutcome] = []
 

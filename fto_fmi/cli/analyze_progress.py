@@ -13,6 +13,16 @@ from typing import Any
 STAGE_LABELS = {"read": "reading", "estimate": "estimating", "write": "writing"}
 
 
+class NullBar:
+    """A progress bar that draws nothing (what ``analyze`` uses when no bar is shown: tqdm not imported)."""
+
+    def update(self, n: float = 1) -> None:
+        """Nothing to draw."""
+
+    def close(self) -> None:
+        """Nothing to remove."""
+
+
 class StageBar:
     """A :class:`~fto_fmi.analysis.progress.StageListener` drawing a tqdm bar on ``stream`` (stderr by
     default) at ``position`` (0: the top line). Thread-safe: the writers report from their threads."""
