@@ -13,8 +13,11 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
+# the package's bytecode compiled at install, as pip does for a wheel (an editable install does not, and
+# under PYTHONDONTWRITEBYTECODE every `fto-fmi` run would compile its ~70 modules anew: ~0.35 CPU-s per run)
 $(STAMP): $(PY) pyproject.toml setup.py $(CORE_SRC)
 	$(PY) -m pip install -q -e '.[dev,urdf,parquet]'
+	$(PY) -m compileall -q fto_fmi > /dev/null
 	touch $(STAMP)
 
 demo: $(STAMP)

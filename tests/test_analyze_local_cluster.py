@@ -34,6 +34,7 @@ def test_local_cluster_workers_have_the_batch_settings() -> None:
         http = {sock.getsockname()[:2] for sock in cluster.scheduler.http_server._sockets.values()}
         assert http and all(host == "127.0.0.1" and port != 8787 for host, port in http), http
         assert not cluster.scheduler.extensions["amm"].running  # results are small, never replicated
+        assert "stealing" not in cluster.scheduler.extensions  # the scheduler queues the logs: nothing to steal
     finally:
         cluster.close()
     # housekeeping slowed to once a second (Dask's 20 ms tick and 100 ms memory check cost an idle cluster

@@ -89,7 +89,9 @@ def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
 #: the scheduler, the nannies and the workers slowed to what a batch of second-long tasks needs (Dask's
 #: defaults — an event-loop health tick every 20 ms, a psutil system sample every 0.5 s, a memory check
 #: every 0.1 s, the active memory manager every 2 s, the cluster's repr every 0.5 s — cost an idle
-#: 2-worker cluster 12 % of a core here, 2 % so; memory limits are still enforced, at most 1 s late); and
+#: 2-worker cluster 12 % of a core here, 2 % so; memory limits are still enforced, at most 1 s late); no work
+#: stealing (its 100 ms balancing tick in the scheduler, i.e. in the client's process beside the workers,
+#: has nothing to move: the scheduler queues the logs and hands each worker the next as one ends); and
 #: glibc's allocator set as ``analyze`` sets it (:mod:`fto_fmi.analysis.memory`) instead of Dask's default
 #: ``MALLOC_TRIM_THRESHOLD_=65536``, which also pins the mmap threshold at 128 KiB: every array above it
 #: mapped and unmapped anew, 15 % more CPU per log here.
@@ -100,6 +102,7 @@ LOCAL_WORKER_CONFIG: dict[str, object] = {
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.scheduler.active-memory-manager.start": False,
+    "distributed.scheduler.work-stealing": False,
     "distributed.deploy.cluster-repr-interval": "10s",
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": TRIM_THRESHOLD,
     "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": MMAP_THRESHOLD,
@@ -135,12 +138,16 @@ def run_on_dask(tasks: Sequence[LogTask], root: OutputRoot, *, scheduler: str | 
         run = uuid.uuid4().hex[:8]
         futures = {client.submit(run_payload_task, task, payload, key=f"fto-analyze-{run}-{k}", pure=False): task
                    for k, (task, payload) in enumerate(zip(tasks, payloads, strict=True))}
-        for fut in as_completed(futures):
+        # each result fetched by the client's event loop as its log ends (not one more call into the loop
+        # from this thread per log, after it ends)
+        for fut, result in as_completed(futures, with_results=True, raise_errors=False):
             task = futures[fut]
-            try:
-                yield fut.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: the log failed on every try
-                yield LogOutcome(task.path, task.name, error=f"{task.path}: {type(exc).__name__}: {exc}")
+            if isinstance(result, LogOutcome):
+                yield result
+                continue
+            # a failed task: (type, exception, traceback) — e.g. KilledWorker: the log failed on every try
+            exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
+            yield LogOutcome(task.path, task.name, error=f"{task.path}: {type(exc).__name__}: {exc}")
     finally:
         client.close()
         if cluster is not None:

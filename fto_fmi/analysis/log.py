@@ -80,13 +80,13 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
     ``on_read(n)`` hears the number of samples once read; ``progress(k)`` the samples estimated, per chunk;
     ``stages`` every stage (read, estimate, write: see :mod:`fto_fmi.analysis.progress`);
     ``as_log``: the input's name to record when ``path`` is a copy of it (same bytes); ``threads``: see
-    :func:`write_outputs`.
+    :func:`write_outputs` (False also computes the input's checksum in this thread, after the read).
     """
     text = os.fspath(path)
     if stages is not None:
         stages.begin(name)
     with local_input(text) as source:
-        stamp = input_stamp_in_thread(text, source)  # the checksum beside the read
+        stamp = input_stamp_in_thread(text, source, thread=threads)  # the checksum beside the read
         if use_chunked(source, options):
             return _analyze_chunked(source, text, out_root, name, options, progress, on_read, as_log, stamp, stages)
         with watch_read(source, stages):

@@ -12,6 +12,7 @@ last — a folder counts as complete only when its ``summary.json`` is there and
 from __future__ import annotations
 
 import contextlib
+import functools
 import glob
 import hashlib
 import os
@@ -124,9 +125,13 @@ def local_input(path: str) -> Iterator[Path]:
 
 
 def _sha256_file(path: Path, h: Any) -> None:
-    with open(path, "rb") as fh:
-        while block := fh.read(HASH_BLOCK):
-            h.update(block)
+    """Feed the bytes of ``path`` to ``h`` through one reused buffer (a new 1 MiB ``bytes`` per block would be
+    a fresh allocation each time, which the allocator's trim hands back and faults in again)."""
+    buf = bytearray(HASH_BLOCK)
+    view = memoryview(buf)
+    with open(path, "rb", buffering=0) as fh:
+        while n := fh.readinto(buf):
+            h.update(view[:n])
 
 
 def input_stamp(path: str, local: Path | None = None) -> InputStamp:
@@ -164,12 +169,15 @@ def input_stamp(path: str, local: Path | None = None) -> InputStamp:
     return InputStamp(p.stat().st_size, f"sha256:{h.hexdigest()}")
 
 
-def input_stamp_in_thread(path: str, local: Path) -> Callable[[], InputStamp]:
+def input_stamp_in_thread(path: str, local: Path, thread: bool = True) -> Callable[[], InputStamp]:
     """Start :func:`input_stamp` of ``path`` in a thread (hashlib releases the GIL: the SHA-256 of a 100 MB
     log, ~0.4 s, runs beside its read); the function returned waits for it and returns it or raises its
     error. ``local`` is the path the read opens (:func:`local_input`): a URL's bytes are hashed from it, as
     a store's file object may not be read from two threads at once (``memory://`` hands both the same
-    one)."""
+    one). ``thread`` False (a batch worker, whose other cores the other workers use): no thread, the stamp
+    is computed in the caller's thread when the function returned is called."""
+    if not thread:
+        return functools.partial(input_stamp, path, local if is_url(path) else None)
     outcome: list[Any] = []
 
     def work() -> None:

@@ -1,0 +1,46 @@
+"""How :func:`fto_fmi.analysis.distributed.run_on_dask` turns the cluster's answers into outcomes: a finished
+log's outcome as the worker returned it, a task that raised (on every try) as the log's one-line error —
+on an in-process cluster (threads, no worker processes: fast to start), whose workers run this module's
+code, so a task can be made to fail."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from fleet_support import csv_log_bytes
+
+from fto_fmi.analysis import AnalyzeOptions
+from fto_fmi.analysis import distributed as dist
+from fto_fmi.analysis.batch import LogOutcome, LogTask
+from fto_fmi.analysis.store import OutputRoot
+
+distributed = pytest.importorskip("distributed")
+
+
+def test_finished_and_failed_tasks_become_outcomes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    logs = []
+    for k in range(3):
+        log = tmp_path / f"log{k}.csv"
+        log.write_bytes(csv_log_bytes(seed=k))
+        logs.append(log)
+    out = tmp_path / "out"
+    real = dist.run_payload_task
+
+    def flaky(task: LogTask, payload: bytes | None) -> LogOutcome:
+        if task.name == "log1":
+            raise RuntimeError("disk on fire")
+        return real(task, payload)
+
+    monkeypatch.setattr(dist, "run_payload_task", flaky)
+    tasks = [LogTask(str(p), str(out), p.stem, AnalyzeOptions(observers=("FTO",), plots=False)) for p in logs]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        outcomes = {o.name: o for o in dist.run_on_dask(tasks, OutputRoot(out), scheduler=cluster.scheduler_address)}
+    assert sorted(outcomes) == ["log0", "log1", "log2"]
+    assert outcomes["log1"].summary is None
+    assert outcomes["log1"].error == f"{logs[1]}: RuntimeError: disk on fire"
+    for name in ("log0", "log2"):
+        assert outcomes[name].error is None and outcomes[name].summary is not None
+        assert outcomes[name].summary.name == name
+        assert (out / name / "summary.json").is_file()
