@@ -35,7 +35,7 @@ def test_finished_and_failed_tasks_become_outcomes(tmp_path: Path, monkeypatch: 
     monkeypatch.setattr(dist, "run_payload_task", flaky)
     tasks = [LogTask(str(p), str(out), p.stem, AnalyzeOptions(observers=("FTO",), plots=False)) for p in logs]
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0") as cluster:
         outcomes = {o.name: o for o in dist.run_on_dask(tasks, OutputRoot(out), scheduler=cluster.scheduler_address)}
     assert sorted(outcomes) == ["log0", "log1", "log2"]
     assert outcomes["log1"].summary is None
@@ -44,3 +44,23 @@ def test_finished_and_failed_tasks_become_outcomes(tmp_path: Path, monkeypatch: 
         assert outcomes[name].error is None and outcomes[name].summary is not None
         assert outcomes[name].summary.name == name
         assert (out / name / "summary.json").is_file()
+
+
+def test_a_client_this_process_holds_for_the_scheduler_is_used_and_left_open(tmp_path: Path) -> None:
+    log = tmp_path / "log0.csv"
+    log.write_bytes(csv_log_bytes(seed=0))
+    task = LogTask(str(log), str(tmp_path / "out"), "log0", AnalyzeOptions(observers=("FTO",), plots=False))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
+        address = cluster.scheduler_address
+        client, local, owned = dist._client(address, None)  # none held yet: a connection of its own
+        assert owned and local is None and client is not None
+        client.close()
+        with distributed.Client(address) as held:
+            assert dist._client(address, None) == (held, None, False)
+            (outcome,) = dist.run_on_dask([task], OutputRoot(tmp_path / "out"), scheduler=address)
+            assert outcome.error is None and outcome.summary is not None
+            assert held.status == "running"  # not closed by the batch
+            with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp", host="127.0.0.1",
+                                          dashboard_address="127.0.0.1:0") as other:  # held is not other's client
+                assert dist.running_client(other.scheduler_address) is None

@@ -3,7 +3,8 @@
 
 - ``scheduler``: the address of a running cluster (``tcp://HOST:PORT``); its workers must reach the inputs
   and ``--out`` (object storage, or a folder every machine mounts). ``workers``: a local cluster of that
-  many worker processes (one thread each), bound to 127.0.0.1, no dashboard.
+  many worker processes (one thread each), bound to 127.0.0.1, no dashboard. A client this process already
+  holds for that scheduler (e.g. a notebook's) is used, not a second connection per batch.
 - A worker lost mid-log: the scheduler runs the log again on another worker (up to Dask's
   ``distributed.scheduler.allowed-failures`` times, then the log is listed as failed). Outputs are
   published atomically per log under the log's own name, so a log done twice is written twice and counted
@@ -70,17 +71,34 @@ def _payload(path: str) -> bytes | None:
     return data
 
 
-def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
-    """(client, local cluster or None)."""
+def running_client(scheduler: str) -> Any:
+    """The Dask client this process already holds for ``scheduler`` (e.g. a notebook's), None if none: used
+    as it is (no second connection and handshake per batch), and left open."""
+    from dask.distributed import Client
+
+    try:
+        client = Client.current(allow_global=True)
+    except ValueError:
+        return None
+    if client.status != "running" or getattr(client.scheduler, "address", None) != scheduler:
+        return None
+    return client
+
+
+def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any, bool]:
+    """(client, local cluster or None, whether the client is ours to close)."""
     from dask.distributed import Client
 
     if scheduler is not None:
+        held = running_client(scheduler)
+        if held is not None:
+            return held, None, False
         try:
-            return Client(scheduler, timeout=CONNECT_TIMEOUT), None
+            return Client(scheduler, timeout=CONNECT_TIMEOUT), None, True
         except (OSError, TimeoutError) as exc:
             raise ParameterError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     cluster = local_cluster(workers or 1)
-    return Client(cluster), cluster
+    return Client(cluster), cluster, True
 
 
 #: Dask settings of the local cluster's workers: no statistical profiler (it samples the analysing
@@ -131,13 +149,15 @@ def run_on_dask(tasks: Sequence[LogTask], root: OutputRoot, *, scheduler: str | 
         raise ParameterError(f"--out {root.url}: lives in this process's memory only; Dask workers cannot "
                              "write there")
     payloads = [_payload(t.path) for t in tasks]
-    client, cluster = _client(scheduler, workers)
+    client, cluster, owned = _client(scheduler, workers)
     try:
         from dask.distributed import as_completed
 
         run = uuid.uuid4().hex[:8]
-        futures = {client.submit(run_payload_task, task, payload, key=f"fto-analyze-{run}-{k}", pure=False): task
-                   for k, (task, payload) in enumerate(zip(tasks, payloads, strict=True))}
+        # every log in one message to the scheduler (one graph update, not one per log)
+        submitted = client.map(run_payload_task, list(tasks), payloads, pure=False,
+                               key=[f"fto-analyze-{run}-{k}" for k in range(len(tasks))])
+        futures = dict(zip(submitted, tasks, strict=True))
         # each result fetched by the client's event loop as its log ends (not one more call into the loop
         # from this thread per log, after it ends)
         for fut, result in as_completed(futures, with_results=True, raise_errors=False):
@@ -149,6 +169,7 @@ def run_on_dask(tasks: Sequence[LogTask], root: OutputRoot, *, scheduler: str | 
             exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
             yield LogOutcome(task.path, task.name, error=f"{task.path}: {type(exc).__name__}: {exc}")
     finally:
-        client.close()
+        if owned:
+            client.close()
         if cluster is not None:
             cluster.close()
