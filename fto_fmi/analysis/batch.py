@@ -5,6 +5,7 @@ the same input bytes with the same options is not analysed again."""
 
 from __future__ import annotations
 
+import functools
 import importlib
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -18,7 +19,7 @@ from .compute import one_thread_each
 from .log import analyze_log
 from .options import AnalyzeOptions, Progress
 from .progress import StageListener
-from .store import PROCESS_LOCAL, OutputRoot, input_stamp, protocol
+from .store import PROCESS_LOCAL, OutputRoot, input_size, input_stamp, protocol
 from .summary import LogSummary, dump_json
 
 #: Suffixes of log files, left out of output folder names ("robot.mcap.zstd" → "robot/").
@@ -187,7 +188,9 @@ def analyze_logs(paths: Sequence[str | Path], out_root: str | Path, options: Ana
         fingerprint = options.fingerprint()
         todo = []
         for task in tasks:
-            done = root.completed(task.name, input_stamp(task.path), fingerprint)
+            # hashed only where an output made with these options is there to compare with
+            done = root.completed(task.name, functools.partial(input_stamp, task.path), fingerprint,
+                                  size=input_size(task.path))
             if done is None:
                 todo.append(task)
             else:

@@ -169,6 +169,20 @@ def input_stamp(path: str, local: Path | None = None) -> InputStamp:
     return InputStamp(p.stat().st_size, f"sha256:{h.hexdigest()}")
 
 
+def input_size(path: str) -> int | None:
+    """The input's size in bytes as :func:`input_stamp` counts it (a bag folder: its files'), None where it
+    cannot be known cheaply (a URL: the store's stamp decides)."""
+    if is_url(path):
+        return None
+    p = Path(path)
+    try:
+        if p.is_dir():
+            return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+        return p.stat().st_size
+    except OSError:
+        return None
+
+
 def input_stamp_in_thread(path: str, local: Path, thread: bool = True) -> Callable[[], InputStamp]:
     """Start :func:`input_stamp` of ``path`` in a thread (hashlib releases the GIL: the SHA-256 of a 100 MB
     log, ~0.4 s, runs beside its read); the function returned waits for it and returns it or raises its
@@ -336,9 +350,15 @@ class OutputRoot:
         else:
             self.write_bytes(rel, text.encode("utf-8"))
 
-    def completed(self, name: str, stamp: InputStamp, fingerprint: str) -> LogSummary | None:
+    def completed(self, name: str, stamp: InputStamp | Callable[[], InputStamp], fingerprint: str,
+                  size: int | None = None) -> LogSummary | None:
         """The summary of output ``name`` when it is complete (summary.json there, every file it lists
-        there) and was made from this input (same size and checksum) with these options; else None."""
+        there) and was made from this input (same size and checksum) with these options; else None.
+
+        ``stamp`` may be a function giving it (e.g. ``lambda: input_stamp(path)``): called only once
+        everything else matches — the output there, the options, ``size`` (the input's bytes, when known:
+        a log of another size cannot match) — so a log never analysed before is not hashed here (it is
+        hashed anyway while it is analysed)."""
         text = self.read_text(f"{name}/summary.json")
         if text is None:
             return None
@@ -346,8 +366,12 @@ class OutputRoot:
             summary = LogSummary.from_json(text)
         except (ValueError, TypeError, KeyError):
             return None
-        if summary.input != stamp or summary.options_fingerprint != fingerprint:
+        if summary.input is None or summary.options_fingerprint != fingerprint:
+            return None
+        if size is not None and summary.input.size != size:
             return None
         if not all(self.exists(f"{name}/{f}") for f in summary.outputs):
+            return None
+        if summary.input != (stamp() if callable(stamp) else stamp):
             return None
         return summary
