@@ -14,9 +14,10 @@ same run; goal: speed-up >= 1.7x on 2 cores.
    The speed-up is the ratio of the summed walls, also printed with the cluster's start and the warm-up
    counted (what a one-off ``--workers`` run of these logs pays).
 5. Prints the walls, the CPU time (user + sys) of this process and of the workers, the CPU per log both
-   ways and their ratio (the Dask side's overhead, which the load does not blur), logs/s and the load
-   average before and after (other work on the machine's cores lowers the speed-up). The last line is one
-   JSON object.
+   ways and their ratio (the Dask side's overhead, which the load does not blur), the ``--jobs 1`` side's
+   CPU by thread (the threads a log spreads over in one process: what its cores beyond one come from),
+   logs/s and the load average before and after (other work on the machine's cores lowers the speed-up).
+   The last line is one JSON object.
 
     .venv/bin/python tools/bench_fleet.py [--logs 40] [--samples 20000] [--workers 2] [--rounds 4] [--plots]
 """
@@ -26,8 +27,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -41,6 +44,36 @@ def _cpu() -> float:
     """CPU seconds (user + sys) of this process so far (on a worker: of that worker)."""
     t = os.times()
     return t.user + t.system
+
+
+class ThreadCpu:
+    """CPU seconds (``time.thread_time`` at the end of each thread's run) of the threads this process starts
+    while :attr:`on`, summed by name without its number ("fto-sink_0" → "fto-sink"): where the ``--jobs 1``
+    side's CPU beyond one core goes (the sinks, the readers' inflate pool, the checksum... in threads)."""
+
+    def __init__(self) -> None:
+        self.on = False
+        self.by_name: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._run = threading.Thread.run
+        recorder = self
+
+        def run(thread: threading.Thread) -> None:
+            if not recorder.on:
+                recorder._run(thread)
+                return
+            try:
+                recorder._run(thread)
+            finally:
+                name = re.sub(r"([_-]?\d+)+$", "", thread.name) or "thread"
+                with recorder._lock:
+                    recorder.by_name[name] = recorder.by_name.get(name, 0.0) + time.thread_time()
+
+        threading.Thread.run = run  # type: ignore[method-assign]
+
+    def close(self) -> None:
+        """Stop recording new threads."""
+        threading.Thread.run = self._run  # type: ignore[method-assign]
 
 
 def _warm_worker(log: str, out: str, options: object) -> None:
@@ -89,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         wall_serial = cpu_serial = wall_dask = cpu_here = cpu_dask = 0.0
         failed: list[object] = []
         done = 0
+        threads = ThreadCpu()
         try:
             t = time.perf_counter()
             client.run(_warm_worker, str(one), str(work / "warm-workers"), opts)
@@ -98,7 +132,9 @@ def main(argv: list[str] | None = None) -> int:
                 for side in (("jobs1", "dask") if r % 2 == 0 else ("dask", "jobs1")):
                     if side == "jobs1":
                         t, c = time.perf_counter(), _cpu()
+                        threads.on = True
                         serial = analyze_logs(part, work / f"jobs1-{r}", opts, jobs=1)
+                        threads.on = False
                         wall_serial += time.perf_counter() - t
                         cpu_serial += _cpu() - c
                         failed += serial.failed
@@ -112,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
                         failed += dask.failed
                         done += len(dask.logs)
         finally:
+            threads.close()
             client.close()
             cluster.close()
         load_after = os.getloadavg()
@@ -128,6 +165,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  CPU per log: --jobs 1 {cpu_serial / args.logs:.3f} s, Dask {cpu_dask_total / args.logs:.3f} s "
               f"(workers, scheduler and client; ratio {cpu_dask_total / cpu_serial:.2f}): what the workers' "
               "parallelism has to pay for, whatever the load")
+        in_threads = sum(threads.by_name.values())
+        by_thread = {"main": cpu_serial - in_threads,
+                     **dict(sorted(threads.by_name.items(), key=lambda kv: -kv[1]))}
+        print(f"  --jobs 1 CPU by thread: {', '.join(f'{k} {v:.2f} s' for k, v in by_thread.items())} (main: the "
+              f"log's own thread, with the idle cluster's scheduler): {in_threads:.2f} of {cpu_serial:.2f} CPU-s "
+              f"in threads, {cpu_serial / wall_serial:.2f} cores busy on average")
         print(f"  cluster start {start_s:.2f} s, warm-up (one log per worker) {warm_s:.2f} s; counting both "
               f"the speed-up is {cold:.2f}x; load average {load_before[0]:.2f} before, {load_after[0]:.2f} "
               f"after on {os.cpu_count()} CPUs")
@@ -144,7 +187,9 @@ def main(argv: list[str] | None = None) -> int:
                           "speedup_with_start_and_warm_up": round(cold, 3), "goal_speedup": GOAL_SPEEDUP,
                           "speedup_ratio_to_goal": round(speedup / GOAL_SPEEDUP, 3),
                           "jobs1_logs_per_s": round(args.logs / wall_serial, 3),
-                          "dask_logs_per_s": round(args.logs / wall_dask, 3), "cpus": os.cpu_count(),
+                          "dask_logs_per_s": round(args.logs / wall_dask, 3),
+                          "jobs1_cpu_by_thread_s": {k: round(v, 3) for k, v in by_thread.items()},
+                          "cpus": os.cpu_count(),
                           "load_1min_before": round(load_before[0], 2), "load_1min_after": round(load_after[0], 2)}))
     finally:
         shutil.rmtree(work, ignore_errors=True)
