@@ -2,9 +2,10 @@
 
 Top panel: τ̂_ext of every observer (and the reference τ_ext when known) against time, with the detection
 thresholds of the first observer and its event onsets; bottom panel (reference known): the estimation
-error τ̂ − τ. Long records are drawn from a min/max envelope per pixel column, so peaks stay visible and a
-10⁶-sample plot takes well under a second. Matplotlib's object API on the Agg canvas (no pyplot state,
-safe in worker processes); files are written atomically.
+error τ̂ − τ. Long records are drawn as the band their min/max envelope per pixel column covers
+(:mod:`fto_fmi.plots_band`), so peaks stay visible and a 10⁶-sample plot takes well under a second.
+Matplotlib's object API on the Agg canvas (no pyplot state, safe in worker processes); files are written
+atomically.
 """
 
 from __future__ import annotations
@@ -125,15 +126,37 @@ def envelope_buckets(ax: object, fmt: str, dpi: int) -> int:
 
 def _draw(ax: object, t: np.ndarray, series: Sequence[tuple[str, np.ndarray, dict[str, object]]],
           window: tuple[float, float] | None, buckets: int = BUCKETS) -> None:
-    """Plot each (label, y, style) on ax, restricted to the window (s) and reduced to an envelope of
-    ``buckets``."""
+    """Plot each (label, y, style) on ax, restricted to the window (s): as a line, or past 2·``buckets``
+    samples as the band its :func:`envelope` of ``buckets`` covers (:func:`_draw_band`)."""
     if window is not None:
         lo, hi = np.searchsorted(t, window[0]), np.searchsorted(t, window[1], side="right")
         t = t[lo:hi]
     for label, y, style in series:
         yy = y if window is None else y[lo:hi]
         et, ey = envelope(t, yy, buckets)
-        ax.plot(et, ey, label=label, **style)  # type: ignore[attr-defined]
+        if et.size == t.size:
+            ax.plot(et, ey, label=label, **style)  # type: ignore[attr-defined]
+        else:
+            _draw_band(ax, et, ey, label, style)
+
+
+def _draw_band(ax: Any, et: np.ndarray, ey: np.ndarray, label: str, style: Mapping[str, object]) -> None:
+    """A long record on ax as the band its envelope line (``et``, ``ey``: :func:`envelope`'s points)
+    covers, filled in the line's colour (:class:`fto_fmi.plots_band.Band`), at the line's z-order and with
+    its data limits; in the legend an empty line of the series' style (colour, dash, width) under ``label``.
+
+    The line zig-zags between each pixel column's minimum and maximum and costs Agg ~3× the band. Dashes
+    cannot be seen in such a zig-zag; they stay in the legend and in the zoom column, drawn from every
+    sample."""
+    from .plots_band import Band
+
+    band = Band(et, ey, float(style.get("linewidth", 1.0)),  # type: ignore[arg-type]
+                facecolor=style.get("color"), zorder=style.get("zorder", 2), label=f"_{label} min/max")
+    # add_artist, not add_patch: the data limits from the points in one call (add_patch walks a patch's path
+    # segment by segment in Python)
+    ax.add_artist(band)
+    ax.update_datalim(band.points)
+    ax.plot([], [], label=label, **style)  # the legend's handle; also asks for the autoscale the band needs
 
 
 def event_spans(events: Sequence[Event], joint: int, t_end: float, resolution: float

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from plot_series import drawn_points
 
 import fto_fmi.plots as plots
 from fto_fmi.detect import Event, Thresholds
@@ -90,9 +91,9 @@ def test_joint_figures_have_one_size_and_long_series_are_enveloped(tmp_path: Pat
     plots.joint_figure(tmp_path / "b.png", t, 0, "j0", {"FTO": est}, reference=ref)
     sizes = {tuple(f.get_size_inches()) for f in captured}
     assert sizes == {plots.JOINT_FIGSIZE}
-    line = next(ln for ln in captured[0].axes[0].get_lines() if ln.get_label() == "FTO")
-    assert len(line.get_xdata()) <= 2 * plots.BUCKETS + 2  # 10⁶ samples drawn as a min/max envelope
-    assert np.max(line.get_ydata()) == pytest.approx(np.max(est[:, 0]))  # its peaks kept
+    points = drawn_points(captured[0].axes[0], "FTO")
+    assert len(points) <= 2 * plots.BUCKETS + 2  # 10⁶ samples drawn as a min/max envelope
+    assert np.max(points[:, 1]) == pytest.approx(np.max(est[:, 0]))  # its peaks kept
 
 
 def test_overview_has_every_joint_thresholds_and_spans(tmp_path: Path, captured: list) -> None:

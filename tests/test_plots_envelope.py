@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from plot_series import drawn_points
 
 import fto_fmi.plots as plots
 
@@ -108,10 +109,10 @@ def test_a_png_line_has_two_points_per_pixel_column_at_most(tmp_path: Path, monk
         plots.joint_figure(tmp_path / f"j.{fmt}", t, 0, "j0", {"FTO": est}, reference=ref, dpi=110, fmt=fmt)
         ax = figures[-1].axes[0]
         columns = ax.get_window_extent().width * 110 / figures[-1].dpi  # the axes' width in PNG pixels
-        line = next(ln for ln in ax.get_lines() if ln.get_label() == "FTO")
+        points = drawn_points(ax, "FTO")
         if fmt == "png":
             assert plots.envelope_buckets(ax, fmt, 110) == int(np.ceil(columns)) < plots.BUCKETS
-            assert len(line.get_xdata()) <= 2 * np.ceil(columns) + 2
+            assert len(points) <= 2 * np.ceil(columns) + 2
         else:  # a vector figure can be zoomed: the full envelope
             assert plots.envelope_buckets(ax, fmt, 110) == plots.BUCKETS
-        assert np.max(line.get_ydata()) == np.max(est) and np.min(line.get_ydata()) == np.min(est)
+        assert np.max(points[:, 1]) == np.max(est) and np.min(points[:, 1]) == np.min(est)
