@@ -10,6 +10,7 @@ single-threaded process), and every later ``import matplotlib`` would wait on th
 
 from __future__ import annotations
 
+import gc
 import sys
 import threading
 
@@ -17,8 +18,18 @@ _thread: threading.Thread | None = None
 
 
 def _import() -> None:
-    import matplotlib.backends.backend_agg  # noqa: F401 - the figures' canvas
-    import matplotlib.figure  # noqa: F401 - the figures themselves
+    """Import the figures' modules with the cyclic garbage collector paused: the import creates ~10⁵
+    objects (classes, functions, docstrings) and no garbage, and every 700 of them the collector scans the
+    youngest ones again (~15 % of the import's CPU). Paused process-wide while the import runs (the main
+    thread meanwhile reads the log into a few large arrays), resumed after it."""
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401 - the figures' canvas
+        import matplotlib.figure  # noqa: F401 - the figures themselves
+    finally:
+        if paused:
+            gc.enable()
 
 
 def start() -> None:
