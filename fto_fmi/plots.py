@@ -142,16 +142,16 @@ def _draw(ax: object, t: np.ndarray, series: Sequence[tuple[str, np.ndarray, dic
 
 def _draw_band(ax: Any, et: np.ndarray, ey: np.ndarray, label: str, style: Mapping[str, object]) -> None:
     """A long record on ax as the band its envelope line (``et``, ``ey``: :func:`envelope`'s points)
-    covers, filled in the line's colour (:class:`fto_fmi.plots_band.Band`), at the line's z-order and with
-    its data limits; in the legend an empty line of the series' style (colour, dash, width) under ``label``.
+    covers, filled in the line's colour, or as that line where it is sparse (:class:`fto_fmi.plots_band.Band`),
+    at the line's z-order and with its data limits; in the legend an empty line of the series' style
+    (colour, dash, width) under ``label``.
 
     The line zig-zags between each pixel column's minimum and maximum and costs Agg ~3× the band. Dashes
     cannot be seen in such a zig-zag; they stay in the legend and in the zoom column, drawn from every
     sample."""
     from .plots_band import Band
 
-    band = Band(et, ey, float(style.get("linewidth", 1.0)),  # type: ignore[arg-type]
-                facecolor=style.get("color"), zorder=style.get("zorder", 2), label=f"_{label} min/max")
+    band = Band(et, ey, dict(style), label=f"_{label} min/max")
     # add_artist, not add_patch: the data limits from the points in one call (add_patch walks a patch's path
     # segment by segment in Python)
     ax.add_artist(band)

@@ -10,7 +10,9 @@ instead would cost as much as the line again: its edges are as jagged). Where th
 an up- and a down-stroke the band fills it; otherwise it reaches as far as the line, in the same columns.
 
 The growing is done when drawn, in display pixels (the axes' view is known only then), on a grid of
-:data:`GRID_STEP` pixels.
+:data:`GRID_STEP` pixels; a sparse line (its segments rising or falling less than :data:`DENSE_PX` pixels
+on average, e.g. a smooth or little-noisy record) is cheap to stroke and is drawn as the line itself, as
+before.
 """
 
 from __future__ import annotations
@@ -20,6 +22,10 @@ from typing import Any
 import numpy as np
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path
+
+#: Mean rise or fall (pixels) of a line's segments above which it is drawn as its band: a line whose
+#: segments rise or fall less is about as cheap to stroke as the band to fill, and stays a line.
+DENSE_PX = 16.0
 
 #: Pixels between the outline's vertices along x (each covers what the segments reach within a step).
 GRID_STEP = 0.25
@@ -73,23 +79,33 @@ def grown_outline(xa: np.ndarray, ya: np.ndarray, xb: np.ndarray, yb: np.ndarray
 
 
 class Band(PathPatch):
-    """The band that the line through ``times`` (s), ``values`` (data units) drawn ``linewidth`` points
-    wide covers (:func:`grown_outline` of its segments, grown by half that width when drawn); ``points``
-    are the line's points [n, 2] (for the axes' data limits)."""
+    """The line through ``times`` (s), ``values`` (data units) in ``line_style`` (Line2D properties: colour,
+    dash, width): drawn as that line while it is sparse (its segments rise or fall less than
+    :data:`DENSE_PX` pixels on average at the axes' view, where stroking costs no more than the band), else
+    as the band it covers (:func:`grown_outline` of its segments, grown by half the line's width);
+    ``points`` are the line's points [n, 2] (for the axes' data limits)."""
 
-    def __init__(self, times: np.ndarray, values: np.ndarray, linewidth: float, **kwargs: Any) -> None:
+    def __init__(self, times: np.ndarray, values: np.ndarray, line_style: dict[str, Any], **kwargs: Any) -> None:
         self.points = np.column_stack([times, values])
-        self._half_width_pt = 0.5 * float(linewidth)
-        super().__init__(Path(np.zeros((0, 2))), linewidth=0, edgecolor="none", **kwargs)
+        self._line_style = line_style
+        self._half_width_pt = 0.5 * float(line_style.get("linewidth", 1.0))
+        self.drew_band = False  #: whether the last draw filled the band (else it stroked the line)
+        super().__init__(Path(np.zeros((0, 2))), linewidth=0, edgecolor="none", facecolor=line_style.get("color"),
+                         zorder=line_style.get("zorder", 2), **kwargs)
 
     def draw(self, renderer: Any) -> None:
-        """Fill the line's grown segments (their outline computed in display pixels at the axes' current
-        view)."""
+        """Stroke the line, or fill its grown segments (their outline computed in display pixels at the
+        axes' current view)."""
         axes = self.axes
         if axes is None or not self.get_visible() or len(self.points) < 2:
             return
         to_pixels = axes.transData
         xy = to_pixels.transform(self.points)
+        rise = np.abs(np.diff(xy[:, 1]))
+        self.drew_band = bool(np.nanmean(rise) > DENSE_PX) if np.isfinite(rise).any() else False
+        if not self.drew_band:
+            self._as_line(axes).draw(renderer)
+            return
         a, b = xy[:-1], xy[1:]  # each segment's ends, the left one first
         left = a[:, 0] <= b[:, 0]
         start, end = np.where(left[:, None], a, b), np.where(left[:, None], b, a)
@@ -101,3 +117,17 @@ class Band(PathPatch):
         codes = np.concatenate([np.r_[Path.MOVETO, np.full(len(p) - 1, Path.LINETO)] for p in polygons])
         self.set_path(Path(vertices, codes))
         super().draw(renderer)
+
+    def _as_line(self, axes: Any) -> Any:
+        """The line itself, on ``axes`` as ``Axes.plot`` would put it (made once)."""
+        line = getattr(self, "_line", None)
+        if line is None:
+            from matplotlib.lines import Line2D
+
+            line = Line2D(self.points[:, 0], self.points[:, 1], **self._line_style)
+            line.set_figure(axes.figure)
+            line.axes = axes
+            line.set_transform(axes.transData)
+            line.set_clip_path(axes.patch)
+            self._line = line
+        return line

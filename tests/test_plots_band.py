@@ -47,7 +47,10 @@ def _ink(draw) -> tuple[np.ndarray, object]:  # noqa: ANN001
 def test_the_band_holds_every_pixel_of_the_line_and_reaches_as_far(style: dict) -> None:
     t, y = _record()
     band, ax = _ink(lambda ax: plots._draw(ax, t, [("s", y, style)], None, plots.envelope_buckets(ax, "png", DPI)))
-    assert drawn_points(ax, "s").shape[0] < t.size  # drawn as a band
+    assert drawn_points(ax, "s").shape[0] < t.size  # enveloped...
+    from fto_fmi.plots_band import Band
+
+    assert next(b for b in ax.patches if isinstance(b, Band)).drew_band  # ...and dense: drawn as a band
     et, ey = plots.envelope(t, y, plots.envelope_buckets(ax, "png", DPI))
     solid = dict(style, linestyle="-")  # the line's stroke without its gaps: what the band stands for
     line, _ = _ink(lambda ax: ax.plot(et, ey, **solid))
@@ -157,3 +160,22 @@ def test_the_grown_outline_holds_every_grown_segment_and_no_more() -> None:
         assert top <= np.maximum(y1, y2)[reach].max() + grow + 1e-9
         assert bottom >= np.minimum(y1, y2)[reach].min() - grow - 1e-9
     assert grown_outline(xa[:1], np.array([np.nan]), xb[:1], yb[:1], 0.5) == []
+
+
+def test_a_sparse_long_record_is_drawn_as_its_line_pixel_for_pixel() -> None:
+    """A long but smooth record (its envelope line rises or falls little per segment) costs no more to
+    stroke than to fill: it stays the dashed line main drew, the same pixels as ``ax.plot`` of the envelope."""
+    from fto_fmi.plots_band import Band
+
+    t = np.arange(400_000) * 1e-3
+    y = 2.0 * np.sin(t / 30.0) + 0.01 * np.random.default_rng(4).standard_normal(t.size)
+    style = {"color": "tab:blue", "linestyle": "--", "linewidth": 1.0}
+    drawn, ax = _ink(lambda ax: plots._draw(ax, t, [("s", y, style)], None, plots.envelope_buckets(ax, "png", DPI)))
+    band = next(b for b in ax.patches if isinstance(b, Band))
+    assert not band.drew_band
+    et, ey = plots.envelope(t, y, plots.envelope_buckets(ax, "png", DPI))
+    line, _ = _ink(lambda ax: ax.plot(et, ey, **style))
+    assert np.array_equal(drawn, line)
+    tn, yn = _record()
+    _, ax = _ink(lambda ax: plots._draw(ax, tn, [("s", yn, style)], None, plots.envelope_buckets(ax, "png", DPI)))
+    assert next(b for b in ax.patches if isinstance(b, Band)).drew_band  # the noisy one is a band
