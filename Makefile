@@ -25,13 +25,14 @@ reproduce: $(STAMP)
 	$(VENV)/bin/fto-fmi reproduce --seeds 5 --out out/reproduce
 
 # on every core (pytest-xdist; PYTEST_WORKERS=0 runs in this process); tests/conftest.py keeps a module's
-# module-scoped fixtures on one worker. The suite builds the four FMUs itself, once per run, beside the other
+# module-scoped fixtures on one worker and starts the longest tests first (its SLOW_FIRST; --no-loadscope-reorder
+# keeps that order instead of the biggest groups first). The suite builds the four FMUs itself, once per run, beside the other
 # builds (fmu/dist is used when `make fmu` made it from the current sources): not first on one core
 PYTEST_WORKERS ?= auto
 # Bytecode caches on (PYTHONDONTWRITEBYTECODE unset): else every worker re-rewrites every test module's asserts
 # and every CLI subprocess compiles the package anew (collection 10 -> 4 CPU-s per worker)
 test: $(STAMP)
-	env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup
+	env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 # the four FMUs (FtoObserver, TwoLinkArm × FMI 2.0, FMI 3.0) into fmu/dist; skipped when up to date
 fmu: $(STAMP)

@@ -24,12 +24,23 @@ import run_cache
 from fto_fmi.sim import SimRun, paper_scenario
 
 _SHARED_SCOPES = {"module", "class", "package"}
-#: Modules that take the longest (a booted guest, sanitizer builds, FMU builds, Python-plant oracles), run
-#: first so that no worker is left with a long one at the end; the other modules follow in their usual order.
-#: Only the order of whole modules changes (a module's own tests keep theirs); unknown names are ignored.
-SLOW_FIRST = ("test_socketcan_uml.py", "test_robot_arm_fmu.py", "test_fmu_hostile.py", "test_robot_fmu.py",
-              "test_fuzz_fmu.py", "test_fmu.py", "test_robot_planar.py", "test_arm_c.py", "test_plant_c.py",
-              "test_fuzz_logs.py", "test_report.py")
+#: What takes the longest wall time (a booted guest, sanitizer builds and runs, real-time processes, a dask
+#: cluster, FMU builds, Python-plant oracles), run first so that no worker is left with a long one at the end
+#: while the other idles; everything else follows in its usual order. An entry is a module (``test_x.py``) or
+#: the tests of it whose names begin so (``test_x.py::test_y``); order of the entries = order of the run
+#: (longest first, from ``tools/bench_suite.py``'s durations). ``make test`` passes ``--no-loadscope-reorder``:
+#: without it pytest-xdist hands out the groups with the most tests first, whatever their length.
+#: A module's own tests keep their order; unknown names are ignored.
+SLOW_FIRST = ("test_socketcan_uml.py",
+              "test_robot_arm_fmu.py::test_arm_fmu_under_address_and_undefined_sanitizers",
+              "test_analyze_dask.py", "test_live_remote.py::test_sim_arm_and_listener_in_separate_processes",
+              "test_fuzz_logs.py", "test_core.py::test_c_sources_under_sanitizers", "test_plots_reuse.py",
+              "test_robot_planar.py", "test_report.py", "test_cli_options.py::test_reproduce_shows",
+              "test_robot_arm_fmu.py", "test_fmu_hostile.py", "test_robot_fmu.py", "test_fuzz_fmu.py",
+              "test_fmu.py", "test_arm_c.py", "test_plant_c.py", "test_analyze_progress.py",
+              "test_figure_preload.py", "test_analyze_forked_sinks.py", "test_live_remote.py",
+              "test_reflex_remote.py", "test_logs_formats.py", "test_scheme.py", "test_sim.py",
+              "test_worker_session.py", "test_analyze_fleet.py", "test_reproduce.py")
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -59,8 +70,14 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 def _module_rank(item: pytest.Item) -> int:
-    name = item.nodeid.split("::", 1)[0].rsplit("/", 1)[-1]
-    return SLOW_FIRST.index(name) if name in SLOW_FIRST else len(SLOW_FIRST)
+    """The index of the first :data:`SLOW_FIRST` entry naming ``item``'s module or ``item`` itself."""
+    module, _, test = item.nodeid.partition("::")
+    name = module.rsplit("/", 1)[-1]
+    for rank, entry in enumerate(SLOW_FIRST):
+        mod, _, prefix = entry.partition("::")
+        if mod == name and test.startswith(prefix):
+            return rank
+    return len(SLOW_FIRST)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

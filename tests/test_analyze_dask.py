@@ -70,15 +70,18 @@ def cluster(tmp_path: Path):  # noqa: ANN201
         by_pid = {p.pid: p for p in procs[1:]}
         yield address, {addr: by_pid[pid] for addr, pid in pids.items()}
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=30)
+        # the workers first, while the scheduler is there to see them leave (a worker whose scheduler is gone
+        # retries the connection for its 30 s timeout before it exits), then the scheduler
+        for group in (procs[1:], procs[:1]):
+            for p in group:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
+            for p in group:
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait(timeout=30)
 
 
 def test_twenty_memory_logs_survive_a_killed_worker(cluster, tmp_path: Path) -> None:
