@@ -16,11 +16,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
+from pathlib import Path
 
 import cc_cache
 import pytest
 import run_cache
 
+import fto_fmi
 from fto_fmi.sim import SimRun, paper_scenario
 
 _SHARED_SCOPES = {"module", "class", "package"}
@@ -44,11 +47,26 @@ SLOW_FIRST = ("test_socketcan_uml.py",
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    if not hasattr(config, "workerinput"):  # the controller (or the one process without xdist)
+        _compile_package()
     run_cache.start_run()  # the controller's folder; its xdist workers inherit it through the environment
     cache = getattr(config, "cache", None)  # pytest's cache folder keeps compiled artefacts between runs
     if cache is not None and not os.environ.get(run_cache.BUILD_ENV):
         os.environ[run_cache.BUILD_ENV] = str(cache.mkdir("fto-builds"))
     _use_cc_cache()
+
+
+def _compile_package() -> None:
+    """The package's bytecode (``__pycache__``, as its first import would write it; 135 modules, 0.7 CPU-s)
+    written before any test runs: the User-Mode Linux guest of the first test runs ``fto-fmi`` from the
+    read-only host with bytecode writes off (:mod:`fto_fmi.uml`), so without it each of the guest's Python
+    processes compiles every module it imports anew, slowly, under the guest's kernel. Nothing when the run
+    writes no bytecode (``PYTHONDONTWRITEBYTECODE``)."""
+    if sys.dont_write_bytecode:
+        return
+    import compileall
+
+    compileall.compile_dir(str(Path(fto_fmi.__file__).parent), quiet=2)
 
 
 def _use_cc_cache() -> None:

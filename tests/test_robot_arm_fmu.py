@@ -19,7 +19,8 @@ from run_cache import built_once
 pytest.importorskip("pinocchio")
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
-from fmu_support import ROOT, Slave, closed_loop, robot_fmus, unzipped_path, variables_of  # noqa: E402
+from fmu_support import ROOT, closed_loop, robot_fmus, unzipped_path, variables_of  # noqa: E402
+from robot_hostile import plant_hostile_session  # noqa: E402
 
 from fto_fmi.metrics import rmse  # noqa: E402
 from fto_fmi.observers import make_observer  # noqa: E402
@@ -190,53 +191,6 @@ def test_libcosim_closed_loop_matches_the_python_study(fmus, c_run: SimRun, pyth
     _assert_within_study(_rmse(k * 1e-3, out["tau_ext"], out["tau_d"]), python_study, c_run.tau_d)
 
 
-def plant_hostile_session(path: str, version: int) -> int:
-    """Wrong calls and bad values on Arm_panda: each an error status with a logged message and the instance
-    usable after reset; then 200 ordinary steps with a state round trip. Returns the refused calls."""
-    from test_robot_fmu import refuser
-
-    slave = Slave(PLANT, version, "hostile", path=Path(path)).instantiate()
-    fmu = slave.fmu
-    refuse, refused = refuser(slave)
-
-    try:
-        refuse(fmu.doStep, 0.0, 1e-3)                       # before initialisation
-        refuse(slave.set, q=[0.0] * 7)                      # an output
-        refuse(slave.set, controller=3)                     # 1 or 2
-        refuse(slave.set, collision_body=[8, 0])            # the Panda has joints 1..7
-        refuse(slave.set, bandwidth=-1.0)                   # must be > 0
-        refuse(slave.set, collision_width=[0.05, 0.0])      # must be > 0
-        refuse(slave.set, payload_mass=float("nan"))
-        slave.enter_initialization(0.0)
-        slave.set(bandwidth=1e200)                          # accepted by its bounds: > 0 …
-        refuse(fmu.exitInitializationMode)                  # … but w² overflows: the first sample is not finite
-        fmu.reset()
-        slave.enter_initialization(0.0)
-        fmu.exitInitializationMode()
-        refuse(fmu.doStep, 0.0, 1.5e-3)                     # not a whole number of samples
-        refuse(fmu.doStep, 0.0, 100.0)                      # more RK4 steps than one doStep may take
-        refuse(fmu.doStep, 0.5, 1e-3)                       # not the FMU's time
-        for k in range(100):
-            fmu.doStep(k * 1e-3, 1e-3)
-        state = slave.get_state()
-        for k in range(100, 110):
-            fmu.doStep(k * 1e-3, 1e-3)
-        after = slave.get("tau")
-        slave.set_state(slave.deserialize(slave.serialize(state)))
-        for k in range(100, 110):
-            fmu.doStep(k * 1e-3, 1e-3)
-        assert np.array_equal(slave.get("tau"), after)      # a restored state replays its noise too
-        slave.free_state(state)
-        for k in range(110, 200):
-            fmu.doStep(k * 1e-3, 1e-3)
-        assert np.all(np.isfinite(slave.get("q"))) and np.abs(slave.get("tau_d")).max() == 0.0
-        fmu.terminate()
-        refuse(fmu.doStep, 0.2, 1e-3)                       # after terminate
-    finally:
-        fmu.freeInstance()
-    return refused[0]
-
-
 @pytest.mark.parametrize("version", VERSIONS)
 def test_hostile_use_of_the_arm_fmu(fmus, version: int) -> None:  # noqa: ANN001
     assert plant_hostile_session(str(fmus[(PLANT, version)]), version) == 12
@@ -265,7 +219,7 @@ def test_arm_fmu_under_address_and_undefined_sanitizers(tmp_path: Path) -> None:
     # compiled once while the sources, the flags and the compiler stay the same (run_cache.built_once)
     d = built_once("asan-arm-panda-fmi3", flags, build)
     paths = [d / rel for rel in (d / "paths.txt").read_text().splitlines()]
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import test_robot_arm_fmu as t; "
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import robot_hostile as t; "
             "print('refused', t.plant_hostile_session(sys.argv[2], 3), flush=True)")
     env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0:abort_on_error=0",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")

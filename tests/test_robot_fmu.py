@@ -15,6 +15,7 @@ pytest.importorskip("pinocchio")
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
 from fmu_support import Slave, robot_fmus  # noqa: E402
+from robot_hostile import KINDS, hostile_session  # noqa: E402  # KINDS: the observer enumeration, 1, 2, …
 
 from fto_fmi.analysis import AnalyzeOptions, read_samples, run_analysis  # noqa: E402
 from fto_fmi.cli import main  # noqa: E402
@@ -22,7 +23,6 @@ from fto_fmi.cli import main  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 PANDA_LOG = ROOT / "logs" / "panda_collision.mcap"
 VERSIONS = (2, 3)
-KINDS = ["GMO", "ESO", "FTO", "FTO_reduced", "FTO_basic", "NDOB", "STA"]  # enumeration values 1, 2, …
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="building FMUs needs gcc")
 
@@ -136,58 +136,6 @@ def test_low_level_master_equals_analyze_for_observers_reading_the_current_input
     assert float(np.abs(got - ref).max()) <= 1e-9 * scale
 
 
-def refuser(slave: Slave):  # noqa: ANN201
-    """A function calling ``fn(*args)`` that must fail with an error status and a logged message; it counts."""
-    from fmpy.fmi1 import FMICallException
-
-    count = [0]
-
-    def refuse(fn, *args, **kwargs) -> None:  # noqa: ANN001, ANN002, ANN003
-        before = len(slave.errors())
-        try:
-            fn(*args, **kwargs)
-        except FMICallException:
-            assert len(slave.errors()) > before, f"{getattr(fn, '__name__', fn)}{args} failed without a message"
-            count[0] += 1
-            return
-        raise AssertionError(f"{getattr(fn, '__name__', fn)}{args} was accepted")
-
-    return refuse, count
-
-
-def hostile_session(path: str, version: int) -> int:
-    """Wrong calls and bad values on a robot FMU: each an error status with a logged message, the instance still
-    usable after reset; then 200 ordinary steps. Returns the number of refused calls (run under ASan too)."""
-    slave = Slave("FtoObserver_panda", version, "hostile", path=Path(path)).instantiate()
-    fmu, n = slave.fmu, 7
-    refuse, refused = refuser(slave)
-
-    try:
-        refuse(fmu.doStep, 0.0, 1e-3)                        # before initialisation
-        refuse(slave.set, observer=42)                       # no such observer
-        refuse(slave.set, tau_ext=[1.0] * n)                 # an output
-        refuse(slave.set, K1=[200.0] * (n - 1) + [-1.0])     # a gain must be > 0
-        slave.enter_initialization(0.0)
-        refuse(slave.set, q=[float("nan")] + [0.0] * (n - 1))
-        refuse(slave.set, tau=[0.0] * (n - 1) + [float("inf")])
-        fmu.exitInitializationMode()
-        refuse(fmu.doStep, 0.0, 0.0)                         # h must be > 0
-        refuse(fmu.doStep, 0.5, 1e-3)                        # not the FMU's time
-        fmu.reset()
-        slave.enter_initialization(0.0)
-        slave.set(observer=1 + KINDS.index("NDOB"), q=[0.1] * n)  # velocity family, M⁻¹ every step
-        fmu.exitInitializationMode()
-        rng = np.random.default_rng(0)
-        for k in range(200):
-            slave.set(q=rng.uniform(-2.5, 2.5, n), qd=rng.normal(0, 1.0, n), tau=rng.normal(0, 5.0, n))
-            fmu.doStep(k * 1e-3, 1e-3)
-        fmu.terminate()
-        refuse(fmu.doStep, 0.2, 1e-3)                        # after terminate
-    finally:
-        fmu.freeInstance()
-    return refused[0]
-
-
 @pytest.mark.parametrize("version", VERSIONS)
 def test_hostile_use_of_the_robot_fmu(panda_fmus: dict[int, Path], version: int) -> None:
     assert hostile_session(str(panda_fmus[version]), version) == 9
@@ -228,7 +176,7 @@ def test_robot_fmu_under_address_and_undefined_sanitizers(tmp_path: Path) -> Non
     # compiled once while the sources, the flags and the compiler stay the same (run_cache.built_once)
     d = built_once("asan-robot-observer-panda-fmi3", flags, build)
     paths = [d / rel for rel in (d / "paths.txt").read_text().splitlines()]
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import test_robot_fmu as t; "
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import robot_hostile as t; "
             "print('refused', t.hostile_session(sys.argv[2], 3), flush=True)")
     env = dict(os.environ, LD_PRELOAD=libasan, ASAN_OPTIONS="detect_leaks=0:abort_on_error=0",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
