@@ -79,6 +79,33 @@ def test_rows_text_of_special_values() -> None:
     assert rows_text(np.array([[np.nan], [-np.inf]])) == b"nan\n-inf\n"
 
 
+def _per_value_text(values: np.ndarray) -> bytes:
+    """The CSV lines of ``values`` [m, k] built value by value: orjson's text of each Python float, ``nan``,
+    ``inf``, ``-inf``, commas, line breaks (the text the writer had before its batched row breaks)."""
+    import orjson
+
+    def text(x: float) -> bytes:
+        if x != x:
+            return b"nan"
+        if abs(x) == float("inf"):
+            return b"inf" if x > 0 else b"-inf"
+        return orjson.dumps(x)
+    return b"".join(b",".join(text(x) for x in row) + b"\n" for row in values.tolist())
+
+
+@pytest.mark.parametrize("k", [1, 2, 9])
+def test_rows_text_is_the_per_value_text(k: int) -> None:
+    """Byte for byte the value-by-value text (so the file's bytes are those of the writer before): hostile
+    values (SPECIAL, random bit patterns, integer-valued floats, runs of NaN at row starts and ends)."""
+    ints = np.array([0.0, 1.0, -2.0, 1e15, 2.0 ** 53, -(2.0 ** 60), 100.0, 1e21, 1e22])
+    values = np.concatenate([SPECIAL, ints, _random_floats(6_000, 40 + k), np.full(2 * k, np.nan)])
+    values = values[: values.size // k * k].reshape(-1, k)
+    values[::7, 0] = np.nan
+    values[::5, -1] = -np.inf
+    assert rows_text(values) == _per_value_text(values)
+    assert rows_text(values[:1]) == _per_value_text(values[:1])
+
+
 def test_strided_and_non_contiguous_input() -> None:
     base = _random_floats(4000, 7).reshape(1000, 4)
     assert rows_text(base[::2, ::2]) == rows_text(np.ascontiguousarray(base[::2, ::2]))
