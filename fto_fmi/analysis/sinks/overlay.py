@@ -119,6 +119,7 @@ class OverlayWriter:
         """The events (observer, event, stamp and log time of its onset sample in ns; in onset order), one
         ``/fto/events`` message each, batch-encoded; the metadata ``fto_observers``; close the file."""
         from ...logs import cdr
+        from .overlay_events import collision_event_payloads
 
         def num(x: float | None) -> float:
             return math.nan if x is None else float(x)
@@ -127,9 +128,11 @@ class OverlayWriter:
         if events:
             cid = w._topic_channel(EVENTS_TOPIC, cdr.COLLISION_EVENT, "ros2msg", cdr.COLLISION_EVENT_MSGDEF.encode(),
                                    "cdr")
-            payloads = [cdr.encode_collision_event(stamp, name, ev.joint_name, ev.joint, ev.level,
-                                                   (ev.onset, num(ev.end), num(ev.duration), ev.peak, ev.peak_time))
-                        for name, ev, stamp, _log in events]
+            payloads = collision_event_payloads(
+                [stamp for _n, _ev, stamp, _log in events],
+                [(name, ev.joint_name, ev.joint, ev.level) for name, ev, _s, _log in events],
+                np.array([(ev.onset, num(ev.end), num(ev.duration), ev.peak, ev.peak_time)
+                          for _n, ev, _s, _log in events], dtype=np.float64).reshape(len(events), 5))
             w.write_messages(cid, np.array([log for *_x, log in events], dtype=np.int64), payloads)
         meta = {name: json.dumps(dict(p), sort_keys=True) for name, p in params.items()}
         for name, thr in thresholds.items():
