@@ -19,6 +19,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbag_support import TS, joint_state
 
 from fto_fmi.analysis.sinks.overlay import OVERLAY_ZSTD_PARAMS
+from fto_fmi.errors import ParameterError
 from fto_fmi.logs.mcap_io import McapWriter
 
 T0 = 1_767_225_600 * 1_000_000_000
@@ -184,3 +185,33 @@ def test_the_overlay_is_not_fsynced_other_mcap_files_are(tmp_path: Path, monkeyp
     assert synced == [] and (tmp_path / "overlay.mcap").is_file()
     _write(tmp_path / "plain.mcap", 20, 10, split=None)
     assert len(synced) == 1 and (tmp_path / "plain.mcap").is_file()
+
+
+@pytest.mark.parametrize("split", [None, 333])
+def test_shared_clocks_write_the_same_file(tmp_path: Path, split: int | None) -> None:
+    """Several topics on the same stamps and log times (the overlay's estimates) with their records' time
+    fields computed once (``joint_state_clocks``) give the file each topic's own computation gives, byte for
+    byte, also with a chunk in progress topped up and out-of-order log times; clocks of another length are a
+    one-line error."""
+    from fto_fmi.logs.mcap_io import joint_state_clocks
+
+    n = 2500
+    stamps, logs = _stamps(n, 4), _stamps(n, 5, shuffle=True)
+    effort = {name: np.random.default_rng(k).normal(size=(n, 2)) for k, name in enumerate(("FTO", "ESO", "GMO"))}
+
+    def write(path: Path, shared: bool) -> bytes:
+        clocks = joint_state_clocks(stamps, logs) if shared else None
+        with McapWriter(path, chunk_size=4096, zstd_params=OVERLAY_ZSTD_PARAMS, crc=True) as w:
+            w.write_string("/robot_description", T0, "<robot name='two'/>")
+            for name, e in effort.items():
+                parts = [slice(0, n)] if split is None or clocks is not None else [slice(0, split), slice(split, n)]
+                for part in parts:
+                    w.write_joint_states(f"/fto/{name}/tau_ext", stamps[part], NAMES, np.zeros((n, 0))[part], None,
+                                         e[part], log_times_ns=logs[part], clocks=clocks)
+        return path.read_bytes()
+    assert write(tmp_path / "shared.mcap", True) == write(tmp_path / "own.mcap", False)
+    _check_chunks_and_indexes(tmp_path / "shared.mcap", True)
+    with McapWriter(tmp_path / "bad.mcap") as w, pytest.raises(
+            ParameterError, match=r"^mcap writer: /x: clocks of 3 messages for 2 stamps$"):
+        w.write_joint_states("/x", stamps[:2], NAMES, np.zeros((2, 0)), None, np.zeros((2, 2)),
+                             clocks=joint_state_clocks(stamps[:3], logs[:3]))

@@ -19,7 +19,7 @@ import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from mcap.data_stream import RecordBuilder
@@ -52,7 +52,7 @@ from .mcap_scan import MAGIC, MESSAGE_HEADER, READ_THREADS, McapScanner, Message
 from .report import ReadReport
 
 __all__ = ["ESTIMATE_PREFIX", "GROUND_TRUTH_TOPIC", "JOINT_STATES_TOPIC", "LIBRARY", "ROBOT_DESCRIPTION_TOPIC",
-           "McapWriter", "read_mcap", "seconds_to_ns"]
+           "JointStateClocks", "McapWriter", "joint_state_clocks", "read_mcap", "seconds_to_ns"]
 LIBRARY = "fto-fmi"
 
 
@@ -63,6 +63,29 @@ def seconds_to_ns(t: np.ndarray | float, t0_ns: int = 0) -> np.ndarray:
 
 # ============================================================================================== writer
 _MSG_FIXED = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
+
+
+class JointStateClocks(NamedTuple):
+    """The time fields of B JointState message records, as the record holds them: ``times`` [B] 16-byte
+    items (log time, publish time: both the log time, u64 ns), ``stamp`` [B] u64 (header.stamp: sec as
+    int32 in the low half, nanosec in the high half)."""
+
+    times: np.ndarray
+    stamp: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.stamp.size)
+
+
+def joint_state_clocks(t_ns: np.ndarray, log_ns: np.ndarray) -> JointStateClocks:
+    """:class:`JointStateClocks` of header stamps ``t_ns`` [B] and log times ``log_ns`` [B] (int64 ns)."""
+    times = np.empty((log_ns.size, 2), dtype="<u8")
+    times[:, 0] = log_ns
+    times[:, 1] = log_ns
+    sec = t_ns // 1_000_000_000
+    stamp = (sec.astype("<u8") & np.uint64(0xFFFF_FFFF)) | ((t_ns - sec * 1_000_000_000).astype("<u8") << np.uint64(32))
+    return JointStateClocks(times.view("V16").reshape(-1), stamp)
 
 
 def _zstd_compressor(level: int, params: Mapping[str, int | str] | None) -> Any:
@@ -208,10 +231,12 @@ class McapWriter:
 
     def write_joint_states(self, topic: str, t_ns: np.ndarray, names: Sequence[str], position: np.ndarray,
                            velocity: np.ndarray | None = None, effort: np.ndarray | None = None,
-                           frame_id: str = "", log_times_ns: np.ndarray | None = None) -> None:
+                           frame_id: str = "", log_times_ns: np.ndarray | None = None,
+                           clocks: JointStateClocks | None = None) -> None:
         """``sensor_msgs/msg/JointState`` (CDR) messages, one per row: header.stamp = ``t_ns`` [B] ns, log
         time = ``log_times_ns`` [B] ns (default: the stamps); position [B, n] rad, velocity [B, n] rad/s,
-        effort [B, n] N·m (velocity/effort may be None)."""
+        effort [B, n] N·m (velocity/effort may be None). ``clocks``: :func:`joint_state_clocks` of these
+        stamps and log times, computed once for several topics on the same clocks."""
         cid = self._topic_channel(topic, cdr.JOINT_STATE, "ros2msg", cdr.JOINT_STATE_MSGDEF.encode(), "cdr")
         t_ns = np.atleast_1d(np.asarray(t_ns, dtype=np.int64))
         log_ns = t_ns if log_times_ns is None else np.atleast_1d(np.asarray(log_times_ns, dtype=np.int64))
@@ -223,11 +248,13 @@ class McapWriter:
         arrays = [np.zeros((b, 0)) if a is None else np.asarray(a, dtype=np.float64).reshape(b, -1)
                   for a in (position, velocity, effort)]
         layout = cdr.layout_for(frame_id, tuple(names), tuple(int(a.shape[1]) for a in arrays), True)  # type: ignore[arg-type]
+        if clocks is not None and clocks.size != b:
+            raise ParameterError(f"mcap writer: {topic}: clocks of {clocks.size} messages for {b} stamps")
         if b:
-            self._add_joint_states(cid, layout, t_ns, log_ns, arrays)
+            self._add_joint_states(cid, layout, t_ns, log_ns, arrays, clocks)
 
     def _add_joint_states(self, cid: int, layout: cdr.Layout, t_ns: np.ndarray, log_ns: np.ndarray,
-                          arrays: list[np.ndarray]) -> None:
+                          arrays: list[np.ndarray], clocks: JointStateClocks | None = None) -> None:
         """JointState message records of one channel (the batched twin of
         :func:`~fto_fmi.logs.cdr.encode_joint_states`, with the record around each message), chunk by chunk:
         the records of a whole chunk are built in one reused [rows, 31 + size] uint8 buffer that holds the
@@ -241,17 +268,15 @@ class McapWriter:
         values = [(f"v{i}", MESSAGE_HEADER + off, arr) for i, (off, arr) in enumerate(zip(layout.offsets, arrays,
                                                                                            strict=True))
                   if arr.shape[1]]
-        fields = np.dtype({"names": ["log", "pub", "sec", "nsec", *(v[0] for v in values)],
-                           "formats": ["<u8", "<u8", "<i4", "<u4", *(("<f8", (v[2].shape[1],)) for v in values)],
-                           "offsets": [15, 23, 35, 39, *(v[1] for v in values)], "itemsize": width})
+        fields = np.dtype({"names": ["times", "stamp", *(v[0] for v in values)],
+                           "formats": ["V16", "<u8", *(("<f8", (v[2].shape[1],)) for v in values)],
+                           "offsets": [15, 35, *(v[1] for v in values)], "itemsize": width})
 
         def fill(rec: np.ndarray, sl: slice) -> None:
             view = rec.reshape(-1).view(fields)  # the same bytes as fields: one element copy per value
-            view["log"] = log_ns[sl]
-            view["pub"] = log_ns[sl]
-            sec = t_ns[sl] // 1_000_000_000
-            view["sec"] = sec
-            view["nsec"] = t_ns[sl] - sec * 1_000_000_000
+            both = clocks if clocks is not None else joint_state_clocks(t_ns[sl], log_ns[sl])
+            view["times"] = both.times[sl] if clocks is not None else both.times
+            view["stamp"] = both.stamp[sl] if clocks is not None else both.stamp
             for name, _off, arr in values:
                 view[name] = arr[sl]
 

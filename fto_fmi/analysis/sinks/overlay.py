@@ -108,11 +108,16 @@ class OverlayWriter:
     def estimates(self, names: Sequence[str], stamp_ns: np.ndarray, log_ns: np.ndarray,
                   tau_ext: Mapping[str, np.ndarray]) -> None:
         """``/fto/<observer>/tau_ext`` (JointState, effort = τ̂_ext [m, n] N·m) of the samples at those
-        stamps and log times (ns)."""
+        stamps and log times (ns); the records' time fields computed once for every observer."""
+        from ...logs.mcap_io import joint_state_clocks
+
         empty = np.zeros((len(stamp_ns), 0))
+        stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+        log_ns = np.asarray(log_ns, dtype=np.int64).reshape(-1)
+        clocks = joint_state_clocks(stamp_ns, log_ns) if len(tau_ext) > 1 and stamp_ns.shape == log_ns.shape else None
         for name, tau in tau_ext.items():
             self.writer.write_joint_states(estimate_topic(name), stamp_ns, names, empty, None, tau,
-                                           log_times_ns=log_ns)
+                                           log_times_ns=log_ns, clocks=clocks)
 
     def finish(self, events: Sequence[tuple[str, Event, int, int]], params: Mapping[str, Mapping[str, object]],
                thresholds: Mapping[str, dict[str, object] | None], backend: str) -> None:
