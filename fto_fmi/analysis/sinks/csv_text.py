@@ -6,13 +6,11 @@ reader that parses correctly rounded (Python's ``float``, pandas, NumPy, pyarrow
 back exactly; NaN, +∞ and −∞ are written ``nan``, ``inf`` and ``-inf``. Lines end in ``\\n``; the header is
 the column names, quoted only where CSV needs it (Python's :mod:`csv` minimal quoting).
 
-How: a batch [m rows, k columns] is serialised by ``orjson.dumps`` as one JSON array of rows,
-``[[a,b],[c,d]]`` (its NumPy serialisation: no Python float per value, ~10x cheaper than ``repr``); JSON
-has no NaN or infinity (orjson writes ``null`` there, and ``null`` is in no number's text), so each
-``null`` is replaced, in order, by the text of the non-finite value it stands for; then every ``],[``
-between two rows (in no number's text) becomes the line break, in one compiled-regex pass (a third of
-the CPU of finding every comma and turning each k-th one into a line break, as the text of a flat array
-was cut before), and the outer brackets are left out.
+How: a batch [m rows, k columns] is serialised row after row by ``orjson.dumps`` as one flat JSON array
+(its NumPy serialisation: no Python float per value, ~10x cheaper than ``repr``); JSON has no NaN or
+infinity (orjson writes ``null`` there, and ``null`` is in no number's text), so each ``null`` is
+replaced, in order, by the text of the non-finite value it stands for; then every k-th comma (no
+number's text has one) becomes the line break — one vectorised pass, the text's length unchanged.
 One writer for every path that writes ``estimates.csv`` (the whole record at once, or the chunked
 analysis chunk by chunk): the text does not depend on where batches begin or end.
 """
@@ -21,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import io
-import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
@@ -30,8 +27,7 @@ import numpy as np
 
 #: The text of a non-finite value: NaN, +inf, -inf.
 NON_FINITE = (b"nan", b"inf", b"-inf")
-#: Between two rows of orjson's text of a 2-D array: the line break of the CSV text.
-ROW_BREAK = re.compile(rb"\],\[")
+COMMA, NEWLINE = ord(","), ord("\n")
 #: Rows serialised at once: the text of a block and its working copies (~5x the block's 8·k bytes per
 #: row, ~2.5 MB for 9 columns) stay small beside the analysis, at no measurable cost per row.
 ROWS = 1 << 13
@@ -46,26 +42,25 @@ def header_line(columns: Sequence[str]) -> bytes:
 
 def rows_text(block: np.ndarray) -> bytes:
     """The CSV lines (``\\n``-terminated) of ``block`` [m, k] float64, one line per row."""
-    return b"".join(_rows(np.ascontiguousarray(block, dtype=np.float64)))
+    return bytes(_rows(np.ascontiguousarray(block, dtype=np.float64)))
 
 
-def _rows(block: np.ndarray) -> tuple[memoryview | bytes, ...]:
-    """The CSV lines of a C-contiguous float64 ``block`` [m, k], as pieces of text to write one after the
-    other (the last ends in the line break)."""
+def _rows(block: np.ndarray) -> memoryview | bytes:
+    """The CSV lines of a C-contiguous float64 ``block`` [m, k] (a view of uint8 text, or bytes)."""
     import orjson
 
     if block.ndim != 2:
         raise ValueError(f"CSV rows: need a 2-D block, got shape {block.shape}")
     m, k = block.shape
     if m == 0:
-        return ()
+        return b""
     if k == 0:
-        return (b"\n" * m,)
-    body = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)  # b"[[a,b],[c,d]]"
+        return b"\n" * m
     flat = block.reshape(-1)
+    body = orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY)  # b"[a,b,c,d]", row after row
     bad = ~np.isfinite(flat)
     if bad.any():
-        values = flat[bad]  # in the order of the nulls in the text (row after row)
+        values = flat[bad]  # in the order of the nulls in the text
         kinds = np.where(np.isnan(values), 0, np.where(values > 0, 1, 2)).tolist()
         pieces = body.split(b"null")
         if len(pieces) != len(kinds) + 1:  # pragma: no cover - orjson writes null for non-finite floats only
@@ -74,10 +69,13 @@ def _rows(block: np.ndarray) -> tuple[memoryview | bytes, ...]:
         for kind, piece in zip(kinds, pieces[1:], strict=True):
             out += (NON_FINITE[kind], piece)
         body = b"".join(out)
-    text, breaks = ROW_BREAK.subn(b"\n", body)
-    if breaks != m - 1:  # pragma: no cover - a number's text has no bracket
-        raise RuntimeError("CSV rows: orjson's text has not one row break between rows")
-    return memoryview(text)[2:-2], b"\n"  # without "[[" and "]]"
+    text = np.frombuffer(body, dtype=np.uint8)[1:].copy()  # without "[", "]" becomes the last "\n"
+    commas = np.flatnonzero(text == COMMA)
+    if commas.size != m * k - 1:  # pragma: no cover - a number's text has no comma
+        raise RuntimeError("CSV rows: orjson's text has not one comma between values")
+    text[commas[k - 1::k]] = NEWLINE  # the comma after each row's last value
+    text[-1] = NEWLINE
+    return text.data  # (a memoryview of the uint8 text)
 
 
 class CsvText:
@@ -106,8 +104,7 @@ class CsvText:
             block = self._block[:stop - start]  # reused: no fresh pages per block
             for j, values in enumerate(batch):
                 block[:, j] = values[start:stop]
-            for piece in _rows(block):
-                self._fh.write(piece)
+            self._fh.write(_rows(block))
 
     def close(self) -> None:
         """Close the file (again: nothing)."""
