@@ -65,6 +65,13 @@ def seconds_to_ns(t: np.ndarray | float, t0_ns: int = 0) -> np.ndarray:
 _MSG_FIXED = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
 
 
+def _row_items(values: np.ndarray) -> np.ndarray:
+    """The rows of ``values`` [B, n] as B items of 8·n bytes (little-endian float64; copied only if not
+    already C-contiguous)."""
+    arr = np.ascontiguousarray(values, dtype="<f8")
+    return arr.view(f"V{8 * arr.shape[1]}").reshape(-1)
+
+
 class JointStateClocks(NamedTuple):
     """The time fields of B JointState message records, as the record holds them: ``times`` [B] 16-byte
     items (log time, publish time: both the log time, u64 ns), ``stamp`` [B] u64 (header.stamp: sec as
@@ -265,11 +272,12 @@ class McapWriter:
         b = t_ns.size
         rows = -(-self.chunk_size // width)  # _add closes a chunk at the record that reaches chunk_size
         template = _MSG_FIXED.pack(0x05, 22 + layout.size, cid, 0, 0, 0) + layout.template
-        values = [(f"v{i}", MESSAGE_HEADER + off, arr) for i, (off, arr) in enumerate(zip(layout.offsets, arrays,
-                                                                                           strict=True))
-                  if arr.shape[1]]
+        # each array's rows as opaque items of 8·n bytes (a void copy per row: ~20x fewer instructions than
+        # the element copies of an (f8, (n,)) field; the same bytes)
+        values = [(f"v{i}", MESSAGE_HEADER + off, _row_items(arr))
+                  for i, (off, arr) in enumerate(zip(layout.offsets, arrays, strict=True)) if arr.shape[1]]
         fields = np.dtype({"names": ["times", "stamp", *(v[0] for v in values)],
-                           "formats": ["V16", "<u8", *(("<f8", (v[2].shape[1],)) for v in values)],
+                           "formats": ["V16", "<u8", *(v[2].dtype for v in values)],
                            "offsets": [15, 35, *(v[1] for v in values)], "itemsize": width})
 
         def fill(rec: np.ndarray, sl: slice) -> None:
