@@ -108,17 +108,23 @@ class OverlayWriter:
     def estimates(self, names: Sequence[str], stamp_ns: np.ndarray, log_ns: np.ndarray,
                   tau_ext: Mapping[str, np.ndarray]) -> None:
         """``/fto/<observer>/tau_ext`` (JointState, effort = τ̂_ext [m, n] N·m) of the samples at those
-        stamps and log times (ns)."""
+        stamps and log times (ns); the records' time fields computed once for every observer."""
+        from ...logs.mcap_io import joint_state_clocks
+
         empty = np.zeros((len(stamp_ns), 0))
+        stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+        log_ns = np.asarray(log_ns, dtype=np.int64).reshape(-1)
+        clocks = joint_state_clocks(stamp_ns, log_ns) if len(tau_ext) > 1 and stamp_ns.shape == log_ns.shape else None
         for name, tau in tau_ext.items():
             self.writer.write_joint_states(estimate_topic(name), stamp_ns, names, empty, None, tau,
-                                           log_times_ns=log_ns)
+                                           log_times_ns=log_ns, clocks=clocks)
 
     def finish(self, events: Sequence[tuple[str, Event, int, int]], params: Mapping[str, Mapping[str, object]],
                thresholds: Mapping[str, dict[str, object] | None], backend: str) -> None:
         """The events (observer, event, stamp and log time of its onset sample in ns; in onset order), one
         ``/fto/events`` message each, batch-encoded; the metadata ``fto_observers``; close the file."""
         from ...logs import cdr
+        from .overlay_events import collision_event_payloads
 
         def num(x: float | None) -> float:
             return math.nan if x is None else float(x)
@@ -127,9 +133,11 @@ class OverlayWriter:
         if events:
             cid = w._topic_channel(EVENTS_TOPIC, cdr.COLLISION_EVENT, "ros2msg", cdr.COLLISION_EVENT_MSGDEF.encode(),
                                    "cdr")
-            payloads = [cdr.encode_collision_event(stamp, name, ev.joint_name, ev.joint, ev.level,
-                                                   (ev.onset, num(ev.end), num(ev.duration), ev.peak, ev.peak_time))
-                        for name, ev, stamp, _log in events]
+            payloads = collision_event_payloads(
+                [stamp for _n, _ev, stamp, _log in events],
+                [(name, ev.joint_name, ev.joint, ev.level) for name, ev, _s, _log in events],
+                np.array([(ev.onset, num(ev.end), num(ev.duration), ev.peak, ev.peak_time)
+                          for _n, ev, _s, _log in events], dtype=np.float64).reshape(len(events), 5))
             w.write_messages(cid, np.array([log for *_x, log in events], dtype=np.int64), payloads)
         meta = {name: json.dumps(dict(p), sort_keys=True) for name, p in params.items()}
         for name, thr in thresholds.items():
