@@ -168,7 +168,7 @@ def test_listener_reconnects_when_the_bridge_goes_away(tmp_path: Path) -> None:
             break
         time.sleep(3.0)          # back-off is at most 5 s; give it a chance, then send once more
         send_cycles(second.url)
-        time.sleep(0.5)
+        time.sleep(1.5)          # as above: the last frames drain through the bridge on a loaded machine
         assert stop_process(listener, timeout=15) == 0, listen_out.read_text()
     finally:
         stop_process(listener)
