@@ -34,6 +34,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Metadata, Schema
 
 from ..errors import LogError
+from .chunk_buffer import ChunkBuffer
 from .report import ReadReport
 from .strided import even_runs, gather
 
@@ -220,15 +221,13 @@ def _decompress(compression: str, data: bytes, size: int, where: str) -> bytes:
     raise LogError(f"{where}: unsupported chunk compression {compression!r} (zstd, lz4 or none)")
 
 
-def _zstd_into(data: memoryview, size: int, holder: list[bytearray]) -> memoryview | None:
-    """A zstd chunk decompressed into the reused buffer ``holder[0]`` (a larger one replaces it when it
-    is too small; no fresh pages per chunk), or None when it does not decompress to exactly ``size``
+def _zstd_into(data: memoryview, size: int, holder: ChunkBuffer) -> memoryview | None:
+    """A zstd chunk decompressed into the reused buffer ``holder`` (:class:`~fto_fmi.logs.chunk_buffer.
+    ChunkBuffer`: no fresh pages per chunk), or None when it does not decompress to exactly ``size``
     bytes — then :func:`_decompress` decompresses it again and names the problem as it always has."""
     import zstandard
 
-    if len(holder[0]) < size:
-        holder[0] = bytearray(max(size, 1))
-    out = memoryview(holder[0])[:size]
+    out = holder.view(size)
     try:
         with zstandard.ZstdDecompressor().stream_reader(data, read_size=max(len(data), 1)) as reader:
             done = 0
@@ -244,7 +243,7 @@ def _zstd_into(data: memoryview, size: int, holder: list[bytearray]) -> memoryvi
     return out
 
 
-def _inflate(compression: str, data: memoryview, size: int, holder: list[bytearray] | None
+def _inflate(compression: str, data: memoryview, size: int, holder: ChunkBuffer | None
              ) -> bytes | memoryview | None:
     """A chunk's records decompressed (in a worker thread: zstandard and lz4 release the GIL), or None
     when they do not decompress to exactly ``size`` bytes (the scan then decompresses in line and names
@@ -306,7 +305,7 @@ class _Prepared:
     batch: MessageBatch | None
 
 
-def _prepare(compression: str, data: memoryview, size: int, crc: int, holder: list[bytearray] | None,
+def _prepare(compression: str, data: memoryview, size: int, crc: int, holder: ChunkBuffer | None,
              indexes: list[bytes] | None, known: frozenset[int], pos: int,
              prepare: Callable[[MessageBatch], None] | None = None) -> _Prepared | bytes | memoryview | None:
     """A worker's share of a chunk: decompressed (None: it does not decompress to ``size`` bytes), CRC
@@ -357,7 +356,7 @@ def chunk_header(content: bytes | memoryview) -> ChunkHeader:
 
 
 def _submit(pool: ThreadPoolExecutor, chunk: tuple[bytes, int, list[bytes] | None, frozenset[int]],
-            holder: list[bytearray] | None, prepare: Callable[[MessageBatch], None] | None = None
+            holder: ChunkBuffer | None, prepare: Callable[[MessageBatch], None] | None = None
             ) -> Future[_Prepared | bytes | memoryview | None] | None:
     """The chunk record ``content`` decompressing in ``pool``; None when it needs no worker (stored
     uncompressed, an unknown compression, a malformed header: :meth:`McapScanner._chunk` says so)."""
@@ -428,7 +427,7 @@ class McapScanner:
         #: is done with a chunk's batches (copies out what it keeps) before it asks for the next item
         self.reuse_buffer = reuse_buffer
         self.counts = counts  #: first yield the summary's :class:`MessageCounts`, when the file has one
-        self._holder = [bytearray()]  #: the reused buffer (a list: a worker may replace a small one)
+        self._holder = ChunkBuffer()  #: the reused buffer of the in-line decompression
         #: a reader's hook run in the worker on each batch it locates ahead (sets ``batch.prepared``;
         #: must only read shared state, and its result must be one the reader checks before use)
         self.prepare: Callable[[MessageBatch], None] | None = None
@@ -469,7 +468,7 @@ class McapScanner:
         pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="mcap-inflate")
         ahead: deque[tuple[_Step, Future[_Prepared | bytes | memoryview | None] | None]] = deque()
         steps = self._steps(fh)
-        ring: list[list[bytearray]] = []  # reused buffers: one per chunk in flight, one for the chunk in use
+        ring: list[ChunkBuffer] = []  # reused buffers: one per chunk in flight, one for the chunk in use
         slot = 0
         try:
             while True:
@@ -480,7 +479,7 @@ class McapScanner:
                     job = None
                     if step[0] == "chunk" and not self.raw_chunks:
                         if self.reuse_buffer and len(ring) < self.read_ahead + 1:
-                            ring.append([bytearray()])
+                            ring.append(ChunkBuffer())
                         content, pos, indexes, known = step[1]  # + channels met inside earlier chunks
                         job = _submit(pool, (content, pos, indexes, known | frozenset(self._known)),
                                       ring[slot] if self.reuse_buffer else None, self.prepare)
