@@ -13,10 +13,14 @@ Every run's outputs are hashed (SHA-256 of each file of the output folder, excep
 HTML report whose bytes hold the matplotlib version and times); both sides' hashes must be the same files
 with the same bytes, else the benchmark fails.
 
+``--mmap-threshold`` / ``--trim-threshold`` (bytes) run this tree's side with glibc's thresholds set so
+instead of :mod:`fto_fmi.analysis.memory`'s (its constants patched in the child before the CLI starts):
+how many faults a threshold removes, and what it costs in peak RSS, measured on both sides.
+
 The last line of output is one JSON object.
 
     .venv/bin/python tools/bench_page_faults.py [--samples 1000000] [--repeat 3] [--plots] [--log FILE]
-        [--baseline REV]
+        [--baseline REV] [--mmap-threshold BYTES] [--trim-threshold BYTES]
 """
 
 from __future__ import annotations
@@ -64,9 +68,13 @@ def _hashes(out: Path) -> dict[str, str]:
             for p in sorted(out.rglob("*")) if p.is_file() and p.suffix not in UNCOMPARED}
 
 
-def _run(log: Path, out: Path, tree: Path | None, plots: bool) -> dict[str, float]:
-    """One child run: faults, user/sys CPU s, peak RSS bytes, wall s, load (1 min) before it."""
-    code = "import sys; from fto_fmi.cli import main; sys.exit(main())"
+def _run(log: Path, out: Path, tree: Path | None, plots: bool, allocator: dict[str, int] | None = None
+         ) -> dict[str, float]:
+    """One child run: faults, user/sys CPU s, peak RSS MB, wall s, load (1 min) before it; ``allocator``:
+    :mod:`fto_fmi.analysis.memory` constants (name → bytes) set in the child first."""
+    patch = "".join(f"m.{name} = {value}; " for name, value in (allocator or {}).items())
+    code = ("import sys; import fto_fmi.analysis.memory as m; " + patch +
+            "from fto_fmi.cli import main; sys.exit(main())")
     cmd = [sys.executable, "-c", code, "analyze", str(log), "--observer", OBSERVERS, "--out", str(out)]
     if not plots:
         cmd.append("--no-plots")
@@ -97,7 +105,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plots", action="store_true", help="with the figures (default: --no-plots)")
     ap.add_argument("--log", type=Path, help="use this MCAP instead of generating one")
     ap.add_argument("--baseline", help="git revision of the baseline (default: merge-base of HEAD and main)")
+    ap.add_argument("--mmap-threshold", type=int, help="this side: glibc's mmap threshold, bytes")
+    ap.add_argument("--trim-threshold", type=int, help="this side: glibc's trim threshold, bytes")
     args = ap.parse_args(argv)
+    allocator = {name: value for name, value in (("MMAP_THRESHOLD", args.mmap_threshold),
+                                                 ("TRIM_THRESHOLD", args.trim_threshold)) if value is not None}
     if args.repeat < 1 or args.samples < 10:
         ap.error("--repeat must be >= 1 and --samples >= 10")
     rev = args.baseline or _merge_base()
@@ -112,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                     ("baseline", base_tree), ("this", None)):
                 out = work / "out"
                 shutil.rmtree(out, ignore_errors=True)
-                sides[side].append(_run(log, out, tree, args.plots))
+                sides[side].append(_run(log, out, tree, args.plots, allocator if tree is None else None))
                 got = _hashes(out)
                 if digests.setdefault(side, got) != got:
                     raise SystemExit(f"bench_page_faults: {side}'s outputs differ between its own runs")
@@ -124,7 +136,9 @@ def main(argv: list[str] | None = None) -> int:
         identical = not differ
         this, base = _median(sides["this"]), _median(sides["baseline"])
         what = "with plots" if args.plots else "--no-plots"
-        print(f"fto-fmi analyze ({OBSERVERS}, {what}) of {log.name}, medians of {args.repeat} (baseline {rev[:9]}):")
+        setting = f"; this side's allocator {allocator}" if allocator else ""
+        print(f"fto-fmi analyze ({OBSERVERS}, {what}) of {log.name}, medians of {args.repeat} (baseline {rev[:9]}"
+              f"{setting}):")
         for key, unit in (("minor_faults", ""), ("user_s", " s"), ("sys_s", " s"), ("max_rss_mb", " MB"),
                           ("wall_s", " s")):
             ratio = this[key] / base[key] if base[key] else float("nan")
@@ -132,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  outputs byte-identical ({len(digests['this'])} files, figures and HTML not compared): {identical}"
               + ("" if identical else f"; differ: {sorted({name for name, _ in differ})}"))
         print(json.dumps({"bench": "page_faults", "plots": args.plots, "repeat": args.repeat, "baseline": rev,
+                          "allocator": allocator,
                           "this": this, "baseline_figures": base, "identical_outputs": identical,
                           "fault_ratio": this["minor_faults"] / base["minor_faults"],
                           "sys_ratio": this["sys_s"] / base["sys_s"] if base["sys_s"] else None,
