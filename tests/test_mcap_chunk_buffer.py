@@ -184,6 +184,7 @@ def test_buffer_capacity_grows_in_huge_pages_and_is_kept_for_a_slightly_longer_c
     assert len(bigger) == (6 << 20) + 1 and buf.capacity == 8 << 20
 
 
+@pytest.mark.skipif(not hasattr(resource, "RUSAGE_THREAD"), reason="per-thread fault counts are Linux's")
 def test_refilling_the_buffer_takes_no_page_fault() -> None:
     buf = ChunkBuffer()
     size = (4 << 20) + 22

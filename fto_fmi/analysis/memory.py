@@ -3,7 +3,15 @@ mmap threshold after the first large array is freed and then serves arrays of up
 where freed blocks stay resident (a 10⁶-sample MCAP read left ~150 MB of freed heap resident, and the
 peak 65 MB higher). :func:`return_freed_memory` fixes the threshold so that large arrays are mapped and
 unmapped on their own, and the heap's free top is returned past 1 MiB. A no-op where the C library is not
-glibc."""
+glibc.
+
+The price is page faults: every allocation of 4 MiB or more is a fresh mapping the kernel faults in page
+by page, and a freed block of 1 MiB or more at a heap's top is returned and faulted in again by the next
+(a 10^6-sample ``analyze`` takes 200 000–300 000 minor faults, most in the writers' per-chunk buffers).
+Larger thresholds keep those pages (measured with ``tools/bench_page_faults.py --mmap-threshold 6291456
+--trim-threshold 5242880``: 60–80 % fewer faults, 1.5–2 CPU-s less, but 8–11 MB more peak RSS); they are kept
+as they are so that the peak does not rise — a buffer its owner reuses (e.g. the MCAP reader's
+:class:`~fto_fmi.logs.chunk_buffer.ChunkBuffer`) saves the faults without it."""
 
 from __future__ import annotations
 
