@@ -2,16 +2,16 @@
 mmap threshold after the first large array is freed and then serves arrays of up to 32 MB from the heap,
 where freed blocks stay resident (a 10⁶-sample MCAP read left ~150 MB of freed heap resident, and the
 peak 65 MB higher). :func:`return_freed_memory` fixes the threshold so that large arrays are mapped and
-unmapped on their own, and the heap's free top is returned past 1 MiB. A no-op where the C library is not
+unmapped on their own, and the heap's free top is returned past 5 MiB. A no-op where the C library is not
 glibc.
 
-The price is page faults: every allocation of 4 MiB or more is a fresh mapping the kernel faults in page
-by page, and a freed block of 1 MiB or more at a heap's top is returned and faulted in again by the next
-(a 10^6-sample ``analyze`` takes 200 000–300 000 minor faults, most in the writers' per-chunk buffers).
-Larger thresholds keep those pages (measured with ``tools/bench_page_faults.py --mmap-threshold 6291456
---trim-threshold 5242880``: 60–80 % fewer faults, 1.5–2 CPU-s less, but 8–11 MB more peak RSS); they are kept
-as they are so that the peak does not rise — a buffer its owner reuses (e.g. the MCAP reader's
-:class:`~fto_fmi.logs.chunk_buffer.ChunkBuffer`) saves the faults without it."""
+The thresholds are chosen by measurement (``tools/bench_page_faults.py``, a 10^6-sample ``analyze`` with
+every output): at glibc's initial 4 MiB / 1 MiB every allocation of 4 MiB or more was a fresh mapping the
+kernel faulted in page by page, and a freed block of 1 MiB or more at a heap's top was returned and faulted
+in again by the next — 200 000–300 000 minor faults, most in the writers' per-chunk buffers of just over
+4 MiB. At 6 MiB / 5 MiB: 60–80 % fewer faults, 1.5–2 CPU-s less, 8–11 MB more peak RSS (274 → 285 MB with
+plots), far from the ~150 MB glibc's own sliding threshold kept. A buffer its owner reuses (the MCAP
+reader's :class:`~fto_fmi.logs.chunk_buffer.ChunkBuffer`) saves its faults at any threshold."""
 
 from __future__ import annotations
 
@@ -22,10 +22,11 @@ import os
 M_TRIM_THRESHOLD = -1
 M_MMAP_THRESHOLD = -3
 
-#: bytes: allocations from this size on get their own mapping (glibc's initial default, kept fixed).
-MMAP_THRESHOLD = 4 << 20
+#: bytes: allocations from this size on get their own mapping (fixed: glibc would raise it to 32 MiB);
+#: above the writers' chunk buffers of 4 MiB and a few bytes.
+MMAP_THRESHOLD = 6 << 20
 #: bytes of free heap top kept before it is returned to the system.
-TRIM_THRESHOLD = 1 << 20
+TRIM_THRESHOLD = 5 << 20
 
 
 def return_freed_memory() -> bool:
