@@ -10,6 +10,8 @@ time against.
 
 from __future__ import annotations
 
+import json
+import os
 import shutil
 import subprocess
 import sys
@@ -43,3 +45,17 @@ def export_package(rev: str, dest: Path, name: str = "fto_fmi", with_core: bool 
         for lib in (ROOT / "fto_fmi").glob("_fto_core*"):
             shutil.copy2(lib, dest / name / lib.name)
     return dest
+
+
+def ratio(old: float, new: float) -> float | None:
+    """``old / new`` to 3 decimals, None where ``new`` is 0 (a CPU time below the clock's tick on a tiny log)."""
+    return round(old / new, 3) if new > 0 else None
+
+
+def print_load_and_json(result: dict[str, object], load_before: tuple[float, float, float]) -> None:
+    """Add the CPU count and the 1-minute load average before and now to ``result``, print the load line and
+    then ``result`` as the benchmark's last line (one JSON object)."""
+    load = os.getloadavg()
+    result |= {"cpus": os.cpu_count(), "load_1min_before": round(load_before[0], 2), "load_1min": round(load[0], 2)}
+    print(f"load average (1 min) {load_before[0]:.2f} before, {load[0]:.2f} after, on {os.cpu_count()} CPUs")
+    print(json.dumps(result))

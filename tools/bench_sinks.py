@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import os
 import resource
 import shutil
@@ -34,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from bench_logs import given_or_made_log
+from bench_logs import given_or_made_log, print_load_and_json, ratio
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSERVERS = ("FTO", "ESO", "GMO")
@@ -122,11 +121,11 @@ def main(argv: list[str] | None = None) -> int:
         same = all(np.array_equal(_decoded(a), _decoded(b)) and np.array_equal(_decoded(b), p)
                    for a, b, p in zip(out["old"], out["new"], pixels, strict=True))
         png = {"figures": names, "cpu_old_s": round(min(cpu["old"]), 4), "cpu_new_s": round(min(cpu["new"]), 4),
-               "ratio": round(min(cpu["old"]) / min(cpu["new"]), 3), "same_pixels": same,
+               "ratio": ratio(min(cpu["old"]), min(cpu["new"])), "same_pixels": same,
                "bytes_old": sum(map(len, out["old"])), "bytes_new": sum(map(len, out["new"]))}
         result["png"] = png
         print(f"PNG of {len(names)} figures: Pillow {png['cpu_old_s']:.3f} CPU-s, ours {png['cpu_new_s']:.3f} "
-              f"({png['ratio']:.2f}x less); {png['bytes_old'] / 1e6:.2f} -> {png['bytes_new'] / 1e6:.2f} MB; "
+              f"({png['ratio']}x less); {png['bytes_old'] / 1e6:.2f} -> {png['bytes_new'] / 1e6:.2f} MB; "
               f"same pixels: {same}")
 
         cols = tables_sink.estimates_table(analysis)
@@ -146,11 +145,11 @@ def main(argv: list[str] | None = None) -> int:
             return run
         cpu, _ = _alternate(args.repeat, {"old": parquet("old", 1), "new": parquet("new", level_new)}, _cpu)
         pq = {"level_old": 1, "level_new": level_new, "cpu_old_s": round(min(cpu["old"]), 4),
-              "cpu_new_s": round(min(cpu["new"]), 4), "ratio": round(min(cpu["old"]) / min(cpu["new"]), 3),
+              "cpu_new_s": round(min(cpu["new"]), 4), "ratio": ratio(min(cpu["old"]), min(cpu["new"])),
               "bytes_old": size["old"], "bytes_new": size["new"]}
         result["parquet"] = pq
         print(f"estimates.parquet: zstd 1 {pq['cpu_old_s']:.3f} CPU-s {pq['bytes_old'] / 1e6:.1f} MB, zstd "
-              f"{level_new} {pq['cpu_new_s']:.3f} CPU-s {pq['bytes_new'] / 1e6:.1f} MB ({pq['ratio']:.2f}x)")
+              f"{level_new} {pq['cpu_new_s']:.3f} CPU-s {pq['bytes_new'] / 1e6:.1f} MB ({pq['ratio']}x)")
 
         real_init = mcap_io.McapWriter.__init__
 
@@ -183,11 +182,7 @@ def main(argv: list[str] | None = None) -> int:
                            "wall_runs_s": [round(r[0], 3) for r in runs]}
         print(f"every output side by side (as the CLI): best {result['sinks']['wall_s']:.2f} s wall, "
               f"{result['sinks']['cpu_s']:.2f} CPU-s (this process and the forked figures)")
-        load = os.getloadavg()
-        result |= {"cpus": os.cpu_count(), "load_1min_before": round(load_before[0], 2),
-                   "load_1min": round(load[0], 2)}
-        print(f"load average (1 min) {load_before[0]:.2f} before, {load[0]:.2f} after, on {os.cpu_count()} CPUs")
-        print(json.dumps(result))
+        print_load_and_json(result, load_before)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import shutil
 import sys
@@ -35,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from bench_logs import export_package, given_or_made_log
+from bench_logs import export_package, given_or_made_log, print_load_and_json, ratio
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSERVERS = ("FTO", "ESO", "GMO")
@@ -144,13 +143,12 @@ def main(argv: list[str] | None = None) -> int:
                         folders[f"{side}-{sink}"] = folder
                     else:
                         shutil.rmtree(folder)
-        load = os.getloadavg()
         result: dict[str, Any] = {"bench": "writers", "samples": len(analysis.samples), "repeat": args.repeat,
                                   "old_rev": args.old}
         for sink in SINKS:
             best = {side: min(cpu[sink][side]) for side in sides}
             result[sink] = {"cpu_old_s": round(best["old"], 3), "cpu_new_s": round(best["new"], 3),
-                            "ratio": round(best["old"] / best["new"], 3),
+                            "ratio": ratio(best["old"], best["new"]),
                             "wall_old_s": round(min(wall[sink]["old"]), 3),
                             "wall_new_s": round(min(wall[sink]["new"]), 3)}
             print(f"{sink}: old {best['old']:.3f} CPU-s, new {best['new']:.3f} CPU-s ({best['old'] / best['new']:.2f}x"
@@ -158,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         both_old = result["tables"]["cpu_old_s"] + result["overlay"]["cpu_old_s"]
         both_new = result["tables"]["cpu_new_s"] + result["overlay"]["cpu_new_s"]
         result["both"] = {"cpu_old_s": round(both_old, 3), "cpu_new_s": round(both_new, 3),
-                          "ratio": round(both_old / both_new, 3), "goal_cpu_s": 0.8,
+                          "ratio": ratio(both_old, both_new), "goal_cpu_s": 0.8,
                           "ratio_to_goal": round(both_new / 0.8, 3)}
         print(f"tables + overlay: {both_old:.3f} -> {both_new:.3f} CPU-s ({both_old / both_new:.2f}x; goal 0.8 CPU-s)")
 
@@ -178,10 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"same output: estimates.csv bytes {same_csv}, estimates.parquet values {same_pq}, overlay.mcap "
               f"bytes {same_bytes}, messages/summary {same_mcap}; sizes "
               + ", ".join(f"{k} {v['old'] / 1e6:.1f} -> {v['new'] / 1e6:.1f} MB" for k, v in sizes.items()))
-        result |= {"cpus": os.cpu_count(), "load_1min_before": round(load_before[0], 2),
-                   "load_1min": round(load[0], 2)}
-        print(f"load average (1 min) {load_before[0]:.2f} before, {load[0]:.2f} after, on {os.cpu_count()} CPUs")
-        print(json.dumps(result))
+        print_load_and_json(result, load_before)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return 0
