@@ -18,8 +18,10 @@ def test_quiet_analyze_does_not_import_tqdm(tmp_path: Path) -> None:
             f"rc = main(['analyze', {str(log)!r}, '--observer', 'fto', '--out', {str(tmp_path / 'out')!r}, "
             "'--no-plots', '--no-overlay', '-q']); "
             "print(rc, 'tqdm' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    assert done.stdout.split() == ["0", "False"], done.stdout + done.stderr
+    # faulthandler: a fatal signal in the child shows every thread's stack in the failure message
+    done = subprocess.run([sys.executable, "-X", "faulthandler", "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert (done.returncode, done.stdout.split()) == (0, ["0", "False"]), done.stdout + done.stderr
     assert (tmp_path / "out" / "log" / "summary.json").is_file()
 
 
