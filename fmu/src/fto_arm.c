@@ -157,6 +157,18 @@ void fto_arm_forward_dynamics(const fto_arm_params *a, const double q[2], const 
     solve2(M, ta, qdd);
 }
 
+/* FTO_OK when every joint's q, qd and tau are finite, else FTO_ERR_INPUT with the first joint that is not named in msg. */
+static int check_inputs(const double q[2], const double qd[2], const double tau[2], char *msg, size_t msg_len)
+{
+    int j;
+    for (j = 0; j < FTO_ARM_N; ++j)
+        if (!(isfinite(q[j]) && isfinite(qd[j]) && isfinite(tau[j])))
+            return fto_fail(msg, msg_len, FTO_ERR_INPUT,
+                            "fto_arm: joint %d input is not finite (q = %g, qd = %g, tau = %g)", j + 1, q[j], qd[j],
+                            tau[j]);
+    return FTO_OK;
+}
+
 int fto_arm_terms(const fto_arm_params *a, const double q[2], const double qd[2], const double tau[2],
                   fto_terms_buf *out, char *msg, size_t msg_len)
 {
@@ -164,11 +176,8 @@ int fto_arm_terms(const fto_arm_params *a, const double q[2], const double qd[2]
     int j;
     if (a == NULL || q == NULL || qd == NULL || tau == NULL || out == NULL)
         return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_terms: a pointer argument is NULL");
-    for (j = 0; j < FTO_ARM_N; ++j)
-        if (!(isfinite(q[j]) && isfinite(qd[j]) && isfinite(tau[j])))
-            return fto_fail(msg, msg_len, FTO_ERR_INPUT,
-                        "fto_arm: joint %d input is not finite (q = %g, qd = %g, tau = %g)", j + 1, q[j], qd[j],
-                        tau[j]);
+    if (check_inputs(q, qd, tau, msg, msg_len) != FTO_OK)
+        return FTO_ERR_INPUT;
     fto_arm_theta(a, th);
     mass_th(th, q, out->M);
     coriolis_th(th, q, qd, C);
@@ -197,12 +206,9 @@ int fto_arm_momentum_terms(const fto_arm_params *a, const double q[2], const dou
     double th[5], M[4], C[4], G[2], tf[2];
     int j;
     if (a == NULL || q == NULL || qd == NULL || tau == NULL || p == NULL || tau_p == NULL)
-        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_terms: a pointer argument is NULL");
-    for (j = 0; j < FTO_ARM_N; ++j)
-        if (!(isfinite(q[j]) && isfinite(qd[j]) && isfinite(tau[j])))
-            return fto_fail(msg, msg_len, FTO_ERR_INPUT,
-                        "fto_arm: joint %d input is not finite (q = %g, qd = %g, tau = %g)", j + 1, q[j], qd[j],
-                        tau[j]);
+        return fto_fail(msg, msg_len, FTO_ERR_NULL, "fto_arm_momentum_terms: a pointer argument is NULL");
+    if (check_inputs(q, qd, tau, msg, msg_len) != FTO_OK)
+        return FTO_ERR_INPUT;
     fto_arm_theta(a, th);
     mass_th(th, q, M);
     coriolis_th(th, q, qd, C);
