@@ -9,8 +9,9 @@ The thresholds are chosen by measurement (``tools/bench_page_faults.py``, a 10^6
 every output): at glibc's initial 4 MiB / 1 MiB every allocation of 4 MiB or more was a fresh mapping the
 kernel faulted in page by page, and a freed block of 1 MiB or more at a heap's top was returned and faulted
 in again by the next — 200 000–300 000 minor faults, most in the writers' per-chunk buffers of just over
-4 MiB. At 6 MiB / 5 MiB: 60–80 % fewer faults, 1.5–2 CPU-s less, 8–11 MB more peak RSS (274 → 285 MB with
-plots), far from the ~150 MB glibc's own sliding threshold kept. A buffer its owner reuses (the MCAP
+4 MiB. At 6 MiB / 5 MiB: 60–80 % fewer faults, 0.6–2 CPU-s less, 11–17 MB more peak RSS (with every
+output: 274 → 285 MB on the reader's branch, 324 → 341 MB with the figures in two children; the goal is
+350 MB), far from the ~150 MB glibc's own sliding threshold kept. A buffer its owner reuses (the MCAP
 reader's :class:`~fto_fmi.logs.chunk_buffer.ChunkBuffer`) saves its faults at any threshold."""
 
 from __future__ import annotations
