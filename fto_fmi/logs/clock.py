@@ -68,30 +68,37 @@ def _goes_back(ns: np.ndarray) -> bool:
     return bool((ns[1:] < ns[:-1]).any())
 
 
-def choose_times(stamps: np.ndarray, log_times: np.ndarray, clock: Clock, report: ReadReport,
-                 topic: str) -> tuple[np.ndarray, np.ndarray]:
-    """(indices of the messages kept, their times in ns) by the rules above."""
+def choose_clock(stamps: np.ndarray, log_times: np.ndarray, clock: Clock, report: ReadReport,
+                 topic: str) -> tuple[int, np.ndarray]:
+    """(first message kept, the times in ns of the messages from it on) by the rules above: the messages
+    kept are always those from one index on (no array of their indices)."""
     stamps = np.asarray(stamps, dtype=np.int64)
     log_times = np.asarray(log_times, dtype=np.int64)
-    everything = np.arange(stamps.size)
     if clock == "log":
-        return everything, log_times
+        return 0, log_times
     if stamps.size > 1 and not stamps.any():
         if clock == "auto":
             report.count(f"log_time_used:{topic}", 1,
                          f"{topic}: every header.stamp is zero; used the log time instead (--clock log)")
-            return everything, log_times
-        return everything, stamps
+            return 0, log_times
+        return 0, stamps
     cut = _bad_prefix(stamps)
     if cut:
         report.count("stamp_prefix_dropped", cut,
                      f"{topic}: the first {cut} message(s) have a zero or later-reset header.stamp (a node "
                      "publishing before its clock); dropped them (--clock log keeps them on the log time)")
-    kept, times = everything[cut:], stamps[cut:]
+    times = stamps[cut:]
     if clock == "auto" and times.size > 1 and _goes_back(times) and not _goes_back(log_times[cut:]):
         k = int(np.argmax(times[1:] < times[:-1])) + 1 + cut
         report.count(f"log_time_used:{topic}", 1,
                      f"{topic}: header.stamp goes backwards at message {k}; used the log time instead "
                      "(--clock stamp refuses such a record)")
-        return kept, log_times[cut:]
-    return kept, times
+        return cut, log_times[cut:]
+    return cut, times
+
+
+def choose_times(stamps: np.ndarray, log_times: np.ndarray, clock: Clock, report: ReadReport,
+                 topic: str) -> tuple[np.ndarray, np.ndarray]:
+    """(indices of the messages kept, their times in ns) by the rules above (:func:`choose_clock`)."""
+    cut, times = choose_clock(stamps, log_times, clock, report, topic)
+    return np.arange(cut, np.asarray(stamps).size), times

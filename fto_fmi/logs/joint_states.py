@@ -39,7 +39,7 @@ from ..errors import LogError
 from ..samples import JointSamples, all_finite
 from . import cdr
 from .assemble import T0_KEY, finish_samples, relative_seconds
-from .clock import Clock, check_clock, choose_times
+from .clock import Clock, check_clock, choose_clock
 from .json_guard import load_json
 from .mcap_scan import MESSAGE_HEADER, McapScanner, MessageBatch, MessageCounts
 from .report import ReadReport
@@ -147,10 +147,23 @@ class _Group:
     reserve: int = 0
     _columns: tuple[np.ndarray, ...] | None = None
     _rows: int = 0
+    #: the message indexes stored so far strictly increase (each part's, and each part after the one before)
+    ascending: bool = True
+    _last: int = -1  #: the last message index stored (while ``ascending``)
+
+    def _note_order(self, index: np.ndarray, known_ascending: bool = False) -> None:
+        """Keep :attr:`ascending` up to date for a part of message indexes ``index`` [m] appended now
+        (``known_ascending``: the caller wrote them as consecutive integers)."""
+        if not self.ascending or index.size == 0:
+            return
+        self.ascending = int(index[0]) > self._last and (
+            known_ascending or index.size == 1 or bool((index[1:] > index[:-1]).all()))
+        self._last = int(index[-1])
 
     def add(self, arrays: tuple[np.ndarray, ...]) -> None:
         """Append one part (index, stamps, log times, position, velocity, effort) of m messages."""
         m = int(arrays[0].shape[0])
+        self._note_order(arrays[0])
         if self._columns is None and not self.parts and self.reserve >= m:
             try:  # (address space only: pages are touched as rows are written)
                 self._columns = tuple(np.empty((self.reserve, *a.shape[1:]), dtype=a.dtype) for a in arrays)
@@ -175,10 +188,12 @@ class _Group:
             return None
         return tuple(c[self._rows:self._rows + m] for c in cols)
 
-    def commit(self, m: int) -> None:
-        """The first m rows of the last :meth:`room` hold messages now (in the order they came)."""
+    def commit(self, m: int, consecutive: bool = False) -> None:
+        """The first m rows of the last :meth:`room` hold messages now (in the order they came;
+        ``consecutive``: their message indexes are consecutive integers)."""
         cols = self._columns
         assert cols is not None and self._rows + m <= cols[0].shape[0]
+        self._note_order(cols[0][self._rows:self._rows + m], consecutive)
         self._rows += m
         self.parts = [tuple(c[:self._rows] for c in cols)]
 
@@ -341,8 +356,12 @@ class JointStateCollector:
     def _fast_all(self, batch: MessageBatch, todo: np.ndarray, k0: int,
                   parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
         """Decode the messages still ``todo`` with every layout known for their byte length."""
-        sizes = batch.sizes if todo.all() else batch.sizes[todo]
-        lo, hi = int(sizes.min()), int(sizes.max())
+        if todo.all():
+            lo, hi = batch.size_range()
+            sizes = batch.sizes
+        else:
+            sizes = batch.sizes[todo]
+            lo, hi = int(sizes.min()), int(sizes.max())
         for size in ([lo] if lo == hi else np.unique(sizes).tolist()):
             for layout in self.layouts.get(int(size), []):
                 self._fast(batch, todo, layout, k0, parts)
@@ -350,7 +369,7 @@ class JointStateCollector:
     def _fast(self, batch: MessageBatch, todo: np.ndarray, layout: cdr.Layout, k0: int,
               parts: list[tuple[tuple[str, ...], tuple[int, int, int], tuple[np.ndarray, ...]]]) -> None:
         b = len(batch)
-        if not parts and todo.all() and int(batch.sizes.min()) == int(batch.sizes.max()) == layout.size:
+        if not parts and todo.all() and batch.size_range() == (layout.size, layout.size):
             group = self.groups.get((layout.names, layout.counts))
             room = group.room(b) if group is not None else None
             if room is not None and self._fast_into(batch, todo, layout, k0, group, room):  # type: ignore[arg-type]
@@ -397,7 +416,7 @@ class JointStateCollector:
             return False  # (the reserved rows are overwritten by the next batch)
         np.add(np.arange(len(batch), dtype=np.int64), k0, out=index)
         log_times[:] = batch.log_times
-        group.commit(len(batch))
+        group.commit(len(batch), consecutive=True)
         group.first = min(group.first, k0)
         todo[:] = False
         return True
@@ -444,7 +463,7 @@ class JointStateCollector:
             idx, st, lt, p, v, e = group.arrays()
             if cols != list(range(n)):  # other joints in the message, or another order: take by name
                 p, v, e = (p[:, cols] if n_pos else p), (v[:, cols] if n_vel else v), e[:, cols]
-            pieces.append((idx, st, lt, p, v if n_vel else None, e, group.first))
+            pieces.append((idx, st, lt, p, v if n_vel else None, e, group.first, group.ascending))
         if not pieces:
             order = sorted(self.groups.values(), key=lambda g: g.first)
             seen = list(dict.fromkeys(nm for g in order for nm in g.names))
@@ -459,7 +478,8 @@ class JointStateCollector:
             report.count("messages_without_joints", skipped,
                          f"{self.topic}: {skipped} message(s) carry none of the joints {list(chosen)} (first: "
                          f"message {first_skipped}); skipped them")
-        in_order = len(pieces) == 1 and (np.diff(pieces[0][0]) > 0).all() and not (
+        # (a group's index strictly increases when it was stored so: no pass over it)
+        in_order = len(pieces) == 1 and (pieces[0][7] or bool((np.diff(pieces[0][0]) > 0).all())) and not (
             log_time_order and (np.diff(pieces[0][2]) < 0).any())
         if in_order:  # one message shape, already in the order wanted
             def cat(i: int) -> np.ndarray:
@@ -514,7 +534,8 @@ def decode_ahead(by_channel: Mapping[int, JointStateCollector], batch: MessageBa
         if coll is None or coll.kind != "fast":
             continue
         sub = batch.select(cid)
-        if len(sub) == 0 or int(sub.sizes.min()) != int(sub.sizes.max()):
+        lo, hi = sub.size_range()
+        if len(sub) == 0 or lo != hi:
             continue
         known = coll.layouts.get(int(sub.sizes[0]))
         if known:  # (only ever appended to: the first stays the first)
@@ -553,9 +574,9 @@ def _align_reference(where: str, t_ns: np.ndarray, names: tuple[str, ...], gt: J
                      f"(has {sorted(present)}); no reference torque")
         return None
     _names, g_st, g_lt, _pos, _vel, g_eff = gt.select(names, report, log_time_order=log_time_order)
-    kept, g_t = choose_times(g_st, g_lt, clock, ReadReport(gt.topic), gt.topic)
-    if kept.size != g_eff.shape[0]:
-        g_eff = g_eff[kept]
+    cut, g_t = choose_clock(g_st, g_lt, clock, ReadReport(gt.topic), gt.topic)
+    if cut:
+        g_eff = g_eff[cut:].copy()
     if g_t.size == t_ns.size and np.array_equal(g_t, t_ns):
         return g_eff
     if (np.diff(g_t) < 0).any():
@@ -646,10 +667,10 @@ def read_joint_states(where: Path, parts: Sequence[Part], *, topic: str | None =
     main = _choose_topic(where, topic, ground_truth_topic, topics, collectors)
     coll = collectors[main]
     names, stamps, log_times, q, qd, tau = coll.select(joints, report, log_time_order=log_time_order)
-    kept, t_ns = choose_times(stamps, log_times, clock_mode, report, main)
-    if kept.size != stamps.size:
-        stamps, log_times, q, tau = stamps[kept], log_times[kept], q[kept], tau[kept]
-        qd = None if qd is None else qd[kept]
+    cut, t_ns = choose_clock(stamps, log_times, clock_mode, report, main)
+    if cut:  # (copies, as an index array took them)
+        stamps, log_times, q, tau = stamps[cut:].copy(), log_times[cut:].copy(), q[cut:].copy(), tau[cut:].copy()
+        qd = None if qd is None else qd[cut:].copy()
     ref = None
     gt = collectors.get(ground_truth_topic)
     if gt is not None and gt is not coll and gt.seen:

@@ -79,6 +79,9 @@ class MessageBatch:
     #: what a reader's worker-side hook (:attr:`McapScanner.prepare`) worked out ahead for this batch
     #: (e.g. its messages decoded), for the reader to use or ignore; None: nothing
     prepared: Any = field(default=None, repr=False, compare=False)
+    #: :meth:`channels` and :meth:`size_range` once computed (a batch's arrays are not changed after it is made)
+    channels_cache: list[int] | None = field(default=None, repr=False, compare=False)
+    size_range_cache: tuple[int, int] | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return int(self.offsets.size)
@@ -104,10 +107,20 @@ class MessageBatch:
         return got
 
     def channels(self) -> list[int]:
-        """The channel ids of the batch's messages, ascending."""
-        if len(self) and int(self.channel_ids.min()) == int(self.channel_ids.max()):
-            return [int(self.channel_ids[0])]
-        return np.flatnonzero(np.bincount(self.channel_ids)).tolist()  # type: ignore[no-any-return]
+        """The channel ids of the batch's messages, ascending (computed once per batch)."""
+        if self.channels_cache is None:
+            if len(self) and int(self.channel_ids.min()) == int(self.channel_ids.max()):
+                self.channels_cache = [int(self.channel_ids[0])]
+            else:
+                self.channels_cache = np.flatnonzero(np.bincount(self.channel_ids)).tolist()
+        return list(self.channels_cache)
+
+    def size_range(self) -> tuple[int, int]:
+        """(smallest, largest) payload size of the batch's messages in bytes, computed once per batch;
+        (0, -1) for an empty batch."""
+        if self.size_range_cache is None:
+            self.size_range_cache = (int(self.sizes.min()), int(self.sizes.max())) if len(self) else (0, -1)
+        return self.size_range_cache
 
     def payload(self, i: int) -> bytes:
         """Message data of record i."""
