@@ -50,3 +50,53 @@ def test_an_analysis_with_figures_forks_them_after_the_preload(tmp_path: Path) -
     assert got == "1"
     written = {p.name for p in (tmp_path / "collision").iterdir()}
     assert {"overview.png", "joint1.png", "joint2.png"} <= written, written
+
+
+def test_the_preload_shortens_only_the_property_docstrings() -> None:
+    """The Artist classes imported by the preload have a one-line property list in their ``set`` docstring;
+    ``kwdoc`` is matplotlib's again afterwards, no import hook is left, and ``set`` takes its properties."""
+    got = _run("""
+        import inspect, sys
+        from fto_fmi.analysis import figure_preload
+        hooks = len(sys.meta_path)
+        figure_preload.start()
+        figure_preload.wait()
+        from matplotlib import artist
+        from matplotlib.lines import Line2D
+        line = Line2D([0.0], [0.0])
+        line.set(lw=2.5, color="tab:red")
+        print(len(sys.meta_path) == hooks, "see matplotlib.artist.kwdoc" in Line2D.set.__doc__,
+              "linewidth" in inspect.signature(Line2D.set).parameters, line.get_linewidth(),
+              "linewidth or lw: float" in artist.kwdoc(Line2D))
+    """)
+    assert got == "True True True 2.5 True"
+
+
+_FIGURE = """
+    import hashlib, sys
+    import numpy as np
+    from fto_fmi.analysis import figure_preload
+    if sys.argv[1] == "preload":
+        figure_preload.start()
+        figure_preload.wait()
+    else:
+        import matplotlib.figure
+    from fto_fmi.analysis.fleet import fleet_figure
+    from fto_fmi.plots import joint_figure
+    t = np.arange(3000) / 1000.0
+    est = {"FTO": np.column_stack([np.sin(5 * t), np.cos(3 * t)]), "ESO": np.column_stack([t, -t])}
+    joint_figure(sys.argv[2], t, 0, "j1", est, title="j1")
+    rows = {"observer": ["FTO"], "robot": ["r1"], "joint": ["j1"], "lead_in_noise [N*m]": [0.02],
+            "span [s]": [60.0], "contact_events": [3], "collision_events": [1], "log": ["a"]}
+    print(hashlib.sha256(open(sys.argv[2], "rb").read() + fleet_figure(rows)).hexdigest())
+"""
+
+
+def test_figures_after_the_preload_are_those_after_a_plain_import(tmp_path: Path) -> None:
+    digests = []
+    for how in ("preload", "plain"):
+        out = subprocess.run([sys.executable, "-c", textwrap.dedent(_FIGURE), how, str(tmp_path / f"{how}.png")],
+                             capture_output=True, text=True, timeout=120, cwd=ROOT)
+        assert out.returncode == 0, out.stderr
+        digests.append(out.stdout.strip())
+    assert digests[0] == digests[1]

@@ -7,8 +7,13 @@ For a short (5 000 samples) and a long (10^6 samples) 2-DOF sample log, analysed
    the CLI's child that draws them), ``fleet.png`` — drawn by this tree's ``fto_fmi`` and by the package of
    ``--rev`` (default: main before this work, exported with ``git archive`` as ``fto_fmi_base``), one
    after the other, ``--repeat`` times (the best run of each is kept); both use the one matplotlib import.
-2. In child processes, the CPU of importing the figures' matplotlib as each side's ``analyze`` does it.
-3. ``fto-fmi analyze SHORT --observer fto,eso,gmo`` with and without ``--no-plots`` run by each side as a
+   Caches a figure leaves behind (kept figures, this tree's text caches) are forgotten before each side's
+   figures; matplotlib's own (fonts found, text metrics) stay warm for both.
+2. "fresh": the same figures as the CLI draws them, each group in a process of its own forked from this one
+   after matplotlib was imported (so with nothing of the figures warm): the overview in one, joint1 and
+   joint2 in another, fleet.png in a third — the CPU of each figure measured in its child.
+3. In child processes, the CPU of importing the figures' matplotlib as each side's ``analyze`` does it.
+4. ``fto-fmi analyze SHORT --observer fto,eso,gmo`` with and without ``--no-plots`` run by each side as a
    child process (best wall and CPU of ``--repeat``, the CPU including the forked figure child's).
 
 Prints the load average beside the times (2 shared cores: compare CPU, not wall) and ends with one JSON line.
@@ -51,23 +56,78 @@ def _timed(fn: Callable[[], object]) -> tuple[float, float]:
     return time.process_time() - c, time.perf_counter() - w
 
 
-def _figures(pkg: ModuleType, fleet: ModuleType, analysis: Any, rows: dict,
-             out: Path) -> dict[str, tuple[float, float]]:
-    """CPU and wall s of each figure of one log drawn by the package ``pkg`` (its ``plots`` module) into
-    ``out``, after forgetting its kept figures (as a fresh CLI child has none)."""
+def _forget(pkg: ModuleType) -> None:
+    """Forget what the package's figures keep between figures: the kept figures and, where it has them, the
+    text caches of its canvas (as a fresh CLI child has neither)."""
+    importlib.import_module(f"{pkg.__name__}.plots").forget_figures()
+    try:
+        agg = importlib.import_module(f"{pkg.__name__}.plots_agg")
+    except ImportError:
+        return
+    agg.forget_text_caches()
+
+
+def _figure_calls(pkg: ModuleType, fleet: ModuleType, analysis: Any, rows: dict,
+                  out: Path) -> dict[str, Callable[[], object]]:
+    """Each figure of one log as the CLI draws it, by the package ``pkg`` (its ``plots`` module) into
+    ``out``, in the CLI's order (overview, the joints, fleet)."""
     plots = importlib.import_module(f"{pkg.__name__}.plots")
-    plots.forget_figures()
     s = analysis.samples
     first = next(iter(analysis.detections))
     det = analysis.detections[first]
-    times = {"overview": _timed(lambda: plots.overview_figure(
+    calls: dict[str, Callable[[], object]] = {"overview": lambda: plots.overview_figure(
         out / "overview.png", s.t, s.joint_names, analysis.estimates.tau_ext[first], first, s.tau_ext_ref,
-        det.thresholds, det.events, title="log — every joint"))}
+        det.thresholds, det.events, title="log — every joint")}
     for j, name in enumerate(s.joint_names):
-        times[name] = _timed(lambda j=j, name=name: plots.joint_figure(  # type: ignore[misc]
+        calls[name] = (lambda j=j, name=name: plots.joint_figure(  # type: ignore[misc]
             out / f"{name}.png", s.t, j, name, analysis.estimates.tau_ext, s.tau_ext_ref, det.thresholds,
             det.events, title=f"log — {name}"))
-    times["fleet"] = _timed(lambda: fleet.fleet_figure(rows))
+    calls["fleet"] = lambda: fleet.fleet_figure(rows)
+    return calls
+
+
+def _figures(pkg: ModuleType, fleet: ModuleType, analysis: Any, rows: dict,
+             out: Path) -> dict[str, tuple[float, float]]:
+    """CPU and wall s of each figure of one log drawn by the package ``pkg`` in this process, after
+    forgetting what its figures keep (:func:`_forget`)."""
+    _forget(pkg)
+    return {name: _timed(call) for name, call in _figure_calls(pkg, fleet, analysis, rows, out).items()}
+
+
+def _in_child(calls: list[tuple[str, Callable[[], object]]]) -> dict[str, tuple[float, float]]:
+    """CPU and wall s of each call, made one after the other in a child forked from this process."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: time the calls, send the times, leave without cleaning up the parent's state
+        code = 0
+        try:
+            os.close(read)
+            times = {name: _timed(call) for name, call in calls}
+            os.write(write, json.dumps(times).encode())
+        except BaseException:  # noqa: BLE001 - the parent sees the status
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(write)
+    with os.fdopen(read, "rb") as fh:
+        data = fh.read()
+    _, status = os.waitpid(pid, 0)
+    if status != 0 or not data:
+        raise RuntimeError(f"a figure child failed (status {status})")
+    return {k: (v[0], v[1]) for k, v in json.loads(data).items()}
+
+
+def _fresh_figures(pkg: ModuleType, fleet: ModuleType, analysis: Any, rows: dict,
+                   out: Path) -> dict[str, tuple[float, float]]:
+    """CPU and wall s of each figure drawn as the CLI draws them: the overview in a child of its own, the
+    joint figures in another (joint2 on joint1's figure), fleet.png in a third, each forked from this
+    process with what the package's figures keep forgotten."""
+    _forget(pkg)
+    calls = _figure_calls(pkg, fleet, analysis, rows, out)
+    joints = [(name, call) for name, call in calls.items() if name not in ("overview", "fleet")]
+    times: dict[str, tuple[float, float]] = {}
+    for group in ([("overview", calls["overview"])], joints, [("fleet", calls["fleet"])]):
+        times.update(_in_child(group))
     return times
 
 
@@ -133,16 +193,17 @@ def main(argv: list[str] | None = None) -> int:
             opts = an.AnalyzeOptions(observers=OBSERVERS)
             analysis = an.run_analysis(an.read_samples(log, opts), opts, name=kind)
             rows = this_fleet.fleet_rows([analysis.summary])
-            best: dict[str, dict[str, list[float]]] = {"base": {}, "this": {}}
-            for _ in range(args.repeat):
-                for side, pkg, fleet in (("base", base, base_fleet), ("this", fto_fmi, this_fleet)):
-                    out = work / f"{kind}-{side}"
-                    out.mkdir(exist_ok=True)
-                    for fig, (cpu, wall) in _figures(pkg, fleet, analysis, rows, out).items():
-                        old = best[side].get(fig)
-                        if old is None or cpu < old[0]:
-                            best[side][fig] = [cpu, wall]
-            figures[kind] = best
+            for how, draw in (("", _figures), ("fresh ", _fresh_figures)):
+                best: dict[str, dict[str, list[float]]] = {"base": {}, "this": {}}
+                for _ in range(args.repeat):
+                    for side, pkg, fleet in (("base", base, base_fleet), ("this", fto_fmi, this_fleet)):
+                        out = work / f"{kind}-{side}"
+                        out.mkdir(exist_ok=True)
+                        for fig, (cpu, wall) in draw(pkg, fleet, analysis, rows, out).items():
+                            old = best[side].get(fig)
+                            if old is None or cpu < old[0]:
+                                best[side][fig] = [cpu, wall]
+                figures[f"{how}{kind}"] = best
         cli: dict[str, dict[str, list[float]]] = {}
         if not args.no_cli:
             short = work / "short.mcap"
@@ -157,7 +218,10 @@ def main(argv: list[str] | None = None) -> int:
               f"({import_cpu['base'] / import_cpu['this']:.2f}x)")
         for kind, best in figures.items():
             tot = {side: sum(v[0] for v in best[side].values()) for side in best}
-            print(f"{kind} log ({logs[kind]} samples): CPU s per figure, base -> this")
+            samples = logs[kind.removeprefix("fresh ")]
+            where = ("each group in a fresh forked process, as the CLI draws them" if kind.startswith("fresh")
+                     else "in this process")
+            print(f"{kind} log ({samples} samples, {where}): CPU s per figure, base -> this")
             for fig in best["base"]:
                 b, t = best["base"][fig], best["this"][fig]
                 print(f"  {fig:<10s} {b[0]:6.3f} -> {t[0]:6.3f}  ({b[0] / max(t[0], 1e-9):.2f}x; wall "
@@ -166,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  all figures {tot['base']:.3f} -> {tot['this']:.3f} s ({tot['base'] / tot['this']:.2f}x); with "
                   f"the import {with_import['base']:.3f} -> {with_import['this']:.3f} s "
                   f"({with_import['base'] / with_import['this']:.2f}x)")
-            result[kind] = {"samples": logs[kind],
+            result[kind.replace(" ", "_")] = {"samples": samples,
                             "figures_cpu_s": {s: {f: round(v[0], 3) for f, v in best[s].items()} for s in best},
                             "figures_wall_s": {s: {f: round(v[1], 3) for f, v in best[s].items()} for s in best},
                             "total_cpu_s": {s: round(v, 3) for s, v in tot.items()},
