@@ -53,8 +53,9 @@ def test_an_analysis_with_figures_forks_them_after_the_preload(tmp_path: Path) -
 
 
 def test_the_preload_shortens_only_the_property_docstrings() -> None:
-    """The Artist classes imported by the preload have a one-line property list in their ``set`` docstring;
-    ``kwdoc`` is matplotlib's again afterwards, no import hook is left, and ``set`` takes its properties."""
+    """The Artist classes imported by the preload have a one-line ``set`` docstring; ``set`` takes every
+    property and alias and refuses a property given twice, as before; ``kwdoc`` and the ``set`` of a class
+    made afterwards are matplotlib's, and no import hook is left."""
     got = _run("""
         import inspect, sys
         from fto_fmi.analysis import figure_preload
@@ -64,12 +65,19 @@ def test_the_preload_shortens_only_the_property_docstrings() -> None:
         from matplotlib import artist
         from matplotlib.lines import Line2D
         line = Line2D([0.0], [0.0])
-        line.set(lw=2.5, color="tab:red")
-        print(len(sys.meta_path) == hooks, "see matplotlib.artist.kwdoc" in Line2D.set.__doc__,
-              "linewidth" in inspect.signature(Line2D.set).parameters, line.get_linewidth(),
-              "linewidth or lw: float" in artist.kwdoc(Line2D))
+        line.set(lw=2.5, color="tab:red", linestyle="--")
+        try:
+            line.set(lw=1.0, linewidth=2.0)
+            twice = "accepted"
+        except TypeError:
+            twice = "refused"
+        class Later(Line2D):
+            pass
+        print(len(sys.meta_path) == hooks, Line2D.set.__doc__ == figure_preload.SHORT_SET_DOC, line.get_linewidth(),
+              line.get_linestyle(), twice, "linewidth or lw: float" in artist.kwdoc(Line2D),
+              "linewidth" in inspect.signature(Later.set).parameters, "linewidth or lw" in Later.set.__doc__)
     """)
-    assert got == "True True True 2.5 True"
+    assert got == "True True 2.5 -- refused True True True"
 
 
 _FIGURE = """
