@@ -27,8 +27,11 @@ from matplotlib.path import Path
 #: segments rise or fall less is about as cheap to stroke as the band to fill, and stays a line.
 DENSE_PX = 16.0
 
-#: Pixels between the outline's vertices along x (each covers what the segments reach within a step).
-GRID_STEP = 0.25
+#: Pixels between the outline's vertices along x (each covers what the segments reach within a step). Half
+#: a pixel: Agg fills a noisy band's outline in about half the time it takes at a quarter (its cost grows
+#: with the vertices and the rows each edge crosses); the band reaches at most a quarter pixel further
+#: sideways, within tests/test_plots_band.py's pixel of the line.
+GRID_STEP = 0.5
 
 
 def grown_outline(xa: np.ndarray, ya: np.ndarray, xb: np.ndarray, yb: np.ndarray, grow: float,
