@@ -108,3 +108,31 @@ def test_figures_after_the_preload_are_those_after_a_plain_import(tmp_path: Path
         assert out.returncode == 0, out.stderr
         digests.append(out.stdout.strip())
     assert digests[0] == digests[1]
+
+
+def test_a_matplotlib_without_the_docstring_hooks_is_left_as_it_is() -> None:
+    """A matplotlib.artist that lacks ``kwdoc`` or ``Artist._update_set_signature_and_docstring`` (as one
+    that renamed them would) is imported as it is: nothing swapped, nothing to restore."""
+    from types import SimpleNamespace
+
+    from fto_fmi.analysis.figure_preload import _ShortDocsFinder
+
+    class Artist:
+        @classmethod
+        def _update_set_signature_and_docstring(cls) -> None: ...
+
+    def kwdoc(artist: object) -> str:
+        return "full"
+
+    for module in (SimpleNamespace(), SimpleNamespace(kwdoc=kwdoc), SimpleNamespace(Artist=type("A", (), {}),
+                                                                                   kwdoc=kwdoc),
+                   SimpleNamespace(Artist=Artist)):
+        finder = _ShortDocsFinder()
+        assert finder.swap(module) is False
+        finder.restore()
+        assert getattr(module, "kwdoc", kwdoc) is kwdoc
+    module = SimpleNamespace(Artist=Artist, kwdoc=kwdoc)
+    finder = _ShortDocsFinder()
+    assert finder.swap(module) is True and module.kwdoc is not kwdoc
+    finder.restore()
+    assert module.kwdoc is kwdoc and "_update_set_signature_and_docstring" in vars(Artist)

@@ -57,14 +57,8 @@ def _timed(fn: Callable[[], object]) -> tuple[float, float]:
 
 
 def _forget(pkg: ModuleType) -> None:
-    """Forget what the package's figures keep between figures: the kept figures and, where it has them, the
-    text caches of its canvas (as a fresh CLI child has neither)."""
+    """Forget the figures the package keeps between figures (as a fresh CLI child has none)."""
     importlib.import_module(f"{pkg.__name__}.plots").forget_figures()
-    try:
-        agg = importlib.import_module(f"{pkg.__name__}.plots_agg")
-    except ImportError:
-        return
-    agg.forget_text_caches()
 
 
 def _figure_calls(pkg: ModuleType, fleet: ModuleType, analysis: Any, rows: dict,

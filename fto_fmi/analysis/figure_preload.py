@@ -65,14 +65,23 @@ class _ShortDocsFinder(MetaPathFinder):
 
         def exec_module(module: ModuleType) -> None:
             run(module)
-            artist = module.Artist  # type: ignore[attr-defined]
-            self.module = module
-            self.originals = {"kwdoc": module.kwdoc,  # type: ignore[attr-defined]
-                              "update": artist.__dict__["_update_set_signature_and_docstring"]}
-            module.kwdoc = _short_kwdoc  # type: ignore[attr-defined]
-            artist._update_set_signature_and_docstring = classmethod(_short_set_doc)
+            self.swap(module)
         loader.exec_module = exec_module  # type: ignore[method-assign]
         return spec
+
+    def swap(self, module: Any) -> bool:
+        """Swap the module's ``kwdoc`` and ``Artist._update_set_signature_and_docstring`` for the short
+        ones; False (nothing swapped, matplotlib's docstrings as usual) when the module lacks either, as a
+        matplotlib that renamed them would."""
+        artist = getattr(module, "Artist", None)
+        update = vars(artist).get("_update_set_signature_and_docstring") if isinstance(artist, type) else None
+        if not isinstance(update, classmethod) or not callable(getattr(module, "kwdoc", None)):
+            return False
+        self.module = module
+        self.originals = {"kwdoc": module.kwdoc, "update": update}
+        module.kwdoc = _short_kwdoc
+        artist._update_set_signature_and_docstring = classmethod(_short_set_doc)  # type: ignore[union-attr]
+        return True
 
     def restore(self) -> None:
         """matplotlib's ``kwdoc`` and ``_update_set_signature_and_docstring`` again."""
