@@ -50,3 +50,89 @@ def test_an_analysis_with_figures_forks_them_after_the_preload(tmp_path: Path) -
     assert got == "1"
     written = {p.name for p in (tmp_path / "collision").iterdir()}
     assert {"overview.png", "joint1.png", "joint2.png"} <= written, written
+
+
+def test_the_preload_shortens_only_the_property_docstrings() -> None:
+    """The Artist classes imported by the preload have a one-line ``set`` docstring; ``set`` takes every
+    property and alias and refuses a property given twice, as before; ``kwdoc`` and the ``set`` of a class
+    made afterwards are matplotlib's, and no import hook is left."""
+    got = _run("""
+        import inspect, sys
+        from fto_fmi.analysis import figure_preload
+        hooks = len(sys.meta_path)
+        figure_preload.start()
+        figure_preload.wait()
+        from matplotlib import artist
+        from matplotlib.lines import Line2D
+        line = Line2D([0.0], [0.0])
+        line.set(lw=2.5, color="tab:red", linestyle="--")
+        try:
+            line.set(lw=1.0, linewidth=2.0)
+            twice = "accepted"
+        except TypeError:
+            twice = "refused"
+        class Later(Line2D):
+            pass
+        print(len(sys.meta_path) == hooks, Line2D.set.__doc__ == figure_preload.SHORT_SET_DOC, line.get_linewidth(),
+              line.get_linestyle(), twice, "linewidth or lw: float" in artist.kwdoc(Line2D),
+              "linewidth" in inspect.signature(Later.set).parameters, "linewidth or lw" in Later.set.__doc__)
+    """)
+    assert got == "True True 2.5 -- refused True True True"
+
+
+_FIGURE = """
+    import hashlib, sys
+    import numpy as np
+    from fto_fmi.analysis import figure_preload
+    if sys.argv[1] == "preload":
+        figure_preload.start()
+        figure_preload.wait()
+    else:
+        import matplotlib.figure
+    from fto_fmi.analysis.fleet import fleet_figure
+    from fto_fmi.plots import joint_figure
+    t = np.arange(3000) / 1000.0
+    est = {"FTO": np.column_stack([np.sin(5 * t), np.cos(3 * t)]), "ESO": np.column_stack([t, -t])}
+    joint_figure(sys.argv[2], t, 0, "j1", est, title="j1")
+    rows = {"observer": ["FTO"], "robot": ["r1"], "joint": ["j1"], "lead_in_noise [N*m]": [0.02],
+            "span [s]": [60.0], "contact_events": [3], "collision_events": [1], "log": ["a"]}
+    print(hashlib.sha256(open(sys.argv[2], "rb").read() + fleet_figure(rows)).hexdigest())
+"""
+
+
+def test_figures_after_the_preload_are_those_after_a_plain_import(tmp_path: Path) -> None:
+    digests = []
+    for how in ("preload", "plain"):
+        out = subprocess.run([sys.executable, "-c", textwrap.dedent(_FIGURE), how, str(tmp_path / f"{how}.png")],
+                             capture_output=True, text=True, timeout=120, cwd=ROOT)
+        assert out.returncode == 0, out.stderr
+        digests.append(out.stdout.strip())
+    assert digests[0] == digests[1]
+
+
+def test_a_matplotlib_without_the_docstring_hooks_is_left_as_it_is() -> None:
+    """A matplotlib.artist that lacks ``kwdoc`` or ``Artist._update_set_signature_and_docstring`` (as one
+    that renamed them would) is imported as it is: nothing swapped, nothing to restore."""
+    from types import SimpleNamespace
+
+    from fto_fmi.analysis.figure_preload import _ShortDocsFinder
+
+    class Artist:
+        @classmethod
+        def _update_set_signature_and_docstring(cls) -> None: ...
+
+    def kwdoc(artist: object) -> str:
+        return "full"
+
+    for module in (SimpleNamespace(), SimpleNamespace(kwdoc=kwdoc), SimpleNamespace(Artist=type("A", (), {}),
+                                                                                   kwdoc=kwdoc),
+                   SimpleNamespace(Artist=Artist)):
+        finder = _ShortDocsFinder()
+        assert finder.swap(module) is False
+        finder.restore()
+        assert getattr(module, "kwdoc", kwdoc) is kwdoc
+    module = SimpleNamespace(Artist=Artist, kwdoc=kwdoc)
+    finder = _ShortDocsFinder()
+    assert finder.swap(module) is True and module.kwdoc is not kwdoc
+    finder.restore()
+    assert module.kwdoc is kwdoc and "_update_set_signature_and_docstring" in vars(Artist)
