@@ -442,14 +442,16 @@ class McapWriter:
         self._flush_chunk()
         t_lo, t_hi, size, compression, dlen = raw.header()
         start = self._fh.tell()
-        self._fh.write(struct.pack("<BQ", 0x06, len(raw.content)) + raw.content)
+        self._fh.write(struct.pack("<BQ", 0x06, len(raw.content)))
+        self._fh.write(raw.content)  # the chunk's megabytes written as they are, not copied after a header
         chunk_length = self._fh.tell() - start
         index_start = self._fh.tell()
         offsets: dict[int, int] = {}
         for content in raw.indexes:
             (cid,) = struct.unpack_from("<H", content, 0)
             offsets[cid] = self._fh.tell()
-            self._fh.write(struct.pack("<BQ", 0x07, len(content)) + content)
+            self._fh.write(struct.pack("<BQ", 0x07, len(content)))
+            self._fh.write(content)
         self._chunk_index.append(ChunkIndex(
             message_start_time=t_lo, message_end_time=t_hi, chunk_start_offset=start, chunk_length=chunk_length,
             message_index_offsets=offsets, message_index_length=self._fh.tell() - index_start,
@@ -543,9 +545,9 @@ class McapWriter:
             else:
                 order = np.argsort(t, kind="stable")
                 pairs[:, 0], pairs[:, 1] = t[order], o[order]
-            body = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
             offsets[cid] = self._fh.tell()
-            self._fh.write(struct.pack("<BQ", 0x07, len(body)) + body)
+            self._fh.write(struct.pack("<BQHI", 0x07, 6 + pairs.nbytes, cid, pairs.nbytes))
+            self._fh.write(pairs)  # written from the array: no copy of the index into bytes
         self._chunk_index.append(ChunkIndex(
             message_start_time=c_min, message_end_time=c_max, chunk_start_offset=start,
             chunk_length=chunk_length, message_index_offsets=offsets,
