@@ -215,3 +215,18 @@ def test_shared_clocks_write_the_same_file(tmp_path: Path, split: int | None) ->
             ParameterError, match=r"^mcap writer: /x: clocks of 3 messages for 2 stamps$"):
         w.write_joint_states("/x", stamps[:2], NAMES, np.zeros((2, 0)), None, np.zeros((2, 2)),
                              clocks=joint_state_clocks(stamps[:3], logs[:3]))
+
+
+def test_a_write_of_no_rows_with_its_columns_shaped_is_accepted(tmp_path: Path) -> None:
+    """[0, n] position/effort arrays (an empty slice of a record) write nothing and are no error; the messages
+    written before and after are all the file holds."""
+    stamps = _stamps(4, seed=3)
+    values = np.arange(8, dtype=np.float64).reshape(4, 2)
+    with McapWriter(tmp_path / "o.mcap") as w:
+        w.write_joint_states("/x", stamps[:2], NAMES, values[:2], None, values[:2])
+        w.write_joint_states("/x", stamps[2:2], NAMES, values[2:2], None, values[2:2])
+        w.write_joint_states("/x", stamps[2:], NAMES, values[2:], None, values[2:])
+    with open(tmp_path / "o.mcap", "rb") as fh:
+        decoded = [m.position for _s, _c, _m, m in make_reader(fh, decoder_factories=[DecoderFactory()])
+                   .iter_decoded_messages()]
+    assert np.array_equal(np.array(decoded), values)

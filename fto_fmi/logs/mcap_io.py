@@ -86,6 +86,13 @@ class JointStateClocks(NamedTuple):
         return int(self.stamp.size)
 
 
+def _rows(values: np.ndarray, b: int) -> np.ndarray:
+    """``values`` as [b, n] float64; with no rows (b = 0) n is taken from its last axis, as ``reshape(0, -1)``
+    cannot infer it."""
+    arr = np.asarray(values, dtype=np.float64)
+    return arr.reshape(b, -1) if b else arr.reshape(0, arr.shape[-1] if arr.ndim > 1 else 0)
+
+
 def joint_state_clocks(t_ns: np.ndarray, log_ns: np.ndarray) -> JointStateClocks:
     """:class:`JointStateClocks` of header stamps ``t_ns`` [B] and log times ``log_ns`` [B] (int64 ns)."""
     times = np.empty((log_ns.size, 2), dtype="<u8")
@@ -253,8 +260,7 @@ class McapWriter:
         if (t_ns < 0).any() or (log_ns < 0).any():
             raise ParameterError(f"mcap writer: {topic}: negative time stamps; pass t0_ns to seconds_to_ns")
         b = t_ns.size
-        arrays = [np.zeros((b, 0)) if a is None else np.asarray(a, dtype=np.float64).reshape(b, -1)
-                  for a in (position, velocity, effort)]
+        arrays = [np.zeros((b, 0)) if a is None else _rows(a, b) for a in (position, velocity, effort)]
         layout = cdr.layout_for(frame_id, tuple(names), tuple(int(a.shape[1]) for a in arrays), True)  # type: ignore[arg-type]
         if clocks is not None and clocks.size != b:
             raise ParameterError(f"mcap writer: {topic}: clocks of {clocks.size} messages for {b} stamps")
