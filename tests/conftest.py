@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 import cc_cache
+import cpu_support
 import pytest
 import run_cache
 
@@ -54,6 +55,7 @@ def pytest_configure(config: pytest.Config) -> None:
     if cache is not None and not os.environ.get(run_cache.BUILD_ENV):
         os.environ[run_cache.BUILD_ENV] = str(cache.mkdir("fto-builds"))
     _use_cc_cache()
+    cpu_support.register(config)  # FTO_TESTS_CPU_JSON: per-test CPU (tools/bench_suite.py --cpu)
 
 
 def _compile_package() -> None:

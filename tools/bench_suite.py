@@ -21,6 +21,12 @@ Figures:
   and after the run;
 - ``workers``: the xdist workers of the run (``-n``; for ``auto`` pytest-xdist's count).
 
+With ``--cpu`` each pytest process keeps a per-test CPU ledger (``tests/cpu_support.py``, through
+``FTO_TESTS_CPU_JSON``) and the figures add ``cpu``: the tests that took the most CPU-seconds (own + waited-for
+children), per module, per worker (its CPU, collection CPU, the tests' CPU, when its last test ended and how
+long it then idled while another still ran: ``idle_tail_s``), and the count of subprocesses and of CLI
+(``fto-fmi``) subprocesses started.
+
 The last line is one JSON object with these figures, the test counts and the slowest tests.
 """
 
@@ -34,13 +40,14 @@ import resource
 import shlex
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SLOWEST = 20
+SLOWEST = 40
 _DURATION = re.compile(r"^\s*([0-9.]+)s (call|setup|teardown)\s+(\S+)")
 _COUNTS = re.compile(r"(\d+) (passed|failed|skipped|errors?|xfailed|xpassed|deselected)")
 
@@ -113,7 +120,42 @@ def counts(output: str) -> dict[str, int]:
             for num, kind in _COUNTS.findall(lines[-1])}
 
 
-def run_suite(command: Sequence[str], root: Path) -> dict[str, object]:
+def cpu_ledgers(folder: Path, top: int = SLOWEST) -> dict[str, object]:
+    """Sum the per-worker ledgers ``tests/cpu_support.py`` wrote in ``folder``: the ``top`` tests and modules by
+    CPU-seconds, each worker's CPU and idle tail, the subprocess and CLI start counts."""
+    docs = [json.loads(p.read_text()) for p in sorted(folder.glob("cpu-*.json"))]
+    tests: dict[str, dict[str, float]] = {}
+    workers = []
+    for doc in docs:
+        for name, row in doc["tests"].items():
+            row = dict(row, cpu_s=round(row.get("self_s", 0.0) + row.get("children_s", 0.0), 3), worker=doc["worker"])
+            tests[name] = row
+        ends = [r["end"] for r in doc["tests"].values() if "end" in r]
+        workers.append({"worker": doc["worker"], "cpu_s": round(doc["total_self_s"] + doc["total_children_s"], 2),
+                        "collection_cpu_s": doc["collection_cpu_s"],
+                        "tests_cpu_s": round(sum(r.get("self_s", 0) + r.get("children_s", 0)
+                                                 for r in doc["tests"].values()), 2),
+                        "last_end": max(ends, default=0.0)})
+    last = max((w["last_end"] for w in workers), default=0.0)
+    for w in workers:
+        w["idle_tail_s"] = round(last - float(w.pop("last_end")), 1)
+    modules: dict[str, float] = {}
+    for name, row in tests.items():
+        mod = name.split("::", 1)[0]
+        modules[mod] = modules.get(mod, 0.0) + row["cpu_s"]
+    ranked = sorted(tests.items(), key=lambda kv: -kv[1]["cpu_s"])[:top]
+    return {"workers": workers,
+            "tests_cpu_s": round(sum(r["cpu_s"] for r in tests.values()), 2),
+            "popen": sum(int(r.get("popen", 0)) for r in tests.values()),
+            "cli_starts": sum(int(r.get("cli", 0)) for r in tests.values()),
+            "top_tests": [{"test": n, "cpu_s": r["cpu_s"], "children_s": r.get("children_s", 0.0),
+                           "wall_s": r.get("wall_s", 0.0), "cli": r.get("cli", 0), "worker": r["worker"]}
+                          for n, r in ranked],
+            "top_modules": [{"module": m, "cpu_s": round(c, 2)}
+                            for m, c in sorted(modules.items(), key=lambda kv: -kv[1])[:top]]}
+
+
+def run_suite(command: Sequence[str], root: Path, cpu_folder: Path | None = None) -> dict[str, object]:
     """Run ``command`` (words; a leading ``env -u VAR``, as the Makefile's, honoured) in ``root``, measure it."""
     env = dict(os.environ)
     command = list(command)
@@ -124,6 +166,8 @@ def run_suite(command: Sequence[str], root: Path) -> dict[str, object]:
         command = command[1:]
     if root != ROOT:
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH", "")) if p)
+    if cpu_folder is not None:
+        env["FTO_TESTS_CPU_JSON"] = str(cpu_folder)
     sampler = LoadSampler()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start_load = load1()
@@ -136,12 +180,15 @@ def run_suite(command: Sequence[str], root: Path) -> dict[str, object]:
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     output = proc.stdout + proc.stderr
     samples = sampler.samples or [start_load]
-    return {"root": str(root), "command": " ".join(command[1:]), "returncode": proc.returncode,
+    figures: dict[str, object] = {"root": str(root), "command": " ".join(command[1:]), "returncode": proc.returncode,
             "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "cores_busy": round(cpu / wall, 2),
             "workers": worker_count(command), "cores": os.cpu_count(),
             "load_start": round(start_load, 2), "load_mean": round(sum(samples) / len(samples), 2),
             "load_end": round(load1(), 2), "counts": counts(output), "slowest": slowest(output),
             "tail": output.strip().splitlines()[-3:], "output": output}
+    if cpu_folder is not None:
+        figures["cpu"] = cpu_ledgers(cpu_folder)
+    return figures
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -149,10 +196,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", help="xdist workers (a number, 'auto', or 0 for none; default: as make test)")
     parser.add_argument("--root", type=Path, default=ROOT, help="the checkout to test (default: this one)")
     parser.add_argument("--save", type=Path, help="write pytest's whole output (every duration) to this file")
+    parser.add_argument("--cpu", action="store_true", help="per-test CPU ledger (tests/cpu_support.py)")
     parser.add_argument("pytest_args", nargs=argparse.REMAINDER, help="pytest arguments (default: the suite)")
     args = parser.parse_args(argv)
     root = args.root.resolve()
-    figures = run_suite(pytest_command(root, args.workers, args.pytest_args), root)
+    with tempfile.TemporaryDirectory(prefix="bench-suite-cpu-") as folder:
+        figures = run_suite(pytest_command(root, args.workers, args.pytest_args), root,
+                            Path(folder) if args.cpu else None)
     output = str(figures.pop("output"))
     if args.save:
         args.save.write_text(output)
@@ -162,6 +212,17 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"mean {figures['load_mean']:.2f} -> {figures['load_end']:.2f}; {figures['counts']}")
     for row in figures["slowest"]:  # type: ignore[attr-defined]
         print(f"  {row['s']:7.2f} s {row['phase']:<8} {row['test']}")
+    cpu = figures.get("cpu")
+    if isinstance(cpu, dict):
+        print(f"tests' CPU {cpu['tests_cpu_s']:.1f} s; {cpu['popen']} subprocesses, {cpu['cli_starts']} of the CLI")
+        for w in cpu["workers"]:
+            print(f"  worker {w['worker']}: CPU {w['cpu_s']:.1f} s (collection {w['collection_cpu_s']:.1f}, tests "
+                  f"{w['tests_cpu_s']:.1f}), idle at the end {w['idle_tail_s']:.1f} s")
+        for row in cpu["top_tests"]:
+            print(f"  {row['cpu_s']:7.2f} CPU-s ({row['children_s']:6.2f} children, {row['wall_s']:6.2f} s wall, "
+                  f"{row['cli']} CLI) {row['test']}")
+        for row in cpu["top_modules"]:
+            print(f"  {row['cpu_s']:7.2f} CPU-s {row['module']}")
     for line in figures["tail"]:  # type: ignore[attr-defined]
         print(f"  | {line}")
     print(json.dumps(figures))
