@@ -1,9 +1,11 @@
 """Per-test CPU ledger: when ``FTO_TESTS_CPU_JSON`` names a folder, every pytest process (each xdist worker,
 or the one process without xdist) writes ``cpu-<worker>.json`` there at its end, with
 
-- ``tests``: per test id, the CPU-seconds (user + system) of the process itself (``self_s``) and of the
-  child processes it waited for during the test (``children_s``: ``getrusage(RUSAGE_CHILDREN)``, so a
-  ``fto-fmi`` subprocess, a compiler, a forkserver that exited), its wall time (``wall_s``) and its start
+- ``tests``: per test id, the CPU-seconds (user + system) of the process itself (``self_s``) and of its
+  child processes during the test (``children_s``): those it waited for (``getrusage(RUSAGE_CHILDREN)``: a
+  ``fto-fmi`` subprocess, a compiler) and those still running (``live_children_s``, from ``/proc``: a
+  multiprocessing forkserver and what it forked and reaped, which no one waits for until the process ends,
+  so ``RUSAGE_CHILDREN`` of the whole run never sees it), its wall time (``wall_s``) and its start
   and end on the shared clock (``start`` / ``end``: ``time.time()``, s, so the workers' timelines line up);
 - ``collection_cpu_s``: the process's CPU from its start to the end of collection (imports of conftest and
   the test modules, assertion rewriting);
@@ -33,6 +35,28 @@ def _cpu(who: int) -> float:
     """User + system CPU-seconds of ``who`` (``RUSAGE_SELF`` or ``RUSAGE_CHILDREN``)."""
     usage = resource.getrusage(who)
     return usage.ru_utime + usage.ru_stime
+
+
+def _live_children_cpu() -> float:
+    """User + system CPU-seconds of this process's running children and of the children they waited for
+    (``/proc/<pid>/stat`` utime, stime, cutime, cstime); 0 where ``/proc`` does not list children."""
+    total = 0
+    for children in Path("/proc/self/task").glob("*/children"):
+        try:
+            pids = children.read_text().split()
+        except OSError:
+            continue
+        for pid in pids:
+            try:
+                stat = Path(f"/proc/{pid}/stat").read_text()
+            except OSError:  # ended meanwhile: reaped, so in RUSAGE_CHILDREN, or a zombie's own count lost
+                continue
+            fields = stat.rsplit(")", 1)[1].split()  # after "pid (comm)": state is field 3, utime field 14
+            total += sum(int(v) for v in fields[11:15])
+    return total / _TICKS
+
+
+_TICKS = os.sysconf("SC_CLK_TCK")
 
 
 def _is_cli(args: Any) -> bool:
@@ -70,12 +94,15 @@ class CpuLedger:
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(self, item: pytest.Item, nextitem: pytest.Item | None):  # type: ignore[no-untyped-def]
         self._current = item.nodeid
-        own, kids, start = _cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN), time.time()
+        own, kids, live, start = (_cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN), _live_children_cpu(),
+                                  time.time())
         yield
         end = time.time()
         row = self.tests.setdefault(item.nodeid, {})
+        live_delta = _live_children_cpu() - live  # a child reaped meanwhile moved to RUSAGE_CHILDREN: still right
         row.update(self_s=round(_cpu(resource.RUSAGE_SELF) - own, 3),
-                   children_s=round(_cpu(resource.RUSAGE_CHILDREN) - kids, 3),
+                   children_s=round(_cpu(resource.RUSAGE_CHILDREN) - kids + live_delta, 3),
+                   live_children_s=round(live_delta, 3),
                    wall_s=round(end - start, 3), start=round(start, 3), end=round(end, 3))
         self._current = None
 
@@ -84,7 +111,8 @@ class CpuLedger:
         self.folder.mkdir(parents=True, exist_ok=True)
         doc = {"worker": self.worker, "collection_cpu_s": round(self.collection_cpu_s, 3),
                "total_self_s": round(_cpu(resource.RUSAGE_SELF), 3),
-               "total_children_s": round(_cpu(resource.RUSAGE_CHILDREN), 3), "tests": self.tests}
+               "total_children_s": round(_cpu(resource.RUSAGE_CHILDREN) + _live_children_cpu(), 3),
+               "live_children_s": round(_live_children_cpu(), 3), "tests": self.tests}
         (self.folder / f"cpu-{self.worker}.json").write_text(json.dumps(doc))
 
 

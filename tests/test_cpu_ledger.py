@@ -46,6 +46,24 @@ def test_a_child_process_cpu_and_its_start_are_counted_for_the_test_that_ran_it(
     assert child["start"] <= child["end"] <= idle["start"] <= idle["end"]
 
 
+def test_a_running_child_that_no_one_waits_for_is_counted_too(tmp_path: Path) -> None:
+    """A forkserver-like child: started in one test, still running after it, its CPU in the test's figure."""
+    ledger = cpu_support.CpuLedger(tmp_path, "main")
+    burn = "import sys\ns = 0\nfor i in range(3_000_000): s += i\nprint('done', flush=True)\nsys.stdin.read()"
+    procs: list[subprocess.Popen] = []  # type: ignore[type-arg]
+
+    def start() -> None:
+        procs.append(subprocess.Popen([sys.executable, "-c", burn], stdin=subprocess.PIPE, stdout=subprocess.PIPE))
+        assert procs[0].stdout is not None and procs[0].stdout.readline() == b"done\n"
+    try:
+        _run_one(ledger, "t.py::starts", start)
+    finally:
+        ledger.pytest_sessionfinish(None)  # type: ignore[arg-type]
+        procs[0].communicate(b"")
+    row = json.loads((tmp_path / "cpu-main.json").read_text())["tests"]["t.py::starts"]
+    assert row["live_children_s"] > 0.05 and row["children_s"] >= row["live_children_s"]
+
+
 def test_cli_commands_are_told_from_other_processes() -> None:
     assert cpu_support._is_cli([".venv/bin/fto-fmi", "analyze", "x.mcap"])
     assert cpu_support._is_cli([sys.executable, "-m", "fto_fmi", "info"])

@@ -15,7 +15,9 @@ Figures:
 - ``wall_s``: from the start of pytest to its end (s);
 - ``cpu_s``: user + system CPU of pytest and every process it waited for (its xdist workers and the
   subprocesses they waited for: ``getrusage(RUSAGE_CHILDREN)``), in CPU-seconds. On a machine shared with
-  others this is the figure to compare; wall time depends on their load;
+  others this is the figure to compare; wall time depends on their load. It misses what no one waits for: a
+  multiprocessing forkserver ends with its worker unreaped, so its work (the fuzz campaigns' readers, forked
+  figure sinks) is not in it; ``--cpu`` counts it (``cpu.live_children_s``) and adds it to ``cpu_all_s``;
 - ``cores_busy``: ``cpu_s / wall_s``, how many cores the suite kept busy on average;
 - ``load_start`` / ``load_mean`` / ``load_end``: the 1-minute load average before, sampled every 5 s during,
   and after the run;
@@ -146,6 +148,7 @@ def cpu_ledgers(folder: Path, top: int = SLOWEST) -> dict[str, object]:
     ranked = sorted(tests.items(), key=lambda kv: -kv[1]["cpu_s"])[:top]
     return {"workers": workers,
             "tests_cpu_s": round(sum(r["cpu_s"] for r in tests.values()), 2),
+            "live_children_s": round(sum(r.get("live_children_s", 0.0) for r in tests.values()), 2),
             "popen": sum(int(r.get("popen", 0)) for r in tests.values()),
             "cli_starts": sum(int(r.get("cli", 0)) for r in tests.values()),
             "top_tests": [{"test": n, "cpu_s": r["cpu_s"], "children_s": r.get("children_s", 0.0),
@@ -153,6 +156,11 @@ def cpu_ledgers(folder: Path, top: int = SLOWEST) -> dict[str, object]:
                           for n, r in ranked],
             "top_modules": [{"module": m, "cpu_s": round(c, 2)}
                             for m, c in sorted(modules.items(), key=lambda kv: -kv[1])[:top]]}
+
+
+def cpu_s_all(cpu: dict[str, object], tree_cpu_s: float) -> float:
+    """The run's CPU-seconds with the unwaited children the ledgers saw (``tree_cpu_s``: RUSAGE_CHILDREN's)."""
+    return tree_cpu_s + float(cpu["live_children_s"])  # type: ignore[arg-type]
 
 
 def run_suite(command: Sequence[str], root: Path, cpu_folder: Path | None = None) -> dict[str, object]:
@@ -180,14 +188,17 @@ def run_suite(command: Sequence[str], root: Path, cpu_folder: Path | None = None
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     output = proc.stdout + proc.stderr
     samples = sampler.samples or [start_load]
-    figures: dict[str, object] = {"root": str(root), "command": " ".join(command[1:]), "returncode": proc.returncode,
+    figures: dict[str, object] = {
+            "root": str(root), "command": " ".join(command[1:]), "returncode": proc.returncode,
             "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "cores_busy": round(cpu / wall, 2),
             "workers": worker_count(command), "cores": os.cpu_count(),
             "load_start": round(start_load, 2), "load_mean": round(sum(samples) / len(samples), 2),
             "load_end": round(load1(), 2), "counts": counts(output), "slowest": slowest(output),
             "tail": output.strip().splitlines()[-3:], "output": output}
     if cpu_folder is not None:
-        figures["cpu"] = cpu_ledgers(cpu_folder)
+        ledgers = cpu_ledgers(cpu_folder)
+        figures["cpu"] = ledgers
+        figures["cpu_all_s"] = round(cpu_s_all(ledgers, cpu), 2)
     return figures
 
 
@@ -197,12 +208,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--root", type=Path, default=ROOT, help="the checkout to test (default: this one)")
     parser.add_argument("--save", type=Path, help="write pytest's whole output (every duration) to this file")
     parser.add_argument("--cpu", action="store_true", help="per-test CPU ledger (tests/cpu_support.py)")
+    parser.add_argument("--cpu-dir", type=Path, help="with --cpu: keep the per-worker ledgers in this folder")
     parser.add_argument("pytest_args", nargs=argparse.REMAINDER, help="pytest arguments (default: the suite)")
     args = parser.parse_args(argv)
     root = args.root.resolve()
     with tempfile.TemporaryDirectory(prefix="bench-suite-cpu-") as folder:
-        figures = run_suite(pytest_command(root, args.workers, args.pytest_args), root,
-                            Path(folder) if args.cpu else None)
+        ledgers = args.cpu_dir or Path(folder)
+        figures = run_suite(pytest_command(root, args.workers, args.pytest_args), root, ledgers if args.cpu else None)
     output = str(figures.pop("output"))
     if args.save:
         args.save.write_text(output)
@@ -214,7 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"  {row['s']:7.2f} s {row['phase']:<8} {row['test']}")
     cpu = figures.get("cpu")
     if isinstance(cpu, dict):
-        print(f"tests' CPU {cpu['tests_cpu_s']:.1f} s; {cpu['popen']} subprocesses, {cpu['cli_starts']} of the CLI")
+        print(f"tests' CPU {cpu['tests_cpu_s']:.1f} s (of it {cpu['live_children_s']:.1f} s in children no one "
+              f"waited for: forkservers); {cpu['popen']} subprocesses, {cpu['cli_starts']} of the CLI")
         for w in cpu["workers"]:
             print(f"  worker {w['worker']}: CPU {w['cpu_s']:.1f} s (collection {w['collection_cpu_s']:.1f}, tests "
                   f"{w['tests_cpu_s']:.1f}), idle at the end {w['idle_tail_s']:.1f} s")
