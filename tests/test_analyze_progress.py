@@ -123,8 +123,11 @@ def test_cli_shows_every_stage_with_totals_under_a_terminal(tmp_path: Path) -> N
 
 
 def test_cli_quiet_and_json_draw_no_progress_on_a_terminal(tmp_path: Path) -> None:
-    for flag in ("--quiet", "--json"):
-        code, text = _run_in_pty([str(FTO_FMI), "analyze", str(PAPER), "-o", str(tmp_path / flag), flag])
+    # --quiet with every writer (the figures too); --json without the figures (3.8 -> 0.8 CPU-s): the bar is
+    # chosen once from the terminal and the two flags (cli/analyze.py), the read, estimate and write stages
+    # still all report through it, and figures on a terminal are drawn with --quiet's run and the bar test's
+    for flag, extra in (("--quiet", []), ("--json", ["--no-plots"])):
+        code, text = _run_in_pty([str(FTO_FMI), "analyze", str(PAPER), "-o", str(tmp_path / flag), flag, *extra])
         assert code == 0, text[-2000:]
         assert not _bar_lines(text) and not any(f"{s}:" in text for s in ("reading", "estimating", "writing"))
 
