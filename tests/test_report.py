@@ -77,8 +77,14 @@ def test_analyze_writes_the_report_the_overview_and_an_index(tmp_path: Path) -> 
         assert "<img src=\"overview.svg\"" in page and page.index("overview.svg") < page.index("joint1.svg")
     index = (tmp_path / "index.html").read_text()
     assert "<a href=\"collision/report.html\">collision</a>" in index and "nope.mcap" in index
-    assert main(["analyze", str(logs / "paper.csv"), "--out", str(tmp_path / "b"), "--no-report"]) == 0
+    # --no-report writes no page, checked without the figures (7.3 -> 5.6 CPU-s for this test): a run without
+    # the figures still writes the page and the index (the second run), so the first one's lack is --no-report's
+    assert main(["analyze", str(logs / "paper.csv"), "--out", str(tmp_path / "b"), "--no-report",
+                 "--no-plots"]) == 0
     assert not list((tmp_path / "b").rglob("*.html"))
+    assert main(["analyze", str(logs / "paper.csv"), "--out", str(tmp_path / "c"), "--no-plots"]) == 0
+    assert {p.relative_to(tmp_path / "c").as_posix() for p in (tmp_path / "c").rglob("*.html")} == {
+        "index.html", "paper/report.html"}
 
 
 def test_index_links_each_log_and_lists_failures(analysed: Path) -> None:
