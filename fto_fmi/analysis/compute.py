@@ -59,6 +59,23 @@ class Analysis:
         return self.estimates.samples
 
 
+def without_joint_states(analysis: Analysis) -> Analysis:
+    """The same analysis whose samples no longer hold the measured joint states q, qd, τ (three [N, n]
+    arrays: 46 MB at 10^6 samples of 2 joints), for a caller that writes outputs needing none of them
+    (every sink reads t, the estimates, the reference, the events and the summary; only an overlay that
+    does not copy its input raw writes q, qd, τ) and holds no other reference to the samples: their
+    memory is returned before the sinks run. In their place are read-only [0, n] arrays, so a late reader
+    fails on the shape instead of reading stale values. ``analysis`` itself is not changed."""
+    s = analysis.samples
+    gone = np.empty((0, s.n_joints))
+    gone.flags.writeable = False
+    # the record's checked t, reference and metadata as they are (JointSamples' own copy without re-checks)
+    samples = s._derived(q=gone, qd=gone, tau=gone)
+    est = analysis.estimates
+    estimates = Estimates(samples, est.tau_ext, est.params, est.metrics)
+    return Analysis(estimates, analysis.detections, analysis.episodes, analysis.summary)
+
+
 #: Observers detected and scored at once (each holds ~35 MB of [N] arrays at 10^6 samples: 3 at once raised
 #: the peak RSS by ~70 MB, 2 by about half that, for most of the wall gain on 2 cores).
 DETECT_THREADS = 2

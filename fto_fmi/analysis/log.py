@@ -12,7 +12,7 @@ from pathlib import Path
 from ..errors import FtoError
 from ..samples import JointSamples
 from .chunked import use_chunked
-from .compute import Analysis, read_samples, run_analysis
+from .compute import Analysis, read_samples, run_analysis, without_joint_states
 from .options import AnalyzeOptions, Progress
 from .progress import StageListener, watch_read
 from .sinks import LogJob, wanted_sinks, write_all
@@ -71,6 +71,17 @@ def publish_outputs(root: OutputRoot | str | os.PathLike[str], name: str, option
     return summary
 
 
+def needs_joint_states(analysis: Analysis, source: Path | None, options: AnalyzeOptions) -> bool:
+    """Whether a sink writes the measured joint states q, qd, τ: only overlay.mcap, when it does not copy
+    its input raw (see :func:`fto_fmi.analysis.sinks.overlay.copies_input`)."""
+    from .sinks import overlay
+
+    if not overlay.wanted(options):
+        return False
+    counters = analysis.summary.read_report.counters
+    return not overlay.copies_input(source, bool(counters.get("messages_decompressed")))
+
+
 def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, options: AnalyzeOptions,
                 progress: Progress | None = None, on_read: Progress | None = None,
                 as_log: str | None = None, stages: StageListener | None = None,
@@ -97,6 +108,9 @@ def analyze_log(path: str | Path, out_root: str | Path | OutputRoot, name: str, 
             stages.stage("estimate", float(len(samples)), " samples")
             progress = _both(progress, lambda k: stages.advance(float(k)))
         analysis = run_analysis(samples, options, progress, log=as_log or text, name=name)
+        del samples  # (the analysis holds them)
+        if not needs_joint_states(analysis, source, options):
+            analysis = without_joint_states(analysis)  # q, qd, τ freed before the sinks: -46 MB at 10^6
         if as_log is not None:  # a copy of the input: name the input, not the copy
             analysis.summary.source = as_log
             analysis.summary.read_report.source = as_log
