@@ -334,13 +334,20 @@ class Stream:
             _check(rc, self._msg, "fto_stream_step")
         return self._row_out.copy()
 
-    def run(self, terms: ObserverTerms) -> np.ndarray:
-        """Feed a block of N samples (continuing the state); return τ̂_ext [N, n], N·m (one C call)."""
+    def run(self, terms: ObserverTerms, out: np.ndarray | None = None) -> np.ndarray:
+        """Feed a block of N samples (continuing the state); return τ̂_ext [N, n], N·m (one C call),
+        written into ``out`` when given (a writeable C-contiguous float64 [N, n] array, e.g. rows of the
+        caller's result: no copy of its own), else into a new array."""
         t = np.ascontiguousarray(terms.t, dtype=np.float64)
         if t.ndim != 1:
             raise CoreError(f"{self.observer.name}: t has shape {t.shape}, expected (N,)")
         arrays = self._arrays(terms, t.shape[0])
-        out = np.empty((t.shape[0], self.n))
+        if out is None:
+            out = np.empty((t.shape[0], self.n))
+        elif (out.shape != (t.shape[0], self.n) or out.dtype != np.float64 or not out.flags.c_contiguous
+              or not out.flags.writeable):
+            raise CoreError(f"{self.observer.name}: out must be a writeable C-contiguous float64 array of shape "
+                            f"{(t.shape[0], self.n)}, got {out.dtype} {out.shape}")
         done = c_size_t(0)
         rc = _lib().fto_run(self._state, t.shape[0], _dptr(t), byref(self._views(arrays)), _dptr(out),
                             byref(done), self._msg, MSG_LEN)

@@ -17,7 +17,7 @@ import numpy as np
 from .errors import ParameterError, SampleError
 from .observers import Observer, ReferenceStream, compute_terms, make_observer
 from .observers.discrete import check_max_step
-from .observers.terms import terms_from_arrays
+from .observers.terms import ObserverTerms, terms_from_arrays
 from .robots.base import RobotModel
 from .sample_step import MAX_OBSERVERS, SampleStep, c_terms_of
 from .samples import JointSamples
@@ -115,7 +115,7 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
             block = samples.take(slice(start, stop))
             terms = compute_terms(robot, block, families)
             for obs, stream in zip(observers, streams, strict=True):
-                out[obs.name][start:stop] = stream.run(terms)
+                run_into(stream, terms, out[obs.name][start:stop])
             if progress is not None:
                 progress(len(block))
     result = Estimates(samples, out, {obs.name: obs.describe() for obs in observers})
@@ -129,6 +129,17 @@ def estimate(samples: JointSamples, robot: RobotModel, observers: Iterable[Obser
         for name, (rms, peak, noise) in zip(out, scores, strict=True):
             result.metrics[name] = {"rmse": rms.tolist(), "peak_error": peak.tolist(), "noise_std": noise.tolist()}
     return result
+
+
+def run_into(stream: object, terms: ObserverTerms, dest: np.ndarray) -> None:
+    """``stream.run(terms)`` written into ``dest`` (rows of the estimate [m, n]): by the compiled core in
+    place, by a reference stream through a copy."""
+    from . import core  # (the module only: its library is loaded by the stream)
+
+    if isinstance(stream, core.Stream) and dest.flags.c_contiguous:
+        stream.run(terms, out=dest)
+    else:
+        dest[:] = stream.run(terms)  # type: ignore[attr-defined]
 
 
 #: Chunks of robot terms computed ahead of the slowest observer (bounds the memory of terms in flight).
@@ -149,7 +160,7 @@ def _run_in_threads(samples: JointSamples, robot: RobotModel, observers: Sequenc
     def run(stream, terms, dest: np.ndarray, reset: bool) -> None:  # noqa: ANN001 - a core.Stream
         if reset:  # the source saw a restart or a gap here: start afresh, as the listener does
             stream.reset()
-        dest[:] = stream.run(terms)
+        run_into(stream, terms, dest)
 
     pools = [ThreadPoolExecutor(1, thread_name_prefix=f"fto-{obs.name}") for obs in observers]
     window: deque[tuple[int, list]] = deque()
