@@ -370,19 +370,26 @@ def detect(t: np.ndarray, tau_ext: np.ndarray, joint_names: Sequence[str],
         thr = thresholds_from_noise(lead, config)
     thr = thr.for_joints(len(names))
     events: list[Event] = []
+    work = np.empty(t.size - arm)  # |τ̂| of one joint after another (one [N] array, not one per joint)
     for j, name in enumerate(names):
         raw = x[arm:, j]
-        col = np.abs(raw)
-        # the peak: largest |τ̂| (a NaN never is: it holds the comparator's state, an onset is above upper)
-        peak_of = np.where(np.isnan(col), -np.inf, col) if np.isnan(col).any() else col
+        col = np.abs(raw, out=work)
+        # the peak: largest |τ̂| (a NaN never is: it holds the comparator's state, an onset is above upper);
+        # the largest |τ̂| is NaN exactly when one is (NumPy's max propagates NaN): no [N] mask to test
+        peak_of = np.where(np.isnan(col), -np.inf, col) if np.isnan(col.max()) else col
         for level in LEVELS:
             lo, hi = thr.pair(level)
             onsets, ends = hysteresis_episodes(col, lo[j], hi[j])
             peaks = segment_argmax(peak_of, onsets, ends)
-            for k0, k1, kp in zip(onsets.tolist(), ends.tolist(), peaks.tolist(), strict=True):
+            # the events' times and peaks gathered at once (the same float64 values as Python floats)
+            last = t.size - 1
+            onset_t = t[onsets + arm].tolist()
+            peak_v, peak_t = raw[peaks].tolist(), t[peaks + arm].tolist()
+            end_t = t[np.minimum(ends + arm, last)].tolist()
+            for k0, k1, t0_, pv, tp, t1_ in zip(onsets.tolist(), ends.tolist(), onset_t, peak_v, peak_t, end_t,
+                                               strict=True):
                 closed = k1 < col.size
-                events.append(Event(j, name, level, float(t[arm + k0]), arm + k0, float(raw[kp]),
-                                    float(t[arm + kp]), float(t[arm + k1]) if closed else None,
+                events.append(Event(j, name, level, t0_, arm + k0, pv, tp, t1_ if closed else None,
                                     arm + k1 if closed else None))
     events.sort(key=sort_key)
     return Detection(events, thr, float(t[arm]), warnings)
