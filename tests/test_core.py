@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 import pytest
+from terms_support import random_terms
 
 from fto_fmi import core
 from fto_fmi.errors import CoreError, ParameterError
@@ -70,17 +71,6 @@ def test_pow_free_observers_equal_the_reference_bit_for_bit(name: str, paper_run
     for x in (clean, terms):
         for max_step in (None, 4e-4):
             assert np.array_equal(core.run(obs, x, max_step), run_reference(obs, x, max_step))
-
-
-def random_terms(n: int, rows: int, seed: int) -> ObserverTerms:
-    """Synthetic terms for an n-joint robot: smooth signals, a random SPD inertia per sample."""
-    rng = np.random.default_rng(seed)
-    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, rows))
-    base = rng.standard_normal((rows, n)).cumsum(axis=0) * 0.01
-    a = rng.standard_normal((rows, n, n)) * 0.1
-    m = a @ np.swapaxes(a, 1, 2) + np.eye(n)
-    return ObserverTerms(t, base, np.sin(base), base, np.cos(base), rng.standard_normal((rows, n)), m,
-                         np.linalg.inv(m))
 
 
 @pytest.mark.parametrize("n", [1, 3, 7, core.MAX_JOINTS])

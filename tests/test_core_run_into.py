@@ -7,28 +7,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from terms_support import random_terms
 
 from fto_fmi import core
 from fto_fmi.errors import CoreError
-from fto_fmi.observers import OBSERVERS, ObserverTerms, compute_terms, make_observer
+from fto_fmi.observers import OBSERVERS, compute_terms, make_observer
 from fto_fmi.pipeline import build_observers, estimate, run_into
 from fto_fmi.robots.planar2 import Planar2Link
 from fto_fmi.sim import get_scenario
 
 
-def _terms(n: int, rows: int, seed: int) -> ObserverTerms:
-    rng = np.random.default_rng(seed)
-    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, rows))
-    base = rng.standard_normal((rows, n)).cumsum(axis=0) * 0.01
-    a = rng.standard_normal((rows, n, n)) * 0.1
-    m = a @ np.swapaxes(a, 1, 2) + np.eye(n)
-    return ObserverTerms(t, base, np.sin(base), base, np.cos(base), rng.standard_normal((rows, n)), m,
-                         np.linalg.inv(m))
-
-
 @pytest.mark.parametrize("name", OBSERVERS)
 def test_run_into_rows_is_run_bit_for_bit(name: str) -> None:
-    x = _terms(3, 900, seed=7)
+    x = random_terms(3, 900, seed=7)
     obs = make_observer(name, 3)
     whole = core.Stream(obs).run(x)
     fresh, into = core.Stream(obs), core.Stream(obs)
@@ -42,7 +33,7 @@ def test_run_into_rows_is_run_bit_for_bit(name: str) -> None:
 
 
 def test_a_wrong_out_is_refused_and_the_state_kept() -> None:
-    x = _terms(2, 200, seed=3)
+    x = random_terms(2, 200, seed=3)
     obs = make_observer("FTO", 2)
     stream, ref = core.Stream(obs), core.Stream(obs)
     bad = [np.empty((199, 2)), np.empty((200, 3)), np.empty((200, 2), dtype=np.float32),
@@ -56,7 +47,7 @@ def test_a_wrong_out_is_refused_and_the_state_kept() -> None:
 
 
 def test_run_into_a_strided_destination_copies() -> None:
-    x = _terms(2, 50, seed=4)
+    x = random_terms(2, 50, seed=4)
     obs = make_observer("GMO", 2)
     dest = np.zeros((50, 4))[:, ::2]  # not C-contiguous: run() and a copy
     run_into(core.Stream(obs), x, dest)
