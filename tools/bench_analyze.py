@@ -16,9 +16,15 @@ speed-up is printed against that baseline figure, with the machine's load beside
    — which the CLI does in a thread while it reads —, tables, plots, overlay) so the total can be
    attributed to its owners.
 
+4. With ``--baseline REV``: the same child runs of the package at that git revision (exported beside this
+   tree, its own C core compiled from its sources), alternating with this tree's run by run, and the ratios
+   of their best CPU and wall times and peak RSS: on a loaded machine the figures of one run say little,
+   the ratio of two sides run turn about still does.
+
 The last line of output is one JSON object.
 
     .venv/bin/python tools/bench_analyze.py [--samples 1000000] [--repeat 2] [--log FILE] [--keep DIR]
+                                            [--baseline REV]
 """
 
 from __future__ import annotations
@@ -29,13 +35,14 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from bench_logs import make_sample_log
+from bench_logs import build_core_at, export_package, make_sample_log, ratio
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_S = 2.2
@@ -68,12 +75,33 @@ def _sample_tree(pid: int, peak: list[int], stop: threading.Event) -> None:
         stop.wait(0.02)
 
 
-def _run_child(log: Path, out: Path) -> tuple[float, int, int, float]:
+#: ``fto-fmi`` of the package unpacked in the folder argv[1] (not this tree's editable install, whose import
+#: hook would find this tree first), with the rest of argv as its arguments.
+BASELINE_CLI = """
+import sys
+sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in repr(f)]
+sys.path.insert(0, sys.argv[1])
+import fto_fmi
+assert fto_fmi.__file__.startswith(sys.argv[1]), fto_fmi.__file__
+from fto_fmi.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _baseline_tree(rev: str, work: Path) -> Path:
+    """The package at ``rev`` unpacked under ``work/baseline`` with its own core compiled beside it."""
+    tree = export_package(rev, work / "baseline")
+    build_core_at(rev, tree / "fto_fmi" / f"_fto_core{sysconfig.get_config_var('EXT_SUFFIX')}", work)
+    return tree
+
+
+def _run_child(log: Path, out: Path, baseline: Path | None = None) -> tuple[float, int, int, float]:
     """Wall time (s), peak RSS of the process (bytes, ``wait4``), the sampled peak of the sum over the
     process and its children, and the CPU time (user + sys, s, of the process and the children it waited
-    for) of one ``fto-fmi analyze`` run."""
-    exe = Path(sys.executable).with_name("fto-fmi")
-    cmd = [str(exe), "analyze", str(log), "--observer", OBSERVERS, "--out", str(out)]
+    for) of one ``fto-fmi analyze`` run (``baseline``: of the package unpacked there)."""
+    args = ["analyze", str(log), "--observer", OBSERVERS, "--out", str(out)]
+    cmd = ([str(Path(sys.executable).with_name("fto-fmi")), *args] if baseline is None
+           else [sys.executable, "-c", BASELINE_CLI, str(baseline), *args])
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     peak, stop = [0], threading.Event()
@@ -159,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--log", type=Path, help="use this MCAP instead of generating one")
     ap.add_argument("--keep", type=Path, help="keep the log and outputs in this folder")
     ap.add_argument("--no-stages", action="store_true", help="skip the stage-by-stage timing")
+    ap.add_argument("--baseline", metavar="REV", help="also run the package at this git revision, turn about")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.samples < 10:
         ap.error("--repeat must be >= 1 and --samples >= 10")
@@ -170,8 +199,15 @@ def main(argv: list[str] | None = None) -> int:
             t = time.perf_counter()
             make_sample_log(args.samples, log)
             print(f"made {log} ({log.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t:.1f} s")
+        base_tree = _baseline_tree(args.baseline, work) if args.baseline else None
         load_before = os.getloadavg()
-        runs = [_run_child(log, work / f"out{k}") for k in range(args.repeat)]
+        runs, base_runs = [], []
+        for k in range(args.repeat):
+            if base_tree is not None and k % 2 == 0:
+                base_runs.append(_run_child(log, work / f"base{k}", base_tree))
+            runs.append(_run_child(log, work / f"out{k}"))
+            if base_tree is not None and k % 2 == 1:
+                base_runs.append(_run_child(log, work / f"base{k}", base_tree))
         load_runs = os.getloadavg()
         wall = min(r[0] for r in runs)
         cpu = min(r[3] for r in runs)
@@ -189,6 +225,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  CPU time (user + sys of the child and its children) best {cpu:.2f} s of "
               f"{', '.join(f'{r[3]:.2f}' for r in runs)}; load average (1 min) {load_before[0]:.2f} before the "
               f"runs, {load_runs[0]:.2f} after, {load[0]:.2f} at the end, on {os.cpu_count()} CPUs")
+        against: dict[str, object] = {}
+        if base_runs:
+            b_wall, b_cpu = min(r[0] for r in base_runs), min(r[3] for r in base_runs)
+            b_rss = max(r[1] for r in base_runs)
+            against = {"baseline_rev": args.baseline, "baseline_wall_s": round(b_wall, 3),
+                       "baseline_cpu_s": round(b_cpu, 3), "baseline_peak_rss_mb": round(b_rss / 1e6, 1),
+                       "cpu_ratio_vs_baseline": ratio(b_cpu, cpu), "wall_ratio_vs_baseline": ratio(b_wall, wall),
+                       "rss_ratio_vs_baseline": ratio(b_rss, rss)}
+            print(f"  against {args.baseline} (turn about, best of {len(base_runs)}): CPU {b_cpu:.2f} -> {cpu:.2f} s "
+                  f"({against['cpu_ratio_vs_baseline']}x), wall {b_wall:.2f} -> {wall:.2f} s, peak RSS "
+                  f"{b_rss / 1e6:.0f} -> {rss / 1e6:.0f} MB")
         total = sum(stages.values())
         for name, sec in stages.items():
             print(f"  {name:<24s} wall {sec:6.2f} s  {100 * sec / total:5.1f} %   CPU {stage_cpu[name]:6.2f} s")
@@ -213,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
                   "baseline_s": BASELINE_S, "speedup_vs_baseline": round(BASELINE_S / wall, 3),
                   "cpus": os.cpu_count(), "load_1min_before": round(load_before[0], 2),
                   "load_1min_after_runs": round(load_runs[0], 2), "load_1min": round(load[0], 2),
-                  "load_5min": round(load[1], 2)}
+                  "load_5min": round(load[1], 2), **against}
         print(json.dumps(result))
     finally:
         if args.keep is None:

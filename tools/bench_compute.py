@@ -36,7 +36,6 @@ import json
 import os
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import time
 from collections.abc import Callable
@@ -44,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from bench_logs import export_package, given_or_made_log
+from bench_logs import build_core_at, export_package, given_or_made_log
 
 ROOT = Path(__file__).resolve().parents[1]
 OBSERVERS = ("FTO", "ESO", "GMO")
@@ -63,24 +62,11 @@ def _timed(func: Callable[[], object]) -> tuple[object, float, float]:
     return value, time.perf_counter() - t, _cpu() - c
 
 
-#: setup.py's compiler flags for the core (the baseline's core is built with them too)
-CORE_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
-
-
 def _baseline_package(rev: str, work: Path) -> Any:
-    """``fto_fmi`` at ``rev`` imported as ``fto_fmi_base``, with its own compiled core (that revision's
-    ``fmu/src/fto_*.c``, Python's CFLAGS and :data:`CORE_FLAGS`) loaded by its ``core`` module."""
+    """``fto_fmi`` at ``rev`` imported as ``fto_fmi_base``, with its own compiled core
+    (:func:`bench_logs.build_core_at`) loaded by its ``core`` module."""
     sys.path.insert(0, str(export_package(rev, work / "baseline", name="fto_fmi_base")))
-    src = work / "baseline_src"
-    src.mkdir()
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "fmu/src"], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
-    lib = work / "baseline_core.so"
-    cflags = (sysconfig.get_config_var("CFLAGS") or "").split()
-    subprocess.run([sysconfig.get_config_var("CC").split()[0], *cflags, "-fPIC", *CORE_FLAGS, "-shared",
-                    "-I", str(src / "fmu" / "src"), *map(str, sorted((src / "fmu" / "src").glob("fto_*.c"))),
-                    "-o", str(lib), "-lm"], check=True)
+    lib = build_core_at(rev, work / "baseline_core.so", work)
     core = importlib.import_module("fto_fmi_base.core")
     core._library_path = lambda: lib  # (its sources are not beside it: no freshness check either)
     return importlib.import_module("fto_fmi_base.analysis")

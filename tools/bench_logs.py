@@ -6,6 +6,8 @@ time against.
 - :func:`given_or_made_log`: the ``--log`` a benchmark was given, else such a log made in its work folder.
 - :func:`export_package`: ``fto_fmi`` at a git revision, unpacked under a folder (optionally renamed, to be
   imported beside this tree's), with this tree's compiled core copied in where it is to run.
+- :func:`build_core_at`: that revision's own C observer core (its ``fmu/src/fto_*.c``), compiled with the
+  flags setup.py uses, so a baseline is timed on the C of its time.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,6 +48,25 @@ def export_package(rev: str, dest: Path, name: str = "fto_fmi", with_core: bool 
         for lib in (ROOT / "fto_fmi").glob("_fto_core*"):
             shutil.copy2(lib, dest / name / lib.name)
     return dest
+
+
+#: setup.py's compiler flags for the core (a baseline's core is built with them too)
+CORE_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math"]
+
+
+def build_core_at(rev: str, lib: Path, work: Path) -> Path:
+    """Compile the C observer core of git revision ``rev`` (its ``fmu/src/fto_*.c``, unpacked under ``work``)
+    with Python's CFLAGS and :data:`CORE_FLAGS` into the shared library ``lib``; returns ``lib``."""
+    src = work / "baseline_src"
+    src.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "fmu/src"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    cflags = (sysconfig.get_config_var("CFLAGS") or "").split()
+    subprocess.run([sysconfig.get_config_var("CC").split()[0], *cflags, "-fPIC", *CORE_FLAGS, "-shared",
+                    "-I", str(src / "fmu" / "src"), *map(str, sorted((src / "fmu" / "src").glob("fto_*.c"))),
+                    "-o", str(lib), "-lm"], check=True)
+    return lib
 
 
 def ratio(old: float, new: float) -> float | None:
