@@ -41,19 +41,22 @@ def test_noiseless_paper_plant_matches_python(paper_run_noiseless: SimRun) -> No
 def test_noiseless_plant_variants_match_python(variant: str) -> None:
     base = paper_scenario()
     sc: Scenario
-    if variant == "collision":
-        sc = replace(base, disturbances=(CollisionImpulse(joint=1, peak=4.0, onset=1.2, width=0.05),
-                                         CollisionImpulse(joint=0, peak=-6.0, onset=2.6, width=0.05)))
-    elif variant == "sine_drop_gravity":
-        sc = replace(base, gravity_compensation=True, plant_substeps=3, duration=2.5,
+    # Each run ends shortly after its last event (the Python plant costs ~1 ms of CPU per sample): what is
+    # compared is every event and the motion, not a longer hold at the end
+    if variant == "collision":  # both collisions (1.2 s, 2.6 s, 50 ms) and the end of the move (2 s) inside
+        sc = replace(base, duration=3.0,
+                     disturbances=(CollisionImpulse(joint=1, peak=4.0, onset=1.2, width=0.05),
+                                   CollisionImpulse(joint=0, peak=-6.0, onset=2.6, width=0.05)))
+    elif variant == "sine_drop_gravity":  # the sine ends at 2.0 s, the drop at 1.1 s; the step is on to the end
+        sc = replace(base, gravity_compensation=True, plant_substeps=3, duration=2.1,
                      disturbances=(Sine(joint=0, amplitude=2.0, frequency=3.0, start=0.4, end=2.0),
                                    Ramp(joint=1, amplitude=-3.0, start=0.5, end=1.1, drop=True),
                                    Step(joint=1, amplitude=1.5, start=1.3)))
     elif variant == "sensor_velocity":
         sc = replace(base, noise=replace(base.noise, velocity="sensor"), duration=2.0)
-    else:
+    else:  # the move (1.5 s), every paper disturbance (0.8-1.8 s) and 0.2 s of hold
         sc = replace(base, arm=Planar2Params(l1=0.7, l2=0.4, m1=1.2, m2=0.6, g0=9.81), dt=2e-3,
-                     pid_bandwidth=15.0, move_time=1.5, q_end=(1.0, 0.3))
+                     pid_bandwidth=15.0, move_time=1.5, q_end=(1.0, 0.3), duration=2.0)
     py = kept_run(__file__, f"variant-{variant}", [variant], lambda: sc.without_noise().run_python())
     assert_runs_agree(core.simulate_arm_c(sc, noise=False), py)
 

@@ -20,6 +20,7 @@ pytest.importorskip("pinocchio")
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
 from fmu_support import ROOT, closed_loop, robot_fmus, unzipped_path, variables_of  # noqa: E402
+from oracle_cache import kept_run  # noqa: E402
 from robot_hostile import plant_hostile_session  # noqa: E402
 
 from fto_fmi.metrics import rmse  # noqa: E402
@@ -78,8 +79,9 @@ def _assert_within_study(fmu_rmse: np.ndarray, study_rmse: np.ndarray, truth: np
 
 @pytest.fixture(scope="module")
 def python_study(scenario) -> np.ndarray:  # noqa: ANN001
-    """RMSE per joint of the Python study on the Python plant (the oracle, numpy's noise stream)."""
-    return _study(scenario.run(seed=0, plant="python"))[1]
+    """RMSE per joint of the Python study on the Python plant (the oracle, numpy's noise stream; its run kept
+    between test runs by :func:`oracle_cache.kept_run`)."""
+    return _study(kept_run(__file__, "panda-study", ["seed 0"], lambda: scenario.run(seed=0, plant="python")))[1]
 
 
 @pytest.mark.parametrize("version", VERSIONS)

@@ -56,11 +56,14 @@ def test_tau_p_and_tau_a_match_plant_trajectory(friction: Friction) -> None:
     dt = 1e-4
     q0 = np.array([0.0, np.pi / 4])
     ref = Quintic(tuple(q0), (np.pi / 3, np.pi / 2), 0.4)
-    # 0.3 s (3001 samples): the move, both steps on and the first off; ~2700-3000 smooth samples
+    # 0.3 s (3001 samples): the move, both steps on and the first off; ~2700-3000 smooth samples. One RK4
+    # step per sample: at h = 1e-4 s its error (~h^5) is far below the central differences' (~dt^2) that the
+    # 2e-3 bound is about; measured max relative errors 1.178e-3 / 1.199e-3 (no / Coulomb friction) at 1, 2
+    # and 4 sub-steps alike (to 0.1 %), at a quarter of the 4 sub-steps' CPU
     run = kept_run(__file__, f"trajectory-coulomb{int(friction.fc.any())}", [repr(friction)], lambda: simulate(
         robot, duration=0.3, dt=dt, q0=q0, reference=ref, controller=PID.from_bandwidth(robot, q0, 20.0),
         disturbances=Disturbances(2, [Step(0, 1.5, 0.2, 0.3), Step(1, -0.7, 0.25)]),
-        noise=Noise(velocity="sensor"), plant_substeps=4))
+        noise=Noise(velocity="sensor"), plant_substeps=1))
     q, qd, tau, tau_d = run.q, run.qd, run.tau, run.tau_d
     p = robot.momentum(q, qd)
     pdot = (p[2:] - p[:-2]) / (2 * dt)

@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from oracle_cache import kept_run
 
 from fto_fmi.errors import ParameterError
 from fto_fmi.robots import Planar2Link
@@ -32,8 +33,9 @@ def energy(robot: Planar2Link, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
 
 def test_free_arm_conserves_energy() -> None:
     robot = Planar2Link()
-    run = simulate(robot, duration=3.0, dt=1e-3, q0=np.array([0.3, 0.2]), qd0=np.array([1.0, -2.0]),
-                   noise=Noise(velocity="sensor"))
+    run = kept_run(__file__, "free-arm", [], lambda: simulate(  # the Python plant's run, kept (oracle_cache)
+        robot, duration=3.0, dt=1e-3, q0=np.array([0.3, 0.2]), qd0=np.array([1.0, -2.0]),
+        noise=Noise(velocity="sensor")))
     e = energy(robot, run.q, run.qd)
     swing = np.ptp(run.qd)
     assert swing > 5  # it really swings
