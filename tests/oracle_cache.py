@@ -14,7 +14,10 @@ A Python-plant run (:func:`fto_fmi.sim.arm.simulate`, :meth:`Scenario.run_python
   and the machine's architecture.
 
 Any change to one of them runs the plant again; otherwise the test compares the C plant against the very
-arrays the Python plant gives for these sources and inputs, made by an earlier run on this machine.
+arrays the Python plant gives for these sources and inputs, made by an earlier run on this machine. The
+CPU-feature setting is in the entry's name too, so a run under one setting does not replace the other's
+(``.ci/run``'s second pass, ``NPY_DISABLE_CPU_FEATURES=X86_V3``, makes its own runs once and the next default
+``make test`` still finds its own: :func:`run_cache.built_once` removes only the stale entries of one name).
 ``FTO_TESTS_NO_ORACLE_CACHE=1`` runs the Python plant every time.
 """
 
@@ -23,6 +26,7 @@ from __future__ import annotations
 import os
 import pickle
 import platform
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TypeVar
@@ -39,12 +43,13 @@ def kept_run(test_file: str, name: str, parts: Sequence[str], make: Callable[[],
     if os.environ.get(NO_CACHE_ENV):
         return make()
     module = Path(test_file)
-    description = [module.read_text(encoding="utf-8"), *parts,
-                   f"NPY_DISABLE_CPU_FEATURES={os.environ.get('NPY_DISABLE_CPU_FEATURES', '')}",
+    features = os.environ.get("NPY_DISABLE_CPU_FEATURES", "")
+    description = [module.read_text(encoding="utf-8"), *parts, f"NPY_DISABLE_CPU_FEATURES={features}",
                    platform.machine()]
 
     def build(folder: Path) -> None:
         (folder / "run.pickle").write_bytes(pickle.dumps(make(), protocol=pickle.HIGHEST_PROTOCOL))
 
-    folder = built_once(f"oracle-{module.stem}-{name}", description, build)
+    setting = re.sub(r"[^A-Za-z0-9_]+", "_", features) or "default"  # a name's part: letters, digits, _
+    folder = built_once(f"oracle-{module.stem}-{name}-npy_{setting}", description, build)
     return pickle.loads((folder / "run.pickle").read_bytes())  # type: ignore[no-any-return]

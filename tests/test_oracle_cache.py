@@ -52,3 +52,22 @@ def test_other_parts_an_edited_module_or_the_switch_run_the_plant_again(module: 
     monkeypatch.setenv(oracle_cache.NO_CACHE_ENV, "1")
     assert oracle_cache.kept_run(str(module), "v", ["seed 1"], make) == 5   # never kept
     assert oracle_cache.kept_run(str(module), "v", ["seed 1"], make) == 6
+
+
+def test_each_numpy_kernel_setting_keeps_its_own_run(module: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """.ci/run's two passes (default kernels, then NPY_DISABLE_CPU_FEATURES=X86_V3) each make their runs once;
+    the next run under either setting reuses its own instead of the other's having replaced it."""
+    calls = []
+
+    def make() -> str:
+        calls.append(1)
+        return f"{os.environ.get('NPY_DISABLE_CPU_FEATURES', '')}#{len(calls)}"
+
+    for setting in ("", "X86_V3", "", "X86_V3", "AVX512F, AVX2"):
+        monkeypatch.setenv("NPY_DISABLE_CPU_FEATURES", setting)
+        got = oracle_cache.kept_run(str(module), "v", ["seed 0"], make)
+        assert got.split("#")[0] == setting  # never the other setting's run
+    assert len(calls) == 3  # one per setting
+    builds = sorted(p.name.rsplit("-", 1)[0] for p in (module.parent / "builds").iterdir() if p.is_dir())
+    assert builds == ["oracle-test_some_oracle-v-npy_AVX512F_AVX2", "oracle-test_some_oracle-v-npy_X86_V3",
+                      "oracle-test_some_oracle-v-npy_default"]
