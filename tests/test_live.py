@@ -537,3 +537,42 @@ def test_a_failing_cycle_is_counted_and_the_listener_goes_on(db, monkeypatch) ->
             li.on_message_received(f)
     assert li.counters.processing_errors == 1 and li.counters.estimates == 9
     assert li.last_error == "FloatingPointError: boom" and li.counters.bus_errors == 0
+
+
+@pytest.mark.parametrize("wait", ["select", "recv"])
+def test_transmitter_idle_wait_reads_every_frame_others_sent_in_order(wait: str) -> None:
+    """Both idle waits of the arm hand on_receive every frame that passes its filter, in order: frames of one
+    datagram held in the bus's own buffer after the first is read (the descriptor no longer shows them) and
+    single frames, with the filtered-out ones (estimates) skipped; the select wait selects on the descriptor."""
+    from fto_fmi.live.udp_loopback import UdpLoopbackBus, unused_channel
+
+    channel = unused_channel()
+    arm = UdpLoopbackBus(channel, preserve_timestamps=True)
+    peer = UdpLoopbackBus(channel)
+    try:
+        arm.set_filters([{"can_id": 0x100, "can_mask": 0x7FF, "extended": False}])
+        burst = [can.Message(arbitration_id=i, data=[k], is_extended_id=False)
+                 for k, i in enumerate((0x100, 0x7F0, 0x100, 0x100))]
+        peer.send_many(burst)  # one datagram: three wanted frames and an estimate between them
+        for k in range(3):
+            peer.send(can.Message(arbitration_id=0x7F0 if k == 1 else 0x100, data=[10 + k], is_extended_id=False))
+        got: list[bytes] = []
+        cycles = [[can.Message(arbitration_id=0x200, data=[j], is_extended_id=False)] for j in range(40)]
+        tx = Transmitter(arm, cycles, 2e-3, on_receive=lambda m: got.append(bytes(m.data)), wait=wait)
+        assert (tx._fd is not None) == (wait == "select")
+        stats = tx.run()
+        assert stats.cycles == 40 and stats.frames == 40
+        assert got == [bytes([0]), bytes([2]), bytes([3]), bytes([10]), bytes([12])]
+        assert stats.received == 5
+    finally:
+        arm.shutdown()
+        peer.shutdown()
+
+
+def test_transmitter_rejects_an_unknown_idle_wait(db) -> None:  # noqa: ANN001
+    bus = can.Bus(interface="virtual", channel="w")
+    try:
+        with pytest.raises(Exception, match="wait must be one of"):
+            Transmitter(bus, [[]], 1e-3, wait="spin")
+    finally:
+        bus.shutdown()

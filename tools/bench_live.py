@@ -16,11 +16,20 @@ arrived, not frames in flight when the listener was stopped). The CPU time of ea
 listener, the bridge; ``getrusage`` of the children) is reported, and the listener's per cycle, which over
 the bridge includes python-can-remote's client. Both the frame clock and the grid
 clock (``listen --rate``) can be measured in one run (``--clocks frames,grid``); the ratio printed is p99 /
-goal. The load average is reported with the figures. The last line is one JSON object.
+goal. The load average is reported with the figures. CPU per bus-second (``cpu_s_per_bus_s``: each
+process's CPU-s over the seconds of cycles sent; the listener's and the bridge's include their start and the
+listener's ``--stop-when-idle`` wait) is what a robot PC pays to run them.
+
+``--compare`` runs each interface twice in one sitting, sim-arm waiting between cycles the old way
+(``--idle-wait recv``: python-can's ``recv`` until the cycle is due, the alarm filter only in the arm) and the
+new way (``select`` on the bus's descriptor; on ``remote`` the alarm filter also in the bridge, which then does
+not relay the listener's estimates to the arm), and prints the CPU-s per bus-second of each process, old / new.
+The last line is one JSON object.
 
     .venv/bin/python tools/bench_live.py --seconds 60
     .venv/bin/python tools/bench_live.py --robot panda --clocks frames --seconds 60
     .venv/bin/python tools/bench_live.py --robot panda --clocks frames --interface udp_loopback,remote
+    .venv/bin/python tools/bench_live.py --seconds 10 --clocks frames --interface udp_loopback,remote --compare
 """
 
 from __future__ import annotations
@@ -88,10 +97,13 @@ def _bus(interface: str) -> Iterator[str]:
 
 
 def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
-             robot: str = "planar2", interface: str = "udp_loopback") -> dict[str, object]:
-    """One sim-arm → bus → listen run; the listener's summary and the transmitter's counts."""
+             robot: str = "planar2", interface: str = "udp_loopback", idle_wait: str = "select",
+             send: bool = False) -> dict[str, object]:
+    """One sim-arm → bus → listen run; the listener's summary and the transmitter's counts. ``idle_wait``:
+    sim-arm's ``--idle-wait``; ``send``: the listener sends its estimates and alarms back (``listen --send``,
+    as the cross-process tests run it)."""
     scenario, robot_args = ROBOTS[robot]
-    extra = (["--rate", str(rate)] if clock == "grid" else []) + robot_args
+    extra = (["--rate", str(rate)] if clock == "grid" else []) + robot_args + (["--send"] if send else [])
     load = [os.getloadavg()[0]]
     cpu0 = _children_cpu()
     with _bus(interface) as channel:
@@ -105,7 +117,7 @@ def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
             _wait_for(out_path, "listen: ", listener, 60)
             try:
                 subprocess.run(_cli("sim-arm", "-i", interface, "-c", channel, "--scenario", scenario, "--loop",
-                                    "--duration", str(seconds), "--rate", str(rate),
+                                    "--duration", str(seconds), "--rate", str(rate), "--idle-wait", idle_wait,
                                     "--summary", str(work / f"sim-{clock}.json")),
                                check=True, capture_output=True, timeout=SIM_LIMIT_FACTOR * seconds + 120)
             except subprocess.TimeoutExpired:  # the arm fell so far behind that it never finished: a result too
@@ -145,7 +157,10 @@ def run_once(seconds: float, rate: float, clock: str, observer: str, work: Path,
             "load_avg_1min": [round(x, 2) for x in load],
             "drained": drained, "drain_s": round(drain_s, 2), "sim_arm_elapsed_s": round(sent["elapsed_s"], 2),
             "listener_duration_s": round(float(got["listener"].get("duration_s") or 0.0), 2),
+            "idle_wait": idle_wait, "listener_sends": send,
             "cpu_s": {"sim_arm": round(cpu_sim, 2), "listener": round(cpu_listener, 2), "bridge": round(cpu_bridge, 2)},
+            "cpu_s_per_bus_s": {"sim_arm": round(cpu_sim / seconds, 3), "listener": round(cpu_listener / seconds, 3),
+                                "bridge": round(cpu_bridge / seconds, 3)},
             "listener_cpu_us_per_cycle": round(cpu_listener / max(1, got["listener"]["estimates"]) * 1e6, 1),
             "sim_arm_cpu_us_per_cycle": round(cpu_sim / max(1, sent["cycles"]) * 1e6, 1),
             "detection_delays_ms": [None if d is None else round(d * 1e3, 1) for d in delays],
@@ -165,21 +180,29 @@ def main() -> int:
     parser.add_argument("--interface", default="udp_loopback",
                         help="bus(es), comma-separated, run one after the other: udp_loopback (the project's "
                              "hub-less loopback bus, default) or remote (python-can-remote's bridge)")
+    parser.add_argument("--compare", action="store_true",
+                        help="each interface with sim-arm's old idle wait (recv) and the new one (select), "
+                             "CPU-s per bus-second old / new")
+    parser.add_argument("--send", action="store_true",
+                        help="the listener sends estimates and alarms back (listen --send), as the tests run it")
     args = parser.parse_args()
     interfaces = [i.strip() for i in args.interface.split(",") if i.strip()]
     if not interfaces or any(i not in INTERFACES for i in interfaces):
         parser.error(f"--interface: choose from {', '.join(INTERFACES)}, got {args.interface!r}")
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench_live.") as tmp:
-        for interface, clock in [(i, c.strip()) for i in interfaces for c in args.clocks.split(",") if c.strip()]:
-            res = run_once(args.seconds, args.rate, clock, args.observer, Path(tmp), args.robot, interface)
+        waits = ("recv", "select") if args.compare else ("select",)
+        for interface, clock, wait in [(i, c.strip(), w) for i in interfaces for c in args.clocks.split(",")
+                                       if c.strip() for w in waits]:
+            res = run_once(args.seconds, args.rate, clock, args.observer, Path(tmp), args.robot, interface, wait,
+                           args.send)
             runs.append(res)
             if "error" in res:
                 print(f"[{interface} {clock}] {res['error']}; load {res['load_avg_1min']}", flush=True)
                 continue
             lat = res["latency"]
             lag = res["lag"] or {}
-            print(f"[{interface} {clock}] frames sent {res['frames_sent']}, lost {res['frames_lost']}, dropped cycles "
+            print(f"[{interface} {clock} idle-wait {wait}] frames sent {res['frames_sent']}, lost {res['frames_lost']}, dropped cycles "
                   f"{res['dropped_cycles']} (kernel drops {res['rx_overflows']}); latency receive->estimate p50 "
                   f"{lat['p50_ms']} ms, p99 "  # type: ignore[index]
                   f"{lat['p99_ms']} ms, max {lat['max_ms']} ms; p99/goal = "  # type: ignore[index]
@@ -188,7 +211,7 @@ def main() -> int:
                   f"false alarms {res['false_alarms']}; "
                   f"lag behind the bus p50 {lag.get('p50_ms')} ms, p99 {lag.get('p99_ms')} ms, max "  # type: ignore[union-attr]
                   f"{lag.get('max_ms')} ms; read everything {res['drain_s']} s after the arm stopped; CPU s "
-                  f"{res['cpu_s']}, listener {res['listener_cpu_us_per_cycle']} µs/cycle, sim-arm "
+                  f"{res['cpu_s']} ({res['cpu_s_per_bus_s']} per bus-second), listener {res['listener_cpu_us_per_cycle']} µs/cycle, sim-arm "
                   f"{res['sim_arm_cpu_us_per_cycle']} µs/cycle; load "
                   f"{res['load_avg_1min']}",  # type: ignore[union-attr]
                   flush=True)
@@ -198,8 +221,21 @@ def main() -> int:
     else:
         ok = all("error" not in r and r["frames_lost"] == 0 and r["latency"]["p99_ms"] <= GOAL_P99_MS
                  for r in runs)  # type: ignore[index]
+    ratios = {}
+    if args.compare:  # old / new CPU per bus-second, per interface and clock, per process
+        for old in (r for r in runs if r.get("idle_wait") == "recv" and "error" not in r):
+            new = next((r for r in runs if r.get("idle_wait") == "select" and "error" not in r
+                        and r["interface"] == old["interface"] and r["clock"] == old["clock"]), None)
+            if new is None:
+                continue
+            a, b = old["cpu_s_per_bus_s"], new["cpu_s_per_bus_s"]  # type: ignore[index]
+            key = f"{old['interface']}/{old['clock']}"
+            ratios[key] = {p: (round(a[p] / b[p], 3) if b[p] > 0 else None) for p in a}  # type: ignore[index]
+            ratios[key]["total"] = round(sum(a.values()) / max(1e-9, sum(b.values())), 3)  # type: ignore[union-attr]
+            print(f"[{key}] CPU-s per bus-second old (recv) {a} -> new (select) {b}; old/new {ratios[key]}; "
+                  f"load {old['load_avg_1min']} / {new['load_avg_1min']}", flush=True)
     print(json.dumps({"bench": "live", "robot": args.robot, "interfaces": interfaces, "seconds": args.seconds,
-                      "rate_hz": args.rate,
+                      "rate_hz": args.rate, "compare": args.compare, "cpu_ratio_old_over_new": ratios,
                       "goal_p99_ms": GOAL_P99_MS, "goal_lag_p99_ms": GOAL_LAG_P99_MS, "runs": runs,
                       "goal_met": ok}))
     return 0

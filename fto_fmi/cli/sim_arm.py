@@ -59,6 +59,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
                         "%(default)s (2-link scenarios)")
     p.add_argument("--reflex-on", choices=REFLEX_TRIGGERS, default="collision",
                    help="alarm state (or above) that starts the reflex, default %(default)s")
+    from ..live.transmitter import WAITS
+
+    # how the arm waits between cycles (the old way, "recv", kept for tools/bench_live.py --compare)
+    p.add_argument("--idle-wait", choices=WAITS, default="select", help=argparse.SUPPRESS)
     p.add_argument("--dbc", metavar="FILE", help="DBC of the protocol (default: the packaged arm.dbc)")
     p.add_argument("--summary", metavar="FILE", help="write the transmit counts as JSON")
     add_result_options(p, "the transmit counts (as --summary writes them)")
@@ -100,12 +104,17 @@ def run(args: argparse.Namespace) -> int:
         # the loopback bridge's virtual bus (and the udp_loopback bus) keep the arm's stamps (each cycle's sample
         # time): a stall of this machine then delays frames but does not bend the time a listener estimates on
         args.bus_kwargs = {**(getattr(args, "bus_kwargs", None) or {}), "preserve_timestamps": True}
+    alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
+    # the arm reads only the listener's alarm frames (a SocketCAN bus filters in the kernel: estimates
+    # sent back at the cycle rate cost the arm nothing)
+    only_alarms = [{"can_id": alarm_id, "can_mask": 0x7FF, "extended": False}]
+    if getattr(args, "interface", None) == "remote" and args.idle_wait == "select":
+        # python-can-remote's server opens its bus with the client's config: with the filter in it, the bridge
+        # filters too and never relays the estimates (1 frame a cycle) to the arm, which would only drop them
+        args.bus_kwargs = {**(getattr(args, "bus_kwargs", None) or {}), "can_filters": only_alarms}
     bus = bus_opener(args)()  # opened first: a listener's announcement during the simulation is kept
     try:
-        alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
-        # the arm reads only the listener's alarm frames (a SocketCAN bus filters in the kernel: estimates
-        # sent back at the cycle rate cost the arm nothing)
-        bus.set_filters([{"can_id": alarm_id, "can_mask": 0x7FF, "extended": False}])
+        bus.set_filters(only_alarms)
         fd = bool(getattr(args, "fd", False))  # a CAN FD bus: the same 8-byte payloads, bit-rate switch
         plant: PlantCycles | None = None
         cycles: PlantCycles | list[list[can.Message]]
@@ -133,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         retry = RETRY_FOR if args.queue_retry is None else args.queue_retry
         stats = Transmitter(bus, cycles, scenario.dt, retry_for=retry,
-                            on_receive=None if plant is None else plant.on_frame).run(
+                            on_receive=None if plant is None else plant.on_frame, wait=args.idle_wait).run(
             args.duration if args.loop else None, args.loop, stop)
     finally:
         bus.shutdown()

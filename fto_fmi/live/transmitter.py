@@ -22,6 +22,7 @@ in one call.
 from __future__ import annotations
 
 import errno
+import select
 import threading
 import time
 from collections.abc import Callable
@@ -40,6 +41,9 @@ from .socketcan import is_queue_full
 
 #: Default seconds a frame is retried while the transmit queue is full, and the pause between tries.
 RETRY_FOR, RETRY_PAUSE = 0.5, 2e-4
+
+#: How the transmitter waits for the next cycle (see :class:`Transmitter`).
+WAITS = ("select", "recv")
 
 #: Every scenario sim-arm can play: the planar arm's and the n-DOF ones (e.g. ``panda_collision``).
 SCENARIO_NAMES: tuple[str, ...] = (*SCENARIOS, *NLINK_SCENARIOS)
@@ -126,13 +130,22 @@ class Transmitter:
     ``cycles`` is a sequence of frame lists: pre-encoded (a list) or made when cycle i is asked for
     (:class:`~fto_fmi.live.arm_cycles.PlantCycles`: asked in order, ``cycles[0]`` again on each loop).
     ``on_receive`` gets every frame read from the bus — while waiting for the next cycle, and (so a late arm
-    still hears alarms at once) before each cycle that is already due."""
+    still hears alarms at once) before each cycle that is already due.
+
+    ``wait``: how the arm waits for the next cycle while it drains the bus — ``"select"`` (default): one
+    ``select`` on the bus's descriptor until the cycle is due, the bus read only when something arrived (the
+    bus's own buffer emptied first), so an idle bus costs one system call a cycle and no Python receive path;
+    ``"recv"``: ``bus.recv(time left)`` until due (python-can's receive loop each cycle: ~35 µs of CPU more
+    per 1 ms cycle on this machine, ``tools/bench_live.py --compare``). ``"select"`` needs the real clock and a
+    bus with a descriptor (``fileno()``); without one it waits the ``"recv"`` way."""
 
     def __init__(self, bus: can.BusABC, cycles: list[list[can.Message]], period: float, *,
                  clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep, drain: bool = True,
                  retry_for: float = RETRY_FOR, retry_pause: float = RETRY_PAUSE,
-                 on_receive: Callable[[can.Message], None] | None = None) -> None:
+                 on_receive: Callable[[can.Message], None] | None = None, wait: str = "select") -> None:
+        if wait not in WAITS:
+            raise ParameterError(f"sim-arm: wait must be one of {', '.join(WAITS)}, got {wait!r}")
         if not cycles:
             raise ParameterError("sim-arm: nothing to send (the scenario has no samples)")
         if not (np.isfinite(period) and period > 0):
@@ -153,6 +166,13 @@ class Transmitter:
         self.last_error: str | None = None
         #: the bus's one-call cycle send (:meth:`BatchedSocketcanBus.send_many`), where it has one
         self._many: Callable[[list[can.Message]], int] | None = getattr(bus, "send_many", None)
+        #: the bus's descriptor the idle wait selects on (None: wait in bus.recv)
+        self._fd: int | None = None
+        if wait == "select" and drain and clock is time.monotonic:
+            self._fd = _descriptor(bus)
+        #: frames may wait in the bus's own buffer (read since the bus last said it held none): the
+        #: descriptor alone does not show them
+        self._buffered = True
 
     def run(self, duration: float | None = None, loop: bool = False,
             stop: threading.Event | None = None) -> TransmitStats:
@@ -255,6 +275,9 @@ class Transmitter:
         if not self.drain:
             self.sleep(due - self.clock())
             return
+        if self._fd is not None:
+            self._idle_select(due, self._fd)
+            return
         while (left := due - self.clock()) > 0:
             try:
                 msg = self.bus.recv(left)
@@ -262,9 +285,39 @@ class Transmitter:
                 self.sleep(max(0.0, due - self.clock()))
                 return
             if msg is not None:
-                self.stats.received += 1
-                if self.on_receive is not None:
-                    self.on_receive(msg)
+                self._received(msg)
+
+    def _idle_select(self, due: float, fd: int) -> None:
+        """:meth:`_idle` by ``select`` on the bus's descriptor: the bus is read (without waiting) only when
+        the descriptor is readable or frames may still be in the bus's own buffer, until it says it holds
+        none; a frame arriving meanwhile wakes the wait at once, as ``recv`` would."""
+        clock, bus = self.clock, self.bus
+        while (left := due - clock()) > 0:
+            if self._buffered:
+                try:
+                    msg = bus.recv(0.0)
+                except can.CanError:
+                    self.sleep(max(0.0, due - clock()))
+                    return
+                if msg is None:
+                    self._buffered = False
+                else:
+                    self._received(msg)
+                continue
+            try:
+                ready = select.select((fd,), (), (), left)[0]
+            except (OSError, ValueError):  # the descriptor went away: the bus's own wait tells why
+                self._fd = None
+                self._buffered = True
+                self._idle(due)
+                return
+            if ready:
+                self._buffered = True
+
+    def _received(self, msg: can.Message) -> None:
+        self.stats.received += 1
+        if self.on_receive is not None:
+            self.on_receive(msg)
 
     def _poll(self, most: int = 64) -> None:
         """Read (without waiting) up to ``most`` frames already received, for ``on_receive``."""
@@ -275,6 +328,16 @@ class Transmitter:
             except can.CanError:
                 return
             if msg is None:
+                self._buffered = False
                 return
             self.stats.received += 1
             self.on_receive(msg)
+
+
+def _descriptor(bus: can.BusABC) -> int | None:
+    """The bus's file descriptor for ``select`` (None: it has none, e.g. python-can's ``virtual`` bus)."""
+    try:
+        fd = bus.fileno()
+    except (NotImplementedError, AttributeError, OSError, ValueError):
+        return None
+    return fd if isinstance(fd, int) and fd >= 0 else None
