@@ -576,3 +576,33 @@ def test_transmitter_rejects_an_unknown_idle_wait(db) -> None:  # noqa: ANN001
             Transmitter(bus, [[]], 1e-3, wait="spin")
     finally:
         bus.shutdown()
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7, 8])
+def test_fast_estimate_and_truth_frames_equal_the_cantools_ones(db, n: int) -> None:  # noqa: ANN001
+    """The grouped encoder the listener sends its estimates with (and the arm its truth) gives the frames of
+    protocol.estimate_frames / truth_frames field for field and byte for byte: random values, values beyond
+    the signals' ranges (saturated), zeros, tiny and negative values; a non-finite value is refused by both."""
+    from fto_fmi.live.fast_frames import GroupedEncoder
+    from fto_fmi.live.protocol import ESTIMATE_MESSAGES, estimate_frames
+
+    rng = np.random.default_rng(n)
+    rows = [rng.normal(0.0, 30.0, n), rng.uniform(-1e6, 1e6, n), np.zeros(n), np.full(n, -1e-9),
+            np.linspace(-500.0, 500.0, n), *rng.normal(0.0, 2.0, (20, n))]
+    cases = [(GroupedEncoder(db, ESTIMATE_MESSAGES, "tau_ext", n), estimate_frames),
+             (GroupedEncoder(db, ("ARM_TRUTH_A", "ARM_TRUTH_B"), "tau_d", n), truth_frames)]
+    fields = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame", "channel",
+              "dlc", "data", "is_fd", "is_rx", "bitrate_switch", "error_state_indicator")
+    for encoder, oracle in cases:
+        for k, row in enumerate(rows):
+            fast, slow = encoder.frames(12.5 + k * 1e-3, row), oracle(db, 12.5 + k * 1e-3, row)
+            assert len(fast) == len(slow) == (n + 3) // 4
+            for a, b in zip(fast, slow, strict=True):
+                assert {f: getattr(a, f) for f in fields} == {f: getattr(b, f) for f in fields}
+                assert type(a.data) is type(b.data) is bytearray
+        bad = np.zeros(n)
+        bad[-1] = np.nan
+        with pytest.raises(Exception, match="not finite"):
+            encoder.frames(0.0, bad)
+        with pytest.raises(Exception, match="not finite"):
+            oracle(db, 0.0, bad)

@@ -16,6 +16,9 @@ Both paths that stay callable run side by side in this one process:
 Figures: best of ``--repeat`` runs of process CPU time / cycles (µs), the generic/fast ratio, one sample from
 Python through the C core (``StreamingEstimator.step`` through the CPython-API step and through ctypes, their
 ratio, and each bare call; CPU µs; checked bit-identical on 2000 random samples), and the load average.
+The estimate frames a listener sends back every cycle (``listen --send``) are timed both ways too: through
+cantools (``protocol.estimate_frames``, the way before) and through the grouped encoder the listener uses now
+(``fast_frames.GroupedEncoder``), CPU µs per cycle, their ratio, the frames checked equal.
 Goal: ≤ 200 µs per Panda cycle, ≤ 5 µs per C sample call. The last line is one JSON object.
 
     .venv/bin/python tools/bench_listener_cpu.py --seconds 4
@@ -117,6 +120,31 @@ def sample_call_us(robot: Any, observers: Any, n_calls: int = 20000, rounds: int
     return {name: b / n_calls * 1e6 for name, b in best.items()}
 
 
+def estimate_frames_us(db: Any, n: int, n_calls: int = 4000, rounds: int = 3) -> dict[str, object]:
+    """CPU µs of one cycle's estimate frames for ``n`` joints: ``cantools`` (``protocol.estimate_frames``) and
+    ``fast`` (``GroupedEncoder``), best of ``rounds`` interleaved rounds; ``same``: equal frames on every call."""
+    from fto_fmi.live.fast_frames import GroupedEncoder
+    from fto_fmi.live.protocol import ESTIMATE_MESSAGES, estimate_frames
+
+    rows = np.random.default_rng(2).normal(0, 5.0, (n_calls, n))
+    encoder = GroupedEncoder(db, ESTIMATE_MESSAGES, "tau_ext", n)
+    calls = {"cantools": lambda k: estimate_frames(db, k * PERIOD, rows[k]),
+             "fast": lambda k: encoder.frames(k * PERIOD, rows[k])}
+    best = dict.fromkeys(calls, np.inf)
+    for _ in range(rounds):
+        for name, call in calls.items():
+            t0 = time.process_time()
+            for k in range(n_calls):
+                call(k)
+            best[name] = min(best[name], time.process_time() - t0)
+    same = all([(m.arbitration_id, bytes(m.data), m.timestamp, m.dlc) for m in calls["fast"](k)]
+               == [(m.arbitration_id, bytes(m.data), m.timestamp, m.dlc) for m in calls["cantools"](k)]
+               for k in range(0, n_calls, 7))
+    return {"cantools_us": round(best["cantools"] / n_calls * 1e6, 2),
+            "fast_us": round(best["fast"] / n_calls * 1e6, 2),
+            "ratio": round(best["cantools"] / best["fast"], 2), "same_frames": same}
+
+
 def same_estimates(robot: Any, observers: Any, n_samples: int = 2000) -> bool:
     """Whether the CPython-API and the ctypes step give bit-identical estimates on the same random samples."""
     rng = np.random.default_rng(1)
@@ -147,6 +175,7 @@ def main() -> int:
         same = all(fast_li.counters.estimates == li.counters.estimates and all(
             np.array_equal(fast_li.last[k], li.last[k]) for k in fast_li.last) for li in (ct_li, slow_li))
         calls = sample_call_us(robot, observers)
+        send = estimate_frames_us(db, robot.n)
         cycles = fast_li.counters.estimates
         res = {"cycles": cycles, "frames_per_cycle": round(len(frames) / cycles, 2),
                "fast_us_per_cycle": round(fast_us, 1), "fast_ctypes_us_per_cycle": round(ct_us, 1),
@@ -155,6 +184,8 @@ def main() -> int:
                "one_sample_ctypes_call_us": round(calls["ctypes"], 2),
                "sample_call_ratio": round(calls["ctypes"] / calls["capi"], 2),
                "bare_c_call_us": round(calls["capi_bare"], 2), "bare_ctypes_call_us": round(calls["ctypes_bare"], 2),
+               "estimate_frames_us_cantools": send["cantools_us"], "estimate_frames_us_fast": send["fast_us"],
+               "estimate_frames_ratio": send["ratio"], "estimate_frames_same": send["same_frames"],
                "same_last_estimate": same, "capi_equals_ctypes": same_estimates(robot, observers),
                "load_avg_1min": round((load_before + os.getloadavg()[0]) / 2, 2)}
         results[name] = res
@@ -162,7 +193,9 @@ def main() -> int:
               f"µs/cycle (ratio {slow_us / fast_us:.2f}); one sample from Python: CPython-API step "
               f"{calls['capi']:.2f} µs, ctypes {calls['ctypes']:.2f} µs (ratio {res['sample_call_ratio']}; bare "
               f"calls {calls['capi_bare']:.2f} / {calls['ctypes_bare']:.2f} µs); bit-identical "
-              f"{res['capi_equals_ctypes']}; load {res['load_avg_1min']}", flush=True)
+              f"{res['capi_equals_ctypes']}; estimate frames to send: cantools {send['cantools_us']} µs, fast "
+              f"{send['fast_us']} µs a cycle (ratio {send['ratio']}, same {send['same_frames']}); "
+              f"load {res['load_avg_1min']}", flush=True)
     panda = results.get("panda")
     goal = None if panda is None else bool(panda["fast_us_per_cycle"] <= GOAL_PANDA_US  # type: ignore[operator]
                                            and panda["one_sample_c_call_us"] <= GOAL_SAMPLE_US)  # type: ignore[operator]

@@ -202,7 +202,9 @@ def main() -> int:
                 continue
             lat = res["latency"]
             lag = res["lag"] or {}
-            print(f"[{interface} {clock} idle-wait {wait}] frames sent {res['frames_sent']}, lost {res['frames_lost']}, dropped cycles "
+            print(f"[{interface} {clock} idle-wait {wait}] frames sent {res['frames_sent']}, "
+                  f"lost {res['frames_lost']}, "
+                  f"dropped cycles "
                   f"{res['dropped_cycles']} (kernel drops {res['rx_overflows']}); latency receive->estimate p50 "
                   f"{lat['p50_ms']} ms, p99 "  # type: ignore[index]
                   f"{lat['p99_ms']} ms, max {lat['max_ms']} ms; p99/goal = "  # type: ignore[index]
@@ -211,7 +213,8 @@ def main() -> int:
                   f"false alarms {res['false_alarms']}; "
                   f"lag behind the bus p50 {lag.get('p50_ms')} ms, p99 {lag.get('p99_ms')} ms, max "  # type: ignore[union-attr]
                   f"{lag.get('max_ms')} ms; read everything {res['drain_s']} s after the arm stopped; CPU s "
-                  f"{res['cpu_s']} ({res['cpu_s_per_bus_s']} per bus-second), listener {res['listener_cpu_us_per_cycle']} µs/cycle, sim-arm "
+                  f"{res['cpu_s']} ({res['cpu_s_per_bus_s']} per bus-second), listener "
+                  f"{res['listener_cpu_us_per_cycle']} µs/cycle, sim-arm "
                   f"{res['sim_arm_cpu_us_per_cycle']} µs/cycle; load "
                   f"{res['load_avg_1min']}",  # type: ignore[union-attr]
                   flush=True)

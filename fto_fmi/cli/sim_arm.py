@@ -28,6 +28,7 @@ from ._common import add_result_options, emit, output_file, positive
 
 if TYPE_CHECKING:
     import can
+    from can.typechecking import CanFilter
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -107,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
     # the arm reads only the listener's alarm frames (a SocketCAN bus filters in the kernel: estimates
     # sent back at the cycle rate cost the arm nothing)
-    only_alarms = [{"can_id": alarm_id, "can_mask": 0x7FF, "extended": False}]
+    only_alarms: list[CanFilter] = [{"can_id": alarm_id, "can_mask": 0x7FF, "extended": False}]
     if getattr(args, "interface", None) == "remote" and args.idle_wait == "select":
         # python-can-remote's server opens its bus with the client's config: with the filter in it, the bridge
         # filters too and never relays the estimates (1 frame a cycle) to the arm, which would only drop them

@@ -18,18 +18,16 @@ One reflex per run; a new loop starts without one.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import can
 
-from ..can.arm import PER_GROUP, feedback_message_name
+from ..can.arm import feedback_message_name
 from ..errors import ParameterError
 from ..sim.c_plant import REFLEXES, CPlant
 from ..sim.scenarios import Scenario
-from .frame_packer import shift_packer
+from .fast_frames import GroupedEncoder, message_codec
 from .messages import new_message
 from .protocol import ALARM_STATES, decode_alarm
 
@@ -60,74 +58,25 @@ class Reflex:
         return asdict(self)
 
 
-def _packer(msg: Any) -> Any:
-    """``values → payload`` of a plain (not multiplexed, not container) DBC message: what cantools'
-    ``encode(values, scaling=True, strict=False)`` does — each signal's own conversion to its raw value, the
-    message's compiled bit layouts for both byte orders OR-ed — without its per-call checks and dispatch; the
-    message's own ``encode`` for anything else."""
-    codec = getattr(msg, "_codecs", None)
-    if msg.is_container or not codec or codec.get("multiplexers") or "formats" not in codec:
-        return lambda values: msg.encode(values, scaling=True, strict=False)
-    signals = [(sig.name, sig.conversion.numeric_scaled_to_raw) for sig in codec["signals"]]
-    big, little = codec["formats"].big_endian.pack, codec["formats"].little_endian.pack
-    length = int(msg.length)
-    from_bytes = int.from_bytes
-
-    def pack(values: dict[str, float]) -> bytes:
-        raw = {name: to_raw(values[name]) for name, to_raw in signals}
-        return (from_bytes(big(raw), "big") | from_bytes(little(raw), "little")).to_bytes(length, "big")
-
-    return pack
-
-
 class _CycleEncoder:
     """The frames :func:`~fto_fmi.live.protocol.truth_frames` + :func:`~fto_fmi.live.protocol.feedback_frames`
     make, byte for byte (values clamped to each signal's range the same way), with the messages, ranges and
-    constant signals (motor id, temperature, error code, unused truth slots) worked out once: each message is
-    packed by integer shifts (:func:`~fto_fmi.live.frame_packer.shift_packer`, checked against cantools when
-    it is made), or by cantools' compiled layout where that does not fit, so a cycle is encoded in real time."""
+    constant signals (motor id, temperature, error code, unused truth slots) worked out once
+    (:mod:`fto_fmi.live.fast_frames`), so a cycle is encoded in real time."""
 
     def __init__(self, db: Any, n: int, truth: bool) -> None:
         self.feedback = [db.get_message_by_name(feedback_message_name(j)) for j in range(n)]
-        self.truth = ([db.get_message_by_name(name) for name in ("ARM_TRUTH_A", "ARM_TRUTH_B")[:(n + 3) // 4]]
-                      if truth else [])
+        self._truth = GroupedEncoder(db, ("ARM_TRUTH_A", "ARM_TRUTH_B"), "tau_d", n) if truth else None
+        self.truth = [] if self._truth is None else self._truth.messages
         self.n = n
-        self._feedback = [self._codec(msg, ("position", "velocity", "torque"),
-                                      {"motor_id": float(j + 1), "temperature": 30.0, "error": 0.0})
+        self._feedback = [message_codec(msg, ("position", "velocity", "torque"),
+                                        {"motor_id": float(j + 1), "temperature": 30.0, "error": 0.0})
                           for j, msg in enumerate(self.feedback)]
-        names = [[f"tau_d_{g * PER_GROUP + i + 1}" for i in range(PER_GROUP)] for g in range(len(self.truth))]
-        self._truth = [self._codec(msg, names[g][:max(0, min(PER_GROUP, n - g * PER_GROUP))],
-                                   {name: 0.0 for name in names[g][max(0, n - g * PER_GROUP):]})
-                       for g, msg in enumerate(self.truth)]
-
-    @staticmethod
-    def _codec(msg: Any, dynamic: Sequence[str], constants: dict[str, float]) -> tuple[int, bool, int, Any]:
-        """(frame id, extended, DLC, ``values of dynamic → payload``) of one message."""
-        pack = shift_packer(msg, dynamic, constants)
-        if pack is None:  # cantools' compiled layout, the values clamped here
-            limits = [(-math.inf if s.minimum is None else s.minimum, math.inf if s.maximum is None else s.maximum)
-                      for s in (next(x for x in msg.signals if x.name == name) for name in dynamic)]
-            packed = _packer(msg)
-
-            def pack(values: Sequence[float]) -> bytes:
-                row = dict(constants)
-                for name, v, (lo, hi) in zip(dynamic, values, limits, strict=True):
-                    if not math.isfinite(v):
-                        raise ParameterError(f"{msg.name}.{name}: value {v} is not finite")
-                    row[name] = min(max(v, lo), hi)
-                return bytes(packed(row))
-        return int(msg.frame_id), bool(msg.is_extended_frame), int(msg.length), pack
 
     def frames(self, t: float, q: Any, qd: Any, tau: Any, tau_d: Any) -> list[can.Message]:
         """The cycle's frames (truth first, then feedback per joint), stamped ``t`` (s); q, q̇, τ, τ_d: [n]."""
-        out = []
         t = float(t)
-        if self._truth:
-            d = [float(x) for x in tau_d]
-            for g, (frame_id, extended, dlc, pack) in enumerate(self._truth):
-                out.append(new_message(t, frame_id, extended, False, False, None, dlc,
-                                       bytearray(pack(d[g * PER_GROUP:min(self.n, (g + 1) * PER_GROUP)])),
-                                       False, True, False, False))
+        out = [] if self._truth is None else self._truth.frames(t, tau_d)
         q, qd, tau = (x.tolist() if hasattr(x, "tolist") else [float(v) for v in x] for x in (q, qd, tau))
         for (frame_id, extended, dlc, pack), row in zip(self._feedback, zip(q, qd, tau, strict=True), strict=True):
             out.append(new_message(t, frame_id, extended, False, False, None, dlc, bytearray(pack(row)),

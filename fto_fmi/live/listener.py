@@ -54,8 +54,9 @@ from ..errors import CoreError, FtoError, SampleError
 from ..pipeline import RESETTLE, StreamingEstimator
 from ..plausibility import StreamMonitor
 from .assembler import Cycle, CycleAssembler
+from .fast_frames import GroupedEncoder
 from .lag import MAX_LAG, LagMeter, LatencyStats
-from .protocol import alarm_frame, estimate_frames
+from .protocol import ESTIMATE_MESSAGES, alarm_frame
 from .timeline import event_timeline
 
 #: Reference |τ_d| (N·m) above which the truth counts as a collision episode when scoring detection.
@@ -197,6 +198,7 @@ class LiveEstimator(can.Listener):
         self.bus_failed = threading.Event()
         self.last_error: str | None = None
         self._alarm_counter = 0
+        self._estimate_encoder: GroupedEncoder | None = None
         self._prev_q: np.ndarray | None = None
         self._prev_t: float | None = None
         self._blank_until = -np.inf  # s: samples before it re-settle after a reset (detection off)
@@ -344,12 +346,21 @@ class LiveEstimator(can.Listener):
         for ev in changed:
             self._on_event(ev)
         if self.send and self.bus is not None:
-            self._send(estimate_frames(self.assembler.db, now, primary))
+            self._send(self._estimate_frames(now, primary))
         if self.recorder is not None:
             self.recorder.write_cycle(t, q, qd, tau, None if cycle.tau_ext_ref is None
                                       else cycle.tau_ext_ref[order], est)
         if self.on_estimate is not None:
             self.on_estimate(t, est)
+
+    def _estimate_frames(self, t: float, tau_ext: np.ndarray) -> list[can.Message]:
+        """:func:`~fto_fmi.live.protocol.estimate_frames` of the estimate (N·m, [n]) at ``t`` (s), byte for byte,
+        through an encoder made at the first estimate (:mod:`fto_fmi.live.fast_frames`)."""
+        encoder = self._estimate_encoder
+        if encoder is None or encoder.n != len(tau_ext):
+            encoder = self._estimate_encoder = GroupedEncoder(self.assembler.db, ESTIMATE_MESSAGES, "tau_ext",
+                                                              len(tau_ext))
+        return encoder.frames(t, tau_ext)
 
     def _lag_changed(self, t: float, change: str) -> None:
         """The lag went above its limit (warn: alarms from now on are unreliable) or back below half of it."""

@@ -109,10 +109,13 @@ def truth_frames(db: Database, t: float, tau_d: np.ndarray) -> list[can.Message]
     return _grouped_frames(db, t, tau_d, ("ARM_TRUTH_A", "ARM_TRUTH_B"), "tau_d", "truth_frames")
 
 
+#: The messages of the estimate, PER_GROUP joints each.
+ESTIMATE_MESSAGES = ("FTO_ESTIMATE_A", "FTO_ESTIMATE_B")
+
+
 def estimate_frames(db: Database, t: float, tau_ext: np.ndarray) -> list[can.Message]:
     """Estimated τ̂_ext (N·m, [n]) as ``FTO_ESTIMATE_A`` (+ ``_B`` when n > 4), stamped t (s)."""
-    return _grouped_frames(db, t, tau_ext, ("FTO_ESTIMATE_A", "FTO_ESTIMATE_B"), "tau_ext",
-                           "estimate_frames")
+    return _grouped_frames(db, t, tau_ext, ESTIMATE_MESSAGES, "tau_ext", "estimate_frames")
 
 
 def alarm_frame(db: Database, t: float, state: str, joint: int | None = None, peak: float = 0.0,
