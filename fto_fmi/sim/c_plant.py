@@ -184,6 +184,7 @@ class CPlant:
         self._rng = _rng(seed)
         self._chunk = max(1, int(chunk))
         self._dev = np.empty((0, self._m))
+        self._rows: ctypes.Array | None = None  # type: ignore[type-arg]  # self._dev's rows, for C
         self._row = 0
         self._state = ctypes.create_string_buffer(int(lib.fto_plant_size()))
         self._msg = ctypes.create_string_buffer(core.MSG_LEN)
@@ -195,15 +196,18 @@ class CPlant:
                self._msg, "plant")
         lib.fto_plant_output(self._state, byref(self.out))
 
-    def _next_dev(self) -> ctypes._Pointer | None:  # type: ignore[name-defined]
+    def _next_dev(self) -> ctypes.Array | None:  # type: ignore[type-arg]
+        """The next row of deviates, as a ctypes array over the chunk's memory (an array of c_double passes
+        for a double pointer; indexing it costs far less than a cast per sample)."""
         if self._m == 0:
             return None
         if self._row >= len(self._dev):
             self._dev = np.ascontiguousarray(self._rng.standard_normal((self._chunk, self._m)))
+            self._rows = (c_double * self._m * self._chunk).from_buffer(self._dev)
             self._row = 0
-        row = self._dev[self._row]
+        row = self._rows[self._row]
         self._row += 1
-        return _dptr(row)
+        return row
 
     def advance(self) -> PlantOut:
         """Integrate over [t_k, t_k + dt] and compute sample k + 1 (returned, also in :attr:`out`)."""
