@@ -203,8 +203,9 @@ class CPlant:
             return None
         if self._row >= len(self._dev):
             self._dev = np.ascontiguousarray(self._rng.standard_normal((self._chunk, self._m)))
-            self._rows = (c_double * self._m * self._chunk).from_buffer(self._dev)
+            self._rows = (c_double * self._m * self._chunk).from_buffer(self._dev)  # type: ignore[arg-type]
             self._row = 0
+        assert self._rows is not None
         row = self._rows[self._row]
         self._row += 1
         return row
