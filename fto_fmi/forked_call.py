@@ -16,7 +16,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from typing import Generic, TypeVar
+from typing import Generic, NoReturn, TypeVar, cast
 
 T = TypeVar("T")
 #: Seconds a cancelled child has to unwind after SIGTERM before it is killed.
@@ -50,7 +50,7 @@ class ForkedCall(Generic[T]):
         if not isinstance(outcome, _Done):
             raise RuntimeError(f"the child process of {getattr(self._fn, '__name__', 'a call')} ended with status "
                                f"{self._status} and no result")
-        return outcome.value  # type: ignore[no-any-return]
+        return cast(T, outcome.value)  # the child pickled fn()'s own result
 
     def cancel(self, grace: float = CANCEL_GRACE) -> None:
         """Stop the child (the caller failed): SIGTERM, which the child turns into KeyboardInterrupt (it
@@ -89,7 +89,7 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def _gone() -> object:
+def _gone() -> NoReturn:
     raise RuntimeError("the forked call's result was already collected")
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from .errors import ParameterError, SampleError
 from .observers import Observer, ReferenceStream, compute_terms, make_observer
 from .observers.discrete import check_max_step
-from .observers.terms import ObserverTerms, terms_from_arrays
+from .observers.terms import Family, ObserverTerms, terms_from_arrays
 from .robots.base import RobotModel
 from .sample_step import MAX_OBSERVERS, SampleStep, c_terms_of
 from .samples import JointSamples
@@ -147,7 +147,7 @@ LOOKAHEAD = 2
 
 
 def _run_in_threads(samples: JointSamples, robot: RobotModel, observers: Sequence[Observer], streams: Sequence,
-                    families: set[str], out: dict[str, np.ndarray], spans: Sequence[tuple[int, int]],
+                    families: set[Family], out: dict[str, np.ndarray], spans: Sequence[tuple[int, int]],
                     resets: set[int], progress: Callable[[int], None] | None) -> None:
     """The compiled core's observers over every chunk, each in a thread of its own that takes the chunks in
     order (the core releases the GIL: the observers run side by side, and the robot terms of the next

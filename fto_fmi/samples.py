@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -151,7 +151,7 @@ class JointSamples:
     def take(self, index: np.ndarray | slice) -> JointSamples:
         """Samples at ``index`` (a slice or integer array along time)."""
         ref = None if self.tau_ext_ref is None else self.tau_ext_ref[index]
-        fields = {"t": self.t[index], "q": self.q[index], "qd": self.qd[index], "tau": self.tau[index],
+        fields: dict[str, Any] = {"t": self.t[index], "q": self.q[index], "qd": self.qd[index], "tau": self.tau[index],
                   "tau_ext_ref": ref}
         if isinstance(index, slice) and (index.step is None or index.step > 0) and fields["t"].size:
             return self._derived(**fields)  # a forward slice of checked rows: nothing new to check

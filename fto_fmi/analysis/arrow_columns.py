@@ -7,7 +7,7 @@ their buffers (``pyarrow.Array.from_buffers``), with None as null.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -40,6 +40,6 @@ def column(pa: Any, values: Sequence[object], type_: Any) -> Any:
     return pa.Array.from_buffers(type_, n, [bitmap, pa.py_buffer(data)])
 
 
-def table(pa: Any, columns: dict[str, Sequence[object]], schema: Any) -> Any:
+def table(pa: Any, columns: Mapping[str, Sequence[object]], schema: Any) -> Any:
     """An Arrow table of ``schema`` from column name → values (every schema field present)."""
     return pa.Table.from_arrays([column(pa, columns[f.name], f.type) for f in schema], schema=schema)

@@ -30,7 +30,8 @@ LOG_SUFFIXES = frozenset({".mcap", ".zstd", ".zst", ".db3", ".log", ".asc", ".bl
 def _bare(path: Path) -> tuple[str, str]:
     """(the name without its log suffixes, those suffixes joined by "_" without dots): "a.mcap.zstd" →
     ("a", "mcap_zstd")."""
-    name, removed = path.name, []
+    name = path.name
+    removed: list[str] = []
     while Path(name).suffix.lower() in LOG_SUFFIXES and Path(name).stem:
         removed.insert(0, Path(name).suffix[1:])
         name = Path(name).stem

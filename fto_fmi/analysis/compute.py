@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -106,7 +107,7 @@ def read_samples(path: str | Path, options: AnalyzeOptions) -> JointSamples:
     [start, end] s."""
     from ..logs import open_log  # imported on use: the readers pull in mcap / can / cantools
 
-    can_options = {} if options.rate is None else {"period": 1.0 / options.rate}
+    can_options: dict[str, Any] = {} if options.rate is None else {"period": 1.0 / options.rate}
     samples = open_log(str(path), topic=options.topic, joint_map=options.joint_map, dbc=options.dbc,
                        allow_truncated=options.allow_truncated, joints=options.joints,
                        clock=None if options.clock == "auto" else options.clock, max_gap=options.max_gap,

@@ -276,7 +276,9 @@ def _field_plan(cls: type) -> tuple[tuple[str, str, bool, bool], ...]:
 def _fields_dict(obj: object, reference: bool) -> dict[str, Any]:
     """The dataclass ``obj`` as :func:`to_json_data` lays it out one level deep (values left to orjson)."""
     out: dict[str, Any] = {}
-    for attr, key, ref_only, omit_none in _field_plan(type(obj)):
+    # (the ignores here and in from_json_data: a class is hashable, but mypy checks a type[...] argument of an
+    # lru_cache function against Hashable through the unbound object.__hash__ and rejects it)
+    for attr, key, ref_only, omit_none in _field_plan(type(obj)):  # type: ignore[arg-type]
         value = getattr(obj, attr)
         if (ref_only and not reference) or (omit_none and value is None):
             continue
@@ -403,7 +405,7 @@ def _type_hints(cls: type) -> dict[str, Any]:
 
 def from_json_data(cls: type[T], data: dict[str, Any]) -> T:
     """An instance of the dataclass ``cls`` from its :func:`to_json_data` form (missing fields: defaults)."""
-    hints = _type_hints(cls)
+    hints = _type_hints(cls)  # type: ignore[arg-type]  # (see _fields_dict)
     kwargs = {}
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]  # T is a dataclass (not expressible)
         key = _json_name(f)

@@ -316,11 +316,11 @@ class CycleAssembler:
         #: the fast path of the trigger of edge "closes" (compiled, not multiplexed): (extractor, length, stream)
         self._trigger_route: tuple[Extractor, int, _Stream] | None = None
         if self._trigger_key is not None and not self._opens:
-            fast = self.decoders.get(self._trigger_key)
+            trigger_extract = self.decoders.get(self._trigger_key)
             known = self._ids.get(self._trigger_key)
             stream = streams.get((self._trigger_key[0], self._trigger_key[1], None))
-            if fast is not None and known is not None and known[1] is None and stream is not None:
-                self._trigger_route = (fast, int(known[0].length), stream)
+            if trigger_extract is not None and known is not None and known[1] is None and stream is not None:
+                self._trigger_route = (trigger_extract, int(known[0].length), stream)
         #: mode trigger/closes with ``fast``: feed takes a routed frame inline and a tick every source sent is
         #: formed in one pass (:meth:`_close_fast`)
         self._closes_fast = self.fast and self._closes
@@ -375,6 +375,9 @@ class CycleAssembler:
     # ------------------------------------------------------------------ public
     def feed(self, msg: Any) -> list[Cycle]:
         """Take one frame (a ``can.Message``); return the samples it completed (usually none or one)."""
+        stream: _Stream | None  # None in the slow path until the frame's stream is found
+        values: dict[str, float] | None
+        fast: Extractor | None
         c = self.counters
         c.frames += 1
         if msg.is_error_frame:
@@ -552,6 +555,7 @@ class CycleAssembler:
             stream.pending = [(ts, values)]
             return []
         mode = self._mode
+        k: int | None  # the sample's tick (None: off the time grid)
         if stream is self._ref and mode == "counter":
             self._note_period(ts)
         if mode == "counter":
@@ -722,6 +726,7 @@ class CycleAssembler:
         does with every frame there: no hold, nothing missing), any other goes through :meth:`_decide`."""
         self._lost_ticks = 0
         first = ts
+        cycle: Cycle | None  # _decide may hold the tick back
         taken: list[tuple[_Stream, float, dict[str, float]]] = []
         # (what _remember keeps besides the history — last_tick and steps, a source's stride — is read only
         # by _due and _max_age of the other modes: not kept here)

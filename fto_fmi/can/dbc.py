@@ -70,7 +70,7 @@ def _parse(paths: Sequence[Path]) -> Database:
             else:
                 before = {(m.frame_id, bool(m.is_extended_frame)) for m in db.messages}
                 names = {m.name for m in db.messages}
-                more = cantools.database.load_file(str(p), database_format="dbc", strict=True)
+                more: Database = cantools.database.load_file(str(p), database_format="dbc", strict=True)
                 clash = [m.name for m in more.messages if m.name in names
                          or (m.frame_id, bool(m.is_extended_frame)) in before]
                 if clash:

@@ -117,9 +117,9 @@ def _function(fields: Sequence[_Field], use_lo: bool, use_hi: bool, name: str) -
         lines.append("    hi = int.from_bytes(data, 'big')")
     lines.append(f"    return {{{items}}}")
     src = "\n".join(lines) + "\n"
-    space = dict(_NAMESPACE)
+    space: dict[str, Any] = dict(_NAMESPACE)
     exec(compile(src, f"<fastdecode {name}>", "exec"), space)  # noqa: S102 - source built from DBC numbers only
-    return space[name]  # type: ignore[no-any-return]
+    return space[name]
 
 
 def compile_message(message: Any, wanted: Iterable[str]) -> Extractor | None:

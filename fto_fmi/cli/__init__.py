@@ -10,7 +10,7 @@ import signal
 import sys
 from collections.abc import Sequence
 from types import FrameType
-from typing import NoReturn
+from typing import NoReturn, cast
 
 from .. import __version__
 from ..errors import FtoError
@@ -63,7 +63,9 @@ def build_parser() -> Parser:
     parser = Parser(prog="fto-fmi", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, action=LazySubParsers)
+    # (action=LazySubParsers: argparse makes the action an instance of it; typeshed says _SubParsersAction)
+    sub = cast(LazySubParsers, parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                                     action=LazySubParsers))
     sub.finish = _finish_command
     declare_all(sub)  # each command's module is imported when it is used: see commands.py
     return parser

@@ -27,8 +27,9 @@ from ._bus import add_bus_arguments, bus_opener
 from ._common import add_result_options, emit, output_file, positive
 
 if TYPE_CHECKING:
-    import can
     from can.typechecking import CanFilter
+
+    from ..live.transmitter import FrameCycles
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -118,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         bus.set_filters(only_alarms)
         fd = bool(getattr(args, "fd", False))  # a CAN FD bus: the same 8-byte payloads, bit-rate switch
         plant: PlantCycles | None = None
-        cycles: PlantCycles | list[list[can.Message]]
+        cycles: FrameCycles
         if isinstance(scenario, Scenario):
             cycles = plant = PlantCycles(db, scenario, args.seed, truth=not args.no_truth, reflex=args.reflex,
                                          reflex_on=args.reflex_on, fd=fd)

@@ -27,7 +27,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, Protocol
 
 import can
 import numpy as np
@@ -124,6 +124,15 @@ class TransmitStats:
         return asdict(self)
 
 
+class FrameCycles(Protocol):
+    """What :class:`Transmitter` sends: cycle i's frame list by index, and how many cycles there are (a list,
+    or :class:`~fto_fmi.live.arm_cycles.PlantCycles` / ``RobotCycles`` making each cycle when asked)."""
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, i: int, /) -> list[can.Message]: ...
+
+
 class Transmitter:
     """Send ``cycles`` on ``bus`` every ``period`` s against a monotonic clock.
 
@@ -139,7 +148,7 @@ class Transmitter:
     per 1 ms cycle on this machine, ``tools/bench_live.py --compare``). ``"select"`` needs the real clock and a
     bus with a descriptor (``fileno()``); without one it waits the ``"recv"`` way."""
 
-    def __init__(self, bus: can.BusABC, cycles: list[list[can.Message]], period: float, *,
+    def __init__(self, bus: can.BusABC, cycles: FrameCycles, period: float, *,
                  clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep, drain: bool = True,
                  retry_for: float = RETRY_FOR, retry_pause: float = RETRY_PAUSE,

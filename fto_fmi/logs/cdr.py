@@ -15,6 +15,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Literal
 
 import numpy as np
 
@@ -212,7 +213,7 @@ class _RecordView:
     costs ~40x a word's on equal strings.)"""
 
     dtype: np.dtype
-    checks: tuple[tuple[str, object], ...]  #: (field, template value) of every structural run
+    checks: tuple[tuple[str, np.generic], ...]  #: (field, template value) of every structural run
     arrays: tuple[str | None, ...]          #: field of position, velocity, effort (None: empty)
 
 
@@ -221,7 +222,7 @@ def _record_view(template: bytes, structural: bytes, offsets: tuple[int, ...], c
                  little_endian: bool) -> _RecordView:
     end = "<" if little_endian else ">"
     names, formats, at = ["sec", "nsec"], [end + "i4", end + "u4"], [4, 8]
-    checks: list[tuple[str, object]] = []
+    checks: list[tuple[str, np.generic]] = []
     for lo, hi in _runs_cached(structural):
         width = next(w for w in (8, 4, 2, 1) if w <= hi - lo)
         starts = list(range(lo, hi - width + 1, width))
@@ -229,19 +230,23 @@ def _record_view(template: bytes, structural: bytes, offsets: tuple[int, ...], c
             starts.append(hi - width)  # overlapping the word before it: still every byte compared
         for at_byte in starts:
             fmt, name = f"<u{width}", f"s{at_byte}"
-            names.append(name), formats.append(fmt), at.append(at_byte)
+            names.append(name)
+            formats.append(fmt)
+            at.append(at_byte)
             checks.append((name, np.frombuffer(template, dtype=fmt, count=1, offset=at_byte)[0]))
     arrays: list[str | None] = []
     for k, (off, count) in enumerate(zip(offsets, counts, strict=True)):
         if count:
-            names.append(f"a{k}"), formats.append(f"V{8 * count}"), at.append(off)
+            names.append(f"a{k}")
+            formats.append(f"V{8 * count}")
+            at.append(off)
         arrays.append(f"a{k}" if count else None)
     dtype = np.dtype({"names": names, "formats": formats, "offsets": at, "itemsize": len(template)})
     return _RecordView(dtype, tuple(checks), tuple(arrays))
 
 
 def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
-              runs: list[tuple[int, int, int]] | None | bool = True,
+              runs: list[tuple[int, int, int]] | None | Literal[True] = True,
               out: tuple[np.ndarray, list[np.ndarray]] | None = None
               ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """Decode the B messages of ``layout``'s byte length that start at byte ``starts`` [B] (increasing)
@@ -262,8 +267,8 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
     if runs is True:
         runs = even_runs(starts)
     if runs is None:  # irregular: gather rows [B, size] (one copy), then they are one even run
-        rows = np.ascontiguousarray(buf[starts[:, None] + np.arange(layout.size)])
-        return decode_at(rows.reshape(-1), np.arange(b, dtype=np.int64) * layout.size, layout, out=out)
+        gathered = np.ascontiguousarray(buf[starts[:, None] + np.arange(layout.size)])
+        return decode_at(gathered.reshape(-1), np.arange(b, dtype=np.int64) * layout.size, layout, out=out)
     view = _record_view(layout.template, np.asarray(layout.structural, dtype=np.int64).tobytes(),
                         layout.offsets, layout.counts, layout.little_endian)
     match = np.empty(b, dtype=bool)
@@ -288,9 +293,9 @@ def decode_at(buf: np.ndarray, starts: np.ndarray, layout: Layout,
                 ok &= tmp
         sec[rows] = rec["sec"]
         nsec[rows] = rec["nsec"]
-        for dest, name in zip(raw, view.arrays, strict=True):
-            if dest is not None and name is not None:  # the 8·count bytes as they are
-                dest[rows] = rec[name]
+        for dest, field in zip(raw, view.arrays, strict=True):
+            if dest is not None and field is not None:  # the 8·count bytes as they are
+                dest[rows] = rec[field]
     if not view.checks:
         match[:] = True
     if not layout.little_endian:  # copied as they are: to native byte order

@@ -28,12 +28,13 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from mcap.records import Channel, Schema
 
 from ..errors import LogError, SampleError
-from ..plausibility import findings_from_aggregates
+from ..plausibility import Finding, findings_from_aggregates
 from .assemble import _first_nonfinite
 from .clock import PREFIX_LIMIT, check_clock
 from .gaps import GAP_PERIODS, NAMED, check_max_gap
@@ -318,7 +319,8 @@ class _Marks:
     last: int | None = None
     n: int = 0
     any_nonzero: bool = False
-    zeros: list[list[int | None]] = field(default_factory=list)
+    #: [index (int), step to the next stamp (int; None: not yet known)] per zero step
+    zeros: list[list[Any]] = field(default_factory=list)
     back: list[int] = field(default_factory=list)
     positive: ExactMedian | None = None
 
@@ -421,6 +423,7 @@ def survey(path: str | Path, *, topic: str | None = None, joints: Sequence[str] 
         for i, arr in enumerate((q, qd, tau)):
             sv.frozen[i] &= np.all(arr == sv.first[i], axis=0)
             sv.alive[i] |= np.isfinite(arr).any(axis=0)
+        assert sv.q_min is not None and sv.q_max is not None and sv.q_peak is not None  # set with sv.first
         sv.q_min = np.fmin(sv.q_min, q.min(axis=0))
         sv.q_max = np.fmax(sv.q_max, q.max(axis=0))
         sv.q_peak = np.fmax(sv.q_peak, np.abs(q).max(axis=0))
@@ -449,7 +452,7 @@ class Plan:
     gap: float | None           #: s; a longer interval resets the observers
     reference: bool
     frozen_velocity: list[int]  #: joints (kept indices) whose velocity is replaced by the backward difference
-    findings: list[object]      #: plausibility findings (:class:`~fto_fmi.plausibility.Finding`)
+    findings: list[Finding]     #: plausibility findings
     report: ReadReport
     description: str | None
     kind: str
@@ -603,7 +606,7 @@ def sample_chunks(plan: Plan, rows: int, *, allow_truncated: bool = False) -> It
     aligner = _Aligner(plan.path, truth=plan.reference)
     keep = plan.keep
     gaps = _GapLog()
-    pending: list[tuple[np.ndarray, ...]] = []
+    pending: list[_Pending] = []
     n_pending = 0
     index = 0        # messages selected so far (before the cut)
     kept = 0         # samples emitted or pending (after the cut and duplicates)
@@ -687,8 +690,12 @@ def _magnitude(quantity: str, arr: np.ndarray | None, where: str, record: str, o
         raise SampleError(f"{head} at {record} {offset + int(row)} {rest}") from None
 
 
-def _take(pending: list[tuple[np.ndarray, ...]], m: int, start: int
-          ) -> tuple[SampleChunk, list[tuple[np.ndarray, ...]], int]:
+#: A pending piece: t, q, qd, tau, ref (None: no reference), stamps, log times, resets (global indices).
+_Pending = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, np.ndarray,
+                 np.ndarray]
+
+
+def _take(pending: list[_Pending], m: int, start: int) -> tuple[SampleChunk, list[_Pending], int]:
     """The first ``m`` pending samples (global index ``start`` on) as a chunk; the rest (resets are global
     indices while pending)."""
     parts: list[tuple[np.ndarray | None, ...]] = []
@@ -704,12 +711,14 @@ def _take(pending: list[tuple[np.ndarray, ...]], m: int, start: int
         else:
             cut = slice(0, need)
             parts.append(tuple(None if a is None else a[cut] for a in part[:7]) + (part[7],))
-            rest[0] = tuple(None if a is None else a[need:] for a in part[:7]) + (part[7],)
+            rest[0] = cast(_Pending, tuple(None if a is None else a[need:] for a in part[:7]) + (part[7],))
             need = 0
     cols = [np.concatenate([p[i] for p in parts]) if parts[0][i] is not None else None  # type: ignore[misc]
             for i in range(7)]
     every = np.unique(np.concatenate([p[7] for p in parts]).astype(np.int64))  # type: ignore[misc]
     mine = every[every < start + m] - start
     rest = [p[:7] + (p[7][p[7] >= start + m],) for p in rest]
-    chunk = SampleChunk(start, *cols[:4], cols[4], cols[5], cols[6], mine)  # type: ignore[arg-type]
+    # (the ignore: cols[i] is None only for the ref, i = 4, when the record has none)
+    chunk = SampleChunk(start, cols[0], cols[1], cols[2], cols[3], cols[4], cols[5], cols[6],  # type: ignore[arg-type]
+                        mine)
     return chunk, rest, sum(p[0].size for p in rest)

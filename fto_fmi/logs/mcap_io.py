@@ -109,7 +109,7 @@ def _zstd_compressor(level: int, params: Mapping[str, int | str] | None) -> Any:
 
     if params is None:
         return zstandard.ZstdCompressor(level=level)
-    kw = {k: v for k, v in params.items() if k != "strategy"}
+    kw: dict[str, Any] = {k: v for k, v in params.items() if k != "strategy"}
     if "strategy" in params:
         kw["strategy"] = getattr(zstandard, f"STRATEGY_{str(params['strategy']).upper()}")
     return zstandard.ZstdCompressor(compression_params=zstandard.ZstdCompressionParameters(**kw))
@@ -511,7 +511,8 @@ class McapWriter:
     def _flush_chunk(self) -> None:
         if not self._pieces:
             return
-        raw: Any = self._pieces[0] if len(self._pieces) == 1 else b"".join(self._pieces)
+        # (the ignore: ndarray has the buffer protocol; numpy's stubs declare __buffer__ for Python >= 3.12 only)
+        raw: Any = self._pieces[0] if len(self._pieces) == 1 else b"".join(self._pieces)  # type: ignore[arg-type]
         assert self._c_min is not None and self._c_max is not None
         self._write_chunk(raw, self._c_min, self._c_max, self._index)
         self._reset_chunk()
@@ -553,7 +554,9 @@ class McapWriter:
                 pairs[:, 0], pairs[:, 1] = t[order], o[order]
             offsets[cid] = self._fh.tell()
             self._fh.write(struct.pack("<BQHI", 0x07, 6 + pairs.nbytes, cid, pairs.nbytes))
-            self._fh.write(pairs)  # written from the array: no copy of the index into bytes
+            # written from the array: no copy of the index into bytes (the ignore: numpy's stubs declare
+            # ndarray.__buffer__ for Python >= 3.12 only)
+            self._fh.write(pairs)  # type: ignore[arg-type]
         self._chunk_index.append(ChunkIndex(
             message_start_time=c_min, message_end_time=c_max, chunk_start_offset=start,
             chunk_length=chunk_length, message_index_offsets=offsets,

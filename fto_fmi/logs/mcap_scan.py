@@ -474,6 +474,7 @@ class McapScanner:
         """The items of the file's records in order; with :attr:`threads`, the next chunks are read ahead
         and decompressed in a thread pool while the current one's items are used (each chunk is still
         checked and yielded in file order, so the first damage met is the error raised, as without)."""
+        step: _Step | None  # None: the steps ran out
         if self.threads <= 0:
             for step in self._steps(fh):
                 yield from self._run(step, None)

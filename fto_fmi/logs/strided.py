@@ -9,6 +9,8 @@ comparison or a copy out of it is one vectorised operation per run and field.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 #: Records changing spacing more often than once per this many are "irregular": gather them instead.
@@ -49,7 +51,7 @@ def strided(buf: np.ndarray, offset: int, count: int, stride: int, dtype: str | 
 
 
 def gather(buf: np.ndarray, starts: np.ndarray, offset: int, dtype: str | np.dtype,
-           runs: list[tuple[int, int, int]] | None | bool = True) -> np.ndarray:
+           runs: list[tuple[int, int, int]] | None | Literal[True] = True) -> np.ndarray:
     """The ``dtype`` item at byte ``starts + offset`` of ``buf`` for every record (a copy, native byte
     order): strided views per even run, or a byte gather when the records are irregular. ``runs``:
     ``even_runs(starts)`` if the caller has it (None: irregular), True to compute it here."""

@@ -9,12 +9,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from ..errors import ParameterError
 from .base import Friction, RigidBodyModel
+
+if TYPE_CHECKING:
+    from ..observers.terms import Family
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,7 @@ class Planar2Link(RigidBodyModel):
         return g
 
     def observer_terms(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-                       families: Sequence[str]) -> Any:
+                       families: Sequence[Family]) -> Any:
         """The observer terms (:class:`~fto_fmi.observers.ObserverTerms`) of ``families`` for [N, 2] arrays:
         one C call to the compiled arm (``fto_arm_terms``, what the FtoObserver FMU and the live listener
         compute, bit for bit); the NumPy term methods above for a subclass or without the compiled core."""
@@ -114,4 +117,4 @@ class Planar2Link(RigidBodyModel):
             except CoreError:
                 cached = None
             self._c_arm = cached
-        return cached  # type: ignore[no-any-return]
+        return cast("tuple[str, Any] | None", cached)  # _c_arm is set above only: arm_target's or None

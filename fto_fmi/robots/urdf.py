@@ -24,13 +24,16 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ..errors import ParameterError, SampleError
 from .base import Friction, RigidBodyModel
 from .params import RobotParams
+
+if TYPE_CHECKING:
+    from ..observers.terms import Family
 
 Backend = Literal["auto", "c", "pinocchio"]
 
@@ -420,7 +423,7 @@ class URDFRobot(RigidBodyModel):
         return self.joint_torque(tau) - t["nle"].reshape(lead + (self.n,)) - self.friction_torque(qd)
 
     def observer_terms(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-                       families: Sequence[str]) -> Any:
+                       families: Sequence[Family]) -> Any:
         """The observer terms (:class:`~fto_fmi.observers.ObserverTerms`) of ``families`` for [N, n] arrays
         (``tau`` the log's effort): one C call on the C backend, else the term methods."""
         if self._c is not None:

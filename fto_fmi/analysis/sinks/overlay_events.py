@@ -10,6 +10,7 @@ encoding each event with ``struct`` on the benchmark log's 3 000 events).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
@@ -22,6 +23,7 @@ _SEC_RANGE = (-(2**31), 2**31 - 1)
 _SEC_AT, _NSEC_AT = 4, 8
 #: float64 values at the end of every payload: onset, end, duration, peak, peak_time.
 _VALUES = 5
+_Values = tuple[float, float, float, float, float]  # what cdr.encode_collision_event takes
 
 
 def collision_event_payloads(stamps_ns: Sequence[int], keys: Sequence[tuple[str, str, int, str]],
@@ -43,9 +45,9 @@ def collision_event_payloads(stamps_ns: Sequence[int], keys: Sequence[tuple[str,
         in_range = (sec[idx] >= _SEC_RANGE[0]) & (sec[idx] <= _SEC_RANGE[1])
         if not in_range.all():  # the encoder's own error (a stamp past 2038 or before 1902)
             i = int(idx[np.argmin(in_range)])
-            cdr.encode_collision_event(int(stamps[i]), observer, joint, joint_index, level,
-                                       tuple(vals[i].tolist()))  # type: ignore[arg-type]
-        template = cdr.encode_collision_event(0, observer, joint, joint_index, level, (0.0,) * _VALUES)
+            row = cast(_Values, tuple(vals[i].tolist()))  # a row of vals: _VALUES floats
+            cdr.encode_collision_event(int(stamps[i]), observer, joint, joint_index, level, row)
+        template = cdr.encode_collision_event(0, observer, joint, joint_index, level, cast(_Values, (0.0,) * _VALUES))
         size = len(template)
         fields = np.dtype({"names": ["sec", "nsec", "values"], "formats": ["<i4", "<u4", ("<f8", (_VALUES,))],
                            "offsets": [_SEC_AT, _NSEC_AT, size - 8 * _VALUES], "itemsize": size})
