@@ -21,9 +21,8 @@ process's CPU-s over the seconds of cycles sent; the listener's and the bridge's
 listener's ``--stop-when-idle`` wait) is what a robot PC pays to run them.
 
 ``--compare`` runs each interface twice in one sitting, sim-arm waiting between cycles the old way
-(``--idle-wait recv``: python-can's ``recv`` until the cycle is due, the alarm filter only in the arm) and the
-new way (``select`` on the bus's descriptor; on ``remote`` the alarm filter also in the bridge, which then does
-not relay the listener's estimates to the arm), and prints the CPU-s per bus-second of each process, old / new.
+(``--idle-wait recv``: python-can's ``recv`` until the cycle is due) and the new way (``select`` on the bus's
+descriptor), and prints the CPU-s per bus-second of each process, old / new.
 The last line is one JSON object.
 
     .venv/bin/python tools/bench_live.py --seconds 60

@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     # the arm reads only the listener's alarm frames (a SocketCAN bus filters in the kernel: estimates
     # sent back at the cycle rate cost the arm nothing)
     only_alarms: list[CanFilter] = [{"can_id": alarm_id, "can_mask": 0x7FF, "extended": False}]
-    if getattr(args, "interface", None) == "remote" and args.idle_wait == "select":
+    if getattr(args, "interface", None) == "remote":
         # python-can-remote's server opens its bus with the client's config: with the filter in it, the bridge
         # filters too and never relays the estimates (1 frame a cycle) to the arm, which would only drop them
         args.bus_kwargs = {**(getattr(args, "bus_kwargs", None) or {}), "can_filters": only_alarms}
