@@ -5,8 +5,10 @@ back by python-can's own readers, ``--json``/``--quiet`` of ``listen`` and ``sim
 ``listen`` runs in process through the CLI (``main``) on python-can's ``virtual`` interface; a thread plays
 the arm: it waits for the listener's announcement (``--send`` puts an ``FTO_ALARM`` frame on the bus when
 it connects) and then sends frames stamped with their sample times (``preserve_timestamps``), as fast as
-the bus takes them. The listener stops by itself once every frame was read (``--stop-when-idle``); every
-wait is bounded.
+the bus takes them. Where the frames form cycles the arm counts the listener's estimate frames (``--send``:
+one ``FTO_ESTIMATE_A`` per cycle, sent after the cycle's last frame was read) and, once every cycle is
+estimated, stops the listener as Ctrl-C does (the ``stop`` event its signal handlers set); where they form
+none the listener stops by itself once the bus stayed quiet (``--stop-when-idle``). Every wait is bounded.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import io
 import json
 import re
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -62,13 +65,18 @@ def _arm_frames(db, runs: int = 2, seconds: float = SECONDS) -> list[can.Message
 
 
 class Arm(threading.Thread):
-    """Sends ``frames`` on a virtual channel once the listener announced itself (bounded wait)."""
+    """Sends ``frames`` on a virtual channel once the listener announced itself (bounded wait); with ``cycles``,
+    then reads the listener's estimate frames until ``cycles`` came (bounded wait) and sets ``done``."""
 
-    def __init__(self, channel: str, frames: list[can.Message], alarm_id: int) -> None:
+    def __init__(self, channel: str, frames: list[can.Message], alarm_id: int, cycles: int | None = None,
+                 estimate_id: int | None = None) -> None:
         super().__init__(daemon=True)
         self.channel, self.frames, self.alarm_id = channel, frames, alarm_id
+        self.cycles, self.estimate_id = cycles, estimate_id
         self.heard = False
         self.sent = 0
+        self.estimates = 0
+        self.done = threading.Event()
 
     def run(self) -> None:
         bus = can.Bus(interface="virtual", channel=self.channel, preserve_timestamps=True)
@@ -78,20 +86,52 @@ class Arm(threading.Thread):
                 for f in self.frames:
                     bus.send(f)
                     self.sent += 1
+                deadline = time.monotonic() + 60.0
+                while self.cycles is not None and self.estimates < self.cycles and time.monotonic() < deadline:
+                    m = bus.recv(0.2)
+                    self.estimates += m is not None and m.arbitration_id == self.estimate_id
         finally:
+            self.done.set()
             bus.shutdown()
 
 
-def _listen(db, capsys, channel: str, frames: list[can.Message], *extra: str) -> tuple[int, str, str]:  # noqa: ANN001
-    """``fto-fmi listen`` on ``channel`` while an :class:`Arm` sends ``frames``; (exit code, stdout, stderr)."""
-    arm = Arm(channel, frames, db.get_message_by_name("FTO_ALARM").frame_id)
-    arm.start()
-    try:
-        rc = main(["listen", "-i", "virtual", "-c", channel, "--send", "--duration", "90", "--stop-when-idle",
-                   "1.5", *extra])
-    finally:
-        arm.join(60)
+@contextlib.contextmanager
+def _listening(db, channel: str, frames: list[can.Message], cycles: int | None) -> Iterator[tuple[Arm, list[str]]]:  # noqa: ANN001
+    """An :class:`Arm` on ``channel`` and the ``listen`` arguments for the ``main`` call made inside: with
+    ``cycles`` the listener is stopped (its ``stop`` event, as Ctrl-C sets it) once the arm counted ``cycles``
+    estimate frames, else it stops after 1.5 s of quiet (``--stop-when-idle``). ``--duration 90`` bounds both."""
+    import fto_fmi.live.listener as live
+
+    arm = Arm(channel, frames, db.get_message_by_name("FTO_ALARM").frame_id, cycles,
+              db.get_message_by_name("FTO_ESTIMATE_A").frame_id)
+    real_run = live.run
+
+    def run(*args, stop: threading.Event, **kwargs):  # noqa: ANN002, ANN003, ANN202 - live.run's own
+        if cycles is not None:
+            threading.Thread(target=lambda: arm.done.wait(120) and stop.set(), daemon=True).start()
+        return real_run(*args, stop=stop, **kwargs)
+
+    argv = ["listen", "-i", "virtual", "-c", channel, "--send", "--duration", "90"]
+    if cycles is None:
+        argv += ["--stop-when-idle", "1.5"]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(live, "run", run)
+        arm.start()
+        try:
+            yield arm, argv
+        finally:
+            arm.join(60)
     assert arm.heard and arm.sent == len(frames), "the arm never heard the listener announce itself"
+    if cycles is not None:
+        assert arm.estimates == cycles, f"{arm.estimates} of {cycles} cycles estimated within 60 s"
+
+
+def _listen(db, capsys, channel: str, frames: list[can.Message], *extra: str,  # noqa: ANN001
+            cycles: int | None = None) -> tuple[int, str, str]:
+    """``fto-fmi listen`` on ``channel`` while an :class:`Arm` sends ``frames`` (``cycles``: see
+    :func:`_listening`); (exit code, stdout, stderr)."""
+    with _listening(db, channel, frames, cycles) as (_, argv):
+        rc = main([*argv, *extra])
     out, err = capsys.readouterr()
     return rc, out, err
 
@@ -115,17 +155,11 @@ def two_runs(db, tmp_path_factory) -> Iterator[dict[str, object]]:  # noqa: ANN0
     tmp = tmp_path_factory.mktemp("two_runs")
     frames = _arm_frames(db)
     out, err = io.StringIO(), io.StringIO()  # capsys is function scoped: the module's run is captured here
-    arm = Arm("console-two-runs", frames, db.get_message_by_name("FTO_ALARM").frame_id)
-    arm.start()
-    try:
+    with _listening(db, "console-two-runs", frames, len(frames) // 3) as (_, argv):
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             # the arm sends faster than real time: a high lag limit keeps lag notes out of the table (mostly)
-            rc = main(["listen", "-i", "virtual", "-c", "console-two-runs", "--send", "--duration", "90",
-                       "--stop-when-idle", "1.5", "--max-lag", "10", "--summary", str(tmp / "s.json"), "--log-frames",
+            rc = main([*argv, "--max-lag", "10", "--summary", str(tmp / "s.json"), "--log-frames",
                        str(tmp / "run.log")])
-    finally:
-        arm.join(60)
-    assert arm.heard and arm.sent == len(frames)
     assert main(["analyze", str(tmp / "run.log"), "--observers", "FTO", "--no-plots", "--no-report",
                  "-o", str(tmp / "analysis")]) == 0
     with open(tmp / "analysis" / "run" / "events.csv", encoding="utf-8") as fh:
@@ -191,7 +225,8 @@ def test_log_frames_in_each_python_can_format_reads_back(db, tmp_path, capsys, s
     store times from the file's start); --json is one JSON object with the summary fields."""
     frames = _arm_frames(db, runs=1, seconds=0.2)
     path = tmp_path / f"frames{suffix}"
-    rc, out, err = _listen(db, capsys, f"console-log{suffix}", frames, "--log-frames", str(path), "--json")
+    rc, out, err = _listen(db, capsys, f"console-log{suffix}", frames, "--log-frames", str(path), "--json",
+                           cycles=len(frames) // 3)
     assert rc == 0, err
     s = json.loads(out)  # stdout is one JSON object: the start line went to stderr
     assert "listen: FTO on" in err and s["frame_log"] == {"path": str(path), "format": suffix, "frames": len(frames),
@@ -323,29 +358,44 @@ def test_sim_arm_json_and_quiet(capsys) -> None:  # noqa: ANN001
 @pytest.mark.timeout(120)
 def test_silence_on_the_remote_bridge_names_its_url(tmp_path: Path) -> None:
     """A listener on the loopback bridge with no arm: after 3 s the hint names the URL and what to check;
-    at the end the warning and exit 3 (a separate process, as a user runs it)."""
+    at the end (SIGTERM once the hint is out, as a user stops it) the warning and exit 3 (a separate
+    process, as a user runs it)."""
     import subprocess
     import sys
+    import time
 
-    from fto_fmi.live.bridge import Bridge
+    from fto_fmi.live.bridge import Bridge, stop_process
 
+    hint = "no frame heard for 3 s on -i remote -c "
     with Bridge(channel="silent", log=tmp_path / "bridge.log") as bridge:
-        proc = subprocess.run([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
-                               "listen", "-i", "remote", "-c", bridge.url, "--duration", "5"],
-                              capture_output=True, text=True, timeout=90)
-    assert proc.returncode == 3, proc.stdout + proc.stderr
-    assert f"no frame heard for 3 s on -i remote -c {bridge.url}" in proc.stderr
-    assert "-c is the bridge's URL" in proc.stderr and "check that the arm is started" in proc.stderr
-    assert f"WARNING: no frame heard on -i remote -c {bridge.url}" in proc.stdout
-    assert "None" not in proc.stdout + proc.stderr
-    assert "virtual bus connects nothing" not in proc.stderr  # the hint is the remote interface's
+        with open(tmp_path / "out", "wb") as out, open(tmp_path / "err", "wb") as err:
+            proc = subprocess.Popen([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
+                                     "listen", "-i", "remote", "-c", bridge.url, "--duration", "60"],
+                                    stdout=out, stderr=err)
+        try:
+            deadline = time.monotonic() + 60
+            # the hint's line, to its end (one print, flushed)
+            while ("the arm sends to the same URL\n" not in (tmp_path / "err").read_text()
+                   and time.monotonic() < deadline and proc.poll() is None):
+                time.sleep(0.05)
+            proc.send_signal(15)
+            assert proc.wait(30) == 3, (tmp_path / "out").read_text() + (tmp_path / "err").read_text()
+        finally:
+            stop_process(proc)
+    stdout, stderr = (tmp_path / "out").read_text(), (tmp_path / "err").read_text()
+    assert f"{hint}{bridge.url}" in stderr
+    assert "-c is the bridge's URL" in stderr and "check that the arm is started" in stderr
+    assert f"WARNING: no frame heard on -i remote -c {bridge.url}" in stdout
+    assert "None" not in stdout + stderr
+    assert "virtual bus connects nothing" not in stderr  # the hint is the remote interface's
 
 
 def test_an_event_still_on_at_exit_says_so(db, capsys) -> None:  # noqa: ANN001
     """The arm stops mid-hit (joint 2's collision at 1.2 s still on at 1.25 s): the event is listed open, with
     no end and the peak so far; the JSON says ``open: true`` and ``end: null``."""
     frames = _arm_frames(db, runs=1, seconds=1.25)
-    rc, out, err = _listen(db, capsys, "console-open", frames, "--max-lag", "10", "--summary", "/dev/null")
+    rc, out, err = _listen(db, capsys, "console-open", frames, "--max-lag", "10", "--summary", "/dev/null",
+                           cycles=len(frames) // 3)
     assert rc == 0, err
     rows = [r for r in _table(out) if len(r) >= 7]
     assert [r[4] for r in rows] == ["contact", "collision"]
@@ -427,7 +477,8 @@ def test_a_frame_log_that_fails_is_one_error_line_after_the_summary(db, tmp_path
 
     monkeypatch.setattr(can.CanutilsLogWriter, "on_message_received", full)
     frames = _arm_frames(db, runs=1, seconds=0.1)
-    rc, out, err = _listen(db, capsys, "console-full", frames, "--log-frames", str(tmp_path / "run.log"))
+    rc, out, err = _listen(db, capsys, "console-full", frames, "--log-frames", str(tmp_path / "run.log"),
+                           cycles=len(frames) // 3)
     assert rc == 2 and f"listen: {tmp_path / 'run.log'} not written: OSError:" in out  # the listener still ran
     assert err.strip().splitlines()[-1].startswith(f"fto-fmi listen: error: --log-frames {tmp_path / 'run.log'}: "
                                                    "writing failed after 0 frames (OSError: [Errno 28] No space")

@@ -122,24 +122,37 @@ def _run_sim_arm_and_listener(tmp_path: Path, interface: str = "remote") -> None
 @pytest.mark.timeout(90)
 def test_listener_reconnects_when_the_bridge_goes_away(tmp_path: Path) -> None:
     """Kill the bridge under a running listener, start it again on the same port: the listener counts the
-    bus error, reconnects with back-off and estimates again."""
+    bus error, reconnects with back-off and estimates again. Every wait is on an event: the listener's
+    announcement (``--send``: an ``FTO_ALARM`` frame at every connect) says it is on the bus, its estimate
+    frames (one ``FTO_ESTIMATE_A`` per cycle) that it read every cycle sent."""
     import can
     import numpy as np
 
     from fto_fmi.live.protocol import load_dbc
-    from fto_fmi.live.transmitter import encode_run
+    from fto_fmi.live.transmitter import encode_run, wait_for_frame
 
     db = load_dbc()
-    k = np.arange(300)
-    cycles = encode_run(db, k * 1e-3, np.tile([0.1, 0.2], (300, 1)), np.zeros((300, 2)), np.ones((300, 2)), None)
+    alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
+    estimate_id = db.get_message_by_name("FTO_ESTIMATE_A").frame_id
+    n = 300
+    k = np.arange(n)
+    cycles = encode_run(db, k * 1e-3, np.tile([0.1, 0.2], (n, 1)), np.zeros((n, 2)), np.ones((n, 2)), None)
 
-    def send_cycles(url: str) -> None:
+    def send_cycles_once_heard(url: str) -> None:
+        """Once the listener announced itself on the bridge at ``url``: the cycles (a 1 ms pause after each),
+        then every cycle's estimate frame back (bounded waits)."""
         bus = can.Bus(interface="remote", channel=url)
         try:
+            assert wait_for_frame(bus, alarm_id, 30.0), f"the listener did not announce itself on {url}"
             for c in cycles:
                 for f in c:
                     bus.send(f)
                 time.sleep(0.001)
+            estimates, deadline = 0, time.monotonic() + 30
+            while estimates < n and time.monotonic() < deadline:
+                m = bus.recv(0.2)
+                estimates += m is not None and m.arbitration_id == estimate_id
+            assert estimates == n, f"{estimates} of {n} cycles estimated within 30 s"
         finally:
             bus.shutdown()
 
@@ -148,27 +161,14 @@ def test_listener_reconnects_when_the_bridge_goes_away(tmp_path: Path) -> None:
     listen_out = tmp_path / "listen.out"
     with open(listen_out, "wb") as out:
         listener = subprocess.Popen(_cli("listen", "-i", "remote", "-c", bridge.url, "--quiet", "--rate", "1000",
-                                         "--summary", str(tmp_path / "s.json"), "--duration", "60"),
+                                         "--send", "--summary", str(tmp_path / "s.json"), "--duration", "60"),
                                     stdout=out, stderr=subprocess.STDOUT)
     second = None
     try:
-        _wait_for_text(listen_out, "listen: FTO on", listener, 30)
-        send_cycles(bridge.url)
-        time.sleep(1.0)          # the frames still in the bridge reach the listener (a loaded machine)
-        bridge.stop()            # the bus goes away
-        time.sleep(1.0)          # the listener retries with back-off meanwhile
-        second = Bridge(channel="arm", port=port).start()
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            time.sleep(0.3)
-            try:
-                send_cycles(second.url)  # cycles reach the listener once it is back
-            except Exception:  # noqa: BLE001 - the bridge may still be starting
-                continue
-            break
-        time.sleep(3.0)          # back-off is at most 5 s; give it a chance, then send once more
-        send_cycles(second.url)
-        time.sleep(1.5)          # as above: the last frames drain through the bridge on a loaded machine
+        send_cycles_once_heard(bridge.url)
+        bridge.stop()            # the bus goes away under the listener
+        second = Bridge(channel="arm", port=port).start()  # back on the same port: the listener reconnects
+        send_cycles_once_heard(second.url)  # (its announcement on the new bridge: it reconnected)
         assert stop_process(listener, timeout=15) == 0, listen_out.read_text()
     finally:
         stop_process(listener)
@@ -177,5 +177,5 @@ def test_listener_reconnects_when_the_bridge_goes_away(tmp_path: Path) -> None:
             second.stop()
     got = json.loads((tmp_path / "s.json").read_text())
     assert got["listener"]["bus_errors"] >= 1 and got["listener"]["reconnects"] >= 1
-    assert got["assembler"]["cycles"] >= 600  # before the outage and after the reconnect
-    assert got["listener"]["resets"] >= 1     # the outage was a gap: observer re-initialised
+    assert got["assembler"]["cycles"] == 2 * n  # before the outage and after the reconnect, every one
+    assert got["listener"]["resets"] >= 1     # the second run started over: observer re-initialised

@@ -51,6 +51,7 @@ class Recorder:
     def __init__(self, url: str, interface: str = "remote") -> None:
         self.bus = can.Bus(interface=interface, channel=url)
         self.frames: list[tuple[int, bytes]] = []
+        self.counts: dict[int, int] = {}  #: frames read so far, by arbitration id
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -60,6 +61,14 @@ class Recorder:
             msg = self.bus.recv(0.1)
             if msg is not None:
                 self.frames.append((msg.arbitration_id, bytes(msg.data)))
+                self.counts[msg.arbitration_id] = self.counts.get(msg.arbitration_id, 0) + 1
+
+    def wait_for(self, arbitration_id: int, count: int, timeout: float) -> int:
+        """Wait until ``count`` frames of ``arbitration_id`` were read (at most ``timeout`` s); how many were."""
+        deadline = time.monotonic() + timeout
+        while self.counts.get(arbitration_id, 0) < count and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return self.counts.get(arbitration_id, 0)
 
     def stop(self) -> None:
         self._stop.set()
@@ -94,6 +103,7 @@ def _retract_reflex_run(tmp_path: Path, interface: str) -> None:
     db = load_dbc()
     alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
     joint1_id = db.get_message_by_name("JOINT1_FEEDBACK").frame_id
+    estimate_id = db.get_message_by_name("FTO_ESTIMATE_A").frame_id
     procs: list[subprocess.Popen] = []  # type: ignore[type-arg]
     with _channel(interface, tmp_path) as url:
         recorder = Recorder(url, interface)
@@ -104,7 +114,7 @@ def _retract_reflex_run(tmp_path: Path, interface: str) -> None:
                 listener = subprocess.Popen(_cli(
                     "listen", "-i", interface, "-c", url, "--rate", str(RATE), "--send", "--quiet",
                     "--contact", "3,3", "--collision", "5,5", "--record", str(tmp_path / "live.mcap"),
-                    "--summary", str(tmp_path / "listen.json"), "--duration", "90", "--stop-when-idle", "2"),
+                    "--summary", str(tmp_path / "listen.json"), "--duration", "90"),
                     stdout=out, stderr=subprocess.STDOUT)
             procs.append(listener)
             sim = subprocess.run(_cli(
@@ -112,7 +122,11 @@ def _retract_reflex_run(tmp_path: Path, interface: str) -> None:
                 "--reflex", "retract", "--summary", str(tmp_path / "sim.json"), "--wait-for-listener", "40"),
                 capture_output=True, text=True, timeout=90)
             assert sim.returncode == 0, sim.stdout + sim.stderr
-            assert listener.wait(timeout=80) == 0, listen_out.read_text()
+            # the listener estimated every cycle once its estimate frames (one FTO_ESTIMATE_A per cycle, sent
+            # after the cycle's last frame was read) are all on the bus: then SIGTERM ends it, as a user does
+            estimated = recorder.wait_for(estimate_id, CYCLES, 80)
+            assert estimated == CYCLES, f"{estimated} of {CYCLES} cycles estimated: {listen_out.read_text()}"
+            assert stop_process(listener, timeout=30) == 0, listen_out.read_text()
         finally:
             for proc in procs:
                 stop_process(proc)

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from ..live.listener import LiveEstimator
     from ..live.listener import run as listen
     from ..live.protocol import load_dbc
-    from ..logs.joint_map import JointMap
+    from ..can.joint_map import JointMap  # (not ..logs.joint_map: the logs package imports its readers, ≈ 0.1 s)
     from ..pipeline import StreamingEstimator, build_observers
     from ..robots.select import robot_from_args
 
