@@ -494,6 +494,57 @@ def test_record_writes_the_overlay_topics_and_reads_back(db, tmp_path) -> None: 
     assert any(e["joint"] == "joint2" and e["level"] == "collision" and 1.2 <= e["onset"] <= 1.22 for e in events)
 
 
+def _record(path, hand_over: int, n: int = 237, events: bool = True, **kwargs):  # noqa: ANN001, ANN202
+    """``n`` cycles and (``events``) a few events, every 61st cycle, so they fall inside hand-over batches,
+    through a :class:`McapRecorder` handing ``hand_over`` cycles at once to its writer; the recorder."""
+    from fto_fmi.live.recorder import McapRecorder
+
+    rec = McapRecorder(path, ("joint1", "joint2"), ["FTO"], hand_over=hand_over, **kwargs)
+    rng = np.random.default_rng(5)
+    for k in range(n):
+        q, qd, tau, ref, est = rng.normal(size=(5, 2))
+        rec.write_cycle(k * 1e-3, q, qd, tau, ref if k % 3 else None, {"FTO": est})
+        if events and k % 61 == 60:
+            rec.write_event(k * 1e-3, {"kind": "observer_reset", "reason": "gap"})
+    return rec
+
+
+def test_recorder_handing_cycles_over_in_batches_writes_the_same_file(tmp_path) -> None:  # noqa: ANN001
+    """Cycles handed to the writer thread 50 at a time (the default) or one by one (the way before): the same
+    MCAP, byte for byte, events in call order among the cycles; nothing dropped."""
+    files = []
+    for hand_over in (1, 50):
+        rec = _record(tmp_path / f"h{hand_over}.mcap", hand_over)
+        rec.close()
+        assert (rec.written, rec.dropped) == (237, 0)
+        files.append((tmp_path / f"h{hand_over}.mcap").read_bytes())
+    assert files[0] == files[1]
+    with pytest.raises(ValueError, match="hand_over must be >= 1"):
+        _record(tmp_path / "bad.mcap", 0)
+
+
+def test_recorder_with_a_full_queue_counts_every_cycle_it_dropped(tmp_path, monkeypatch) -> None:  # noqa: ANN001
+    """A writer that cannot keep up (stalled here): batches that find the queue full are dropped and every
+    cycle of them counted; written + dropped = cycles given."""
+    import threading
+
+    from fto_fmi.live import recorder as recorder_module
+
+    gate = threading.Event()
+    real_flush = recorder_module.McapRecorder._flush
+
+    def stalled(self, cycles):  # noqa: ANN001, ANN202
+        gate.wait(30)
+        return real_flush(self, cycles)
+
+    monkeypatch.setattr(recorder_module.McapRecorder, "_flush", stalled)
+    rec = _record(tmp_path / "full.mcap", 50, n=400, events=False, max_queue=100)  # room for 2 batches
+    gate.set()
+    rec.close()
+    assert rec.dropped >= 150 and rec.dropped % 50 == 0  # the writer holds one batch, the queue two: 5 of 8 lost
+    assert rec.written + rec.dropped == 400
+
+
 def test_robot_may_model_a_subset_of_the_mapped_joints_in_its_own_order(db) -> None:  # noqa: ANN001
     from fto_fmi.errors import SampleError
     from fto_fmi.robots import Planar2Link

@@ -19,6 +19,10 @@ ratio, and each bare call; CPU µs; checked bit-identical on 2000 random samples
 The estimate frames a listener sends back every cycle (``listen --send``) are timed both ways too: through
 cantools (``protocol.estimate_frames``, the way before) and through the grouped encoder the listener uses now
 (``fast_frames.GroupedEncoder``), CPU µs per cycle, their ratio, the frames checked equal.
+The recorder (``listen --record``) is timed both ways too: each cycle handed to its writer thread on its own
+(``McapRecorder(hand_over=1)``, the way before: a queue put, a wake-up of the writer and a hand-over of the
+GIL per cycle) and in batches (the default ``hand_over``), process CPU µs per cycle with the writer's
+encoding (the same both ways), their ratio, the two files checked byte-identical.
 Goal: ≤ 200 µs per Panda cycle, ≤ 5 µs per C sample call. The last line is one JSON object.
 
     .venv/bin/python tools/bench_listener_cpu.py --seconds 4
@@ -31,6 +35,7 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import can
@@ -145,6 +150,37 @@ def estimate_frames_us(db: Any, n: int, n_calls: int = 4000, rounds: int = 3) ->
             "ratio": round(best["cantools"] / best["fast"], 2), "same_frames": same}
 
 
+def recorder_us(n: int, n_cycles: int = 4000, rounds: int = 3) -> dict[str, object]:
+    """Process CPU µs per cycle of ``McapRecorder`` for ``n`` joints and one observer, cycles handed to the
+    writer one by one (``one_by_one``) and in batches (``batched``), best of ``rounds`` interleaved rounds
+    (``write_cycle`` calls and ``close``, the writer thread included); ``same_file``: identical bytes."""
+    import tempfile
+
+    from fto_fmi.live.recorder import HAND_OVER, McapRecorder
+
+    rows = np.random.default_rng(3).normal(0, 1.0, (n_cycles, 5, n))
+    names = tuple(f"joint{k + 1}" for k in range(n))
+    ways = {"one_by_one": 1, "batched": HAND_OVER}
+    best = dict.fromkeys(ways, np.inf)
+    data: dict[str, bytes] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(rounds):
+            for name, hand_over in ways.items():
+                path = Path(tmp) / f"{name}.mcap"
+                t0 = time.process_time()
+                rec = McapRecorder(path, names, ["FTO"], hand_over=hand_over)
+                for k in range(n_cycles):
+                    q, qd, tau, ref, est = rows[k]
+                    rec.write_cycle(k * PERIOD, q, qd, tau, ref, {"FTO": est})
+                rec.close()
+                best[name] = min(best[name], time.process_time() - t0)
+                data[name] = path.read_bytes()
+    return {"one_by_one_us": round(best["one_by_one"] / n_cycles * 1e6, 2),
+            "batched_us": round(best["batched"] / n_cycles * 1e6, 2),
+            "ratio": round(best["one_by_one"] / best["batched"], 2),
+            "same_file": data["one_by_one"] == data["batched"]}
+
+
 def same_estimates(robot: Any, observers: Any, n_samples: int = 2000) -> bool:
     """Whether the CPython-API and the ctypes step give bit-identical estimates on the same random samples."""
     rng = np.random.default_rng(1)
@@ -176,6 +212,7 @@ def main() -> int:
             np.array_equal(fast_li.last[k], li.last[k]) for k in fast_li.last) for li in (ct_li, slow_li))
         calls = sample_call_us(robot, observers)
         send = estimate_frames_us(db, robot.n)
+        record = recorder_us(robot.n)
         cycles = fast_li.counters.estimates
         res = {"cycles": cycles, "frames_per_cycle": round(len(frames) / cycles, 2),
                "fast_us_per_cycle": round(fast_us, 1), "fast_ctypes_us_per_cycle": round(ct_us, 1),
@@ -186,6 +223,9 @@ def main() -> int:
                "bare_c_call_us": round(calls["capi_bare"], 2), "bare_ctypes_call_us": round(calls["ctypes_bare"], 2),
                "estimate_frames_us_cantools": send["cantools_us"], "estimate_frames_us_fast": send["fast_us"],
                "estimate_frames_ratio": send["ratio"], "estimate_frames_same": send["same_frames"],
+               "record_us_per_cycle_one_by_one": record["one_by_one_us"],
+               "record_us_per_cycle_batched": record["batched_us"], "record_ratio": record["ratio"],
+               "record_same_file": record["same_file"],
                "same_last_estimate": same, "capi_equals_ctypes": same_estimates(robot, observers),
                "load_avg_1min": round((load_before + os.getloadavg()[0]) / 2, 2)}
         results[name] = res
@@ -194,7 +234,9 @@ def main() -> int:
               f"{calls['capi']:.2f} µs, ctypes {calls['ctypes']:.2f} µs (ratio {res['sample_call_ratio']}; bare "
               f"calls {calls['capi_bare']:.2f} / {calls['ctypes_bare']:.2f} µs); bit-identical "
               f"{res['capi_equals_ctypes']}; estimate frames to send: cantools {send['cantools_us']} µs, fast "
-              f"{send['fast_us']} µs a cycle (ratio {send['ratio']}, same {send['same_frames']}); "
+              f"{send['fast_us']} µs a cycle (ratio {send['ratio']}, same {send['same_frames']}); recorder: cycles "
+              f"handed over one by one {record['one_by_one_us']} µs, in batches {record['batched_us']} µs a cycle "
+              f"(ratio {record['ratio']}, same file {record['same_file']}); "
               f"load {res['load_avg_1min']}", flush=True)
     panda = results.get("panda")
     goal = None if panda is None else bool(panda["fast_us_per_cycle"] <= GOAL_PANDA_US  # type: ignore[operator]

@@ -9,6 +9,10 @@
 
 Times are the bus clock (ns). Writing happens on a background thread fed through a bounded queue, so the
 estimation thread never waits for the disk; a full queue drops records and counts them (``dropped``).
+Cycles go to that thread in batches of ``hand_over`` (default :data:`HAND_OVER`): one queue put, one
+wake-up of the writer and one hand-over of the GIL per batch instead of per cycle (≈ 5 µs of CPU a cycle
+less, 1.25× cheaper recording: ``tools/bench_listener_cpu.py``); an event first hands over the cycles
+before it, so the file keeps the order of the calls (byte for byte the file of one-by-one hand-overs).
 The file appears under its name only when :meth:`McapRecorder.close` succeeds (the writer is atomic).
 """
 
@@ -27,14 +31,21 @@ from ..logs.mcap_io import GROUND_TRUTH_TOPIC, JOINT_STATES_TOPIC, McapWriter
 #: Topic of the listener's own notes (resets, joint timeouts).
 LISTENER_TOPIC = "/fto/listener"
 _BATCH = 50  # cycles per write: small, so encoding never holds the listener's GIL for long
+#: Cycles handed to the writer thread at once (1: each cycle on its own, the way before).
+HAND_OVER = _BATCH
 
 
 class McapRecorder:
     """Record cycles, estimates and events to ``path`` (see the module docstring); ``t0_ns`` is the bus
-    time of t = 0 s; ``params``: observer parameters for the ``fto_observers`` metadata record."""
+    time of t = 0 s; ``params``: observer parameters for the ``fto_observers`` metadata record; ``max_queue``:
+    cycles (and events) waiting for the writer beyond which records are dropped; ``hand_over``: cycles per
+    hand-over to the writer thread (see the module docstring)."""
 
     def __init__(self, path: str | Path, joint_names: tuple[str, ...], observers: list[str],
-                 params: dict[str, dict[str, object]] | None = None, max_queue: int = 200_000) -> None:
+                 params: dict[str, dict[str, object]] | None = None, max_queue: int = 200_000,
+                 hand_over: int = HAND_OVER) -> None:
+        if hand_over < 1:
+            raise ValueError(f"hand_over must be >= 1 cycle, got {hand_over}")
         self.path = Path(path)
         self.joint_names = tuple(joint_names)
         self.observers = list(observers)
@@ -45,7 +56,10 @@ class McapRecorder:
         if params:
             self._writer.add_metadata("fto_observers", {k: json.dumps(v, sort_keys=True, default=str)
                                                         for k, v in params.items()})
-        self._queue: queue.Queue[tuple[str, object] | None] = queue.Queue(max_queue)
+        self.hand_over = hand_over
+        self._pending: list[tuple] = []  # type: ignore[type-arg]  # cycles not yet handed over
+        self._pending_lock = threading.Lock()  # cycles come from the receive thread, events from any
+        self._queue: queue.Queue[tuple[str, object] | None] = queue.Queue(max(1, max_queue // hand_over))
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._work, name="fto-mcap-recorder", daemon=True)
         self._thread.start()
@@ -54,14 +68,28 @@ class McapRecorder:
     def write_cycle(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                     tau_ext_ref: np.ndarray | None, estimates: dict[str, np.ndarray]) -> None:
         """Queue one cycle (t in s since t0, arrays in the robot's joint order)."""
-        self._put(("cycle", (t, q, qd, tau, tau_ext_ref, {k: np.array(v) for k, v in estimates.items()})))
+        cycle = (t, q, qd, tau, tau_ext_ref, {k: np.array(v) for k, v in estimates.items()})
+        with self._pending_lock:
+            self._pending.append(cycle)
+            if len(self._pending) >= self.hand_over:
+                self._hand_over()
 
     def write_event(self, t: float, event: dict[str, object]) -> None:
         """Queue one listener event (detections are written when they end, with their duration)."""
-        self._put(("event", (t, dict(event))))
+        with self._pending_lock:
+            self._hand_over()  # the cycles before it first
+            self._put(("event", (t, dict(event))))
+
+    def _hand_over(self) -> None:
+        """The pending cycles to the writer as one queue item (the caller holds the lock)."""
+        if self._pending:
+            batch, self._pending = self._pending, []
+            self._put(("cycles", batch), len(batch))
 
     def close(self) -> None:
         """Finish writing and put the file in place (raises if writing failed)."""
+        with self._pending_lock:
+            self._hand_over()
         self._queue.put(None)
         self._thread.join()
         if self._error is not None:
@@ -71,16 +99,18 @@ class McapRecorder:
 
     def abort(self) -> None:
         """Stop writing and leave no file (the run failed)."""
+        with self._pending_lock:
+            self._pending = []
         self._queue.put(None)
         self._thread.join()
         self._writer.abort()
 
     # ---------------------------------------------------------------- internal
-    def _put(self, item: tuple[str, object]) -> None:
+    def _put(self, item: tuple[str, object], records: int = 1) -> None:
         try:
             self._queue.put_nowait(item)
         except queue.Full:
-            self.dropped += 1
+            self.dropped += records
 
     def _work(self) -> None:
         cycles: list[tuple] = []  # type: ignore[type-arg]
@@ -90,11 +120,11 @@ class McapRecorder:
                 if item is None:
                     break
                 kind, payload = item
-                if kind == "cycle":
-                    cycles.append(payload)  # type: ignore[arg-type]
-                    if len(cycles) >= _BATCH:
-                        self._flush(cycles)
-                        cycles = []
+                if kind == "cycles":
+                    cycles.extend(payload)  # type: ignore[arg-type]
+                    while len(cycles) >= _BATCH:
+                        self._flush(cycles[:_BATCH])
+                        cycles = cycles[_BATCH:]
                 else:
                     self._flush(cycles)
                     cycles = []
