@@ -38,7 +38,6 @@ SECONDS = 3.0      #: s of the collision scenario in the main run (both collisio
 IDLE = 1.5         #: s of silence after which each listener stops (every queued frame read first)
 QUEUE_RATE, QUEUE_SECONDS = 500, 0.2   #: the full-queue run: 101 cycles offered at 1500 frames/s …
 BUCKET = "144kbit"  #: … into a queue drained at 18 000 B/s = 250 CAN FD frames (72 B) per second
-AFTER_UP = 1.5  #: s after the interface came back up before the arm's frames are replayed again
 ERROR_FRAMES = {  # cansend frames with CAN_ERR_FLAG (0x20000000) | class bits, linux/can/error.h
     "20000040#0000000000000000": ["bus_off"],
     "20000004#0004000000000000": ["controller"],
@@ -73,12 +72,20 @@ ip -details link show vcan1 > queue-link.txt
 """
 
 _SENDS = "\n".join(f"cansend vcan2 {frame}; sleep 0.05" for frame in ERROR_FRAMES)
+ALARM_ID = 0x080  #: FTO_ALARM of arm.dbc (test_the_alarm_id_is_the_dbcs)
+#: candump on vcan2 until the listener's next FTO_ALARM frame (its announcement at every connect, or its 1 s
+#: heartbeat while connected: either way it reads the bus), bounded
+_HEARD = f"timeout 60 candump -n 1 vcan2,{ALARM_ID:03X}:7FF > /dev/null"
+#: s the listener gets to read the second replay before SIGINT (a count of its estimate frames cannot stand
+#: in: the guest, stalled inside a cycle, may cost the odd cycle, and the count would then never come)
+DRAIN = 2.0
 # the arm's CAN FD frames of the queue run (101 cycles), replayed by canplayer before the interface goes
-# down and again after it came back
+# down and again after it came back; the replays start once the listener announced itself on the bus (at
+# start and after the interface came back: its FTO_ALARM frame), not after a fixed time
 FAULTS = f"""
+{_HEARD} & AP=$!
 {LISTEN.format(itf="vcan2", name="faults").split(" --stop-when-idle")[0]} --fd > faults-listen.out 2>&1 & LP=$!
-n=0; until grep -q "listen: FTO on" faults-listen.out 2>/dev/null || [ $n -ge 1200 ]; do sleep 0.1; n=$((n+1)); done
-sleep 0.5
+wait $AP || exit 20
 canplayer -I cap-queue/candump-*.log vcan2=vcan1 || exit 21
 {_SENDS}
 cangen vcan2 -I 555 -L 8 -n {FOREIGN} -g 1
@@ -88,9 +95,9 @@ ip link set vcan2 down; echo down > faults-down.txt
 canplayer -I cap-queue/candump-*.log vcan2=vcan1 2> faults-replay-down.err; echo $? > faults-replay-down.rc
 sleep 0.5
 ip link set vcan2 up; echo up > faults-up.txt
-sleep {AFTER_UP}
+{_HEARD} || exit 23
 canplayer -I cap-queue/candump-*.log vcan2=vcan1 || exit 22
-sleep 2; kill -INT $LP
+sleep {DRAIN}; kill -INT $LP
 wait $LP; echo $? > faults-listen.rc
 """
 
@@ -271,3 +278,10 @@ def test_error_frames_foreign_frames_and_interface_down_up(guest) -> None:  # no
     assert li["estimates"] == a["cycles"] and a["cycles"] >= 1.5 * cycles, a
     resets = [e for e in got["events"] if e["kind"] == "observer_reset"]
     assert "gap" in [e["reason"] for e in resets] and a["gaps"] >= 1
+
+
+def test_the_alarm_id_is_the_dbcs() -> None:
+    """The ID the faults scenario's candump waits on is the listener's alarm frame."""
+    from fto_fmi.live.protocol import load_dbc
+
+    assert load_dbc().get_message_by_name("FTO_ALARM").frame_id == ALARM_ID

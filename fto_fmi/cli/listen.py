@@ -95,13 +95,13 @@ def _import_before_listening(recording: bool) -> None:
 def run(args: argparse.Namespace) -> int:
     """Open the bus, listen until the duration, Ctrl-C or SIGTERM, print (and write) the summary."""
     from ..atomic import write_text_atomic
+    from ..can.joint_map import JointMap  # (not ..logs.joint_map: the logs package imports its readers, ≈ 0.1 s)
     from ..detect import DetectorConfig, Thresholds
     from ..errors import LogError, ParameterError
     from ..live.assembler import CycleAssembler
     from ..live.listener import LiveEstimator
     from ..live.listener import run as listen
     from ..live.protocol import load_dbc
-    from ..can.joint_map import JointMap  # (not ..logs.joint_map: the logs package imports its readers, ≈ 0.1 s)
     from ..pipeline import StreamingEstimator, build_observers
     from ..robots.select import robot_from_args
 
