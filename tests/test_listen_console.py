@@ -48,6 +48,16 @@ def db():  # noqa: ANN201
     return load_dbc()
 
 
+@pytest.fixture(scope="module")
+def bridge(tmp_path_factory):  # noqa: ANN001, ANN201
+    """One loopback bridge for the module's tests on ``remote`` (each stops its processes before it ends, so
+    none hears another's frames), started once."""
+    from fto_fmi.live.bridge import Bridge
+
+    with Bridge(channel="console", log=tmp_path_factory.mktemp("bridge") / "bridge.log") as started:
+        yield started
+
+
 def _arm_frames(db, runs: int = 2, seconds: float = SECONDS) -> list[can.Message]:  # noqa: ANN001
     """The collision scenario played ``runs`` times back to back (the arm restarts between runs: its
     positions jump back), frames stamped with their sample times on a µs grid."""
@@ -356,7 +366,7 @@ def test_sim_arm_json_and_quiet(capsys) -> None:  # noqa: ANN001
 
 
 @pytest.mark.timeout(120)
-def test_silence_on_the_remote_bridge_names_its_url(tmp_path: Path) -> None:
+def test_silence_on_the_remote_bridge_names_its_url(tmp_path: Path, bridge) -> None:  # noqa: ANN001
     """A listener on the loopback bridge with no arm: after 3 s the hint names the URL and what to check;
     at the end (SIGTERM once the hint is out, as a user stops it) the warning and exit 3 (a separate
     process, as a user runs it)."""
@@ -364,24 +374,23 @@ def test_silence_on_the_remote_bridge_names_its_url(tmp_path: Path) -> None:
     import sys
     import time
 
-    from fto_fmi.live.bridge import Bridge, stop_process
+    from fto_fmi.live.bridge import stop_process
 
     hint = "no frame heard for 3 s on -i remote -c "
-    with Bridge(channel="silent", log=tmp_path / "bridge.log") as bridge:
-        with open(tmp_path / "out", "wb") as out, open(tmp_path / "err", "wb") as err:
-            proc = subprocess.Popen([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
-                                     "listen", "-i", "remote", "-c", bridge.url, "--duration", "60"],
-                                    stdout=out, stderr=err)
-        try:
-            deadline = time.monotonic() + 60
-            # the hint's line, to its end (one print, flushed)
-            while ("the arm sends to the same URL\n" not in (tmp_path / "err").read_text()
-                   and time.monotonic() < deadline and proc.poll() is None):
-                time.sleep(0.05)
-            proc.send_signal(15)
-            assert proc.wait(30) == 3, (tmp_path / "out").read_text() + (tmp_path / "err").read_text()
-        finally:
-            stop_process(proc)
+    with open(tmp_path / "out", "wb") as out, open(tmp_path / "err", "wb") as err:
+        proc = subprocess.Popen([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
+                                 "listen", "-i", "remote", "-c", bridge.url, "--duration", "60"],
+                                stdout=out, stderr=err)
+    try:
+        deadline = time.monotonic() + 60
+        # the hint's line, to its end (one print, flushed)
+        while ("the arm sends to the same URL\n" not in (tmp_path / "err").read_text()
+               and time.monotonic() < deadline and proc.poll() is None):
+            time.sleep(0.05)
+        proc.send_signal(15)
+        assert proc.wait(30) == 3, (tmp_path / "out").read_text() + (tmp_path / "err").read_text()
+    finally:
+        stop_process(proc)
     stdout, stderr = (tmp_path / "out").read_text(), (tmp_path / "err").read_text()
     assert f"{hint}{bridge.url}" in stderr
     assert "-c is the bridge's URL" in stderr and "check that the arm is started" in stderr
@@ -425,7 +434,7 @@ def test_status_of_a_real_listener_counts_its_alarms(db) -> None:  # noqa: ANN00
 
 
 @pytest.mark.timeout(150)
-def test_a_listener_stopped_by_sigterm_leaves_a_complete_frame_log(db, tmp_path: Path) -> None:  # noqa: ANN001
+def test_a_listener_stopped_by_sigterm_leaves_a_complete_frame_log(db, tmp_path: Path, bridge) -> None:  # noqa: ANN001
     """``listen --log-frames run.blf`` as a process on the loopback bridge, ended by SIGTERM: the BLF is
     finished (python-can's writer stopped: header and last container written) and holds every frame heard,
     as many as the summary counts. The sender knows the listener has them all from its estimate frames
@@ -434,40 +443,39 @@ def test_a_listener_stopped_by_sigterm_leaves_a_complete_frame_log(db, tmp_path:
     import sys
     import time
 
-    from fto_fmi.live.bridge import Bridge, stop_process
+    from fto_fmi.live.bridge import stop_process
 
     frames = _arm_frames(db, runs=1, seconds=0.3)
     cycles = len(frames) // 3
     alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
     estimate_id = db.get_message_by_name("FTO_ESTIMATE_A").frame_id
     log = tmp_path / "run.blf"
-    with Bridge(channel="sigterm", log=tmp_path / "bridge.log") as bridge:
-        out = open(tmp_path / "listen.out", "wb")  # noqa: SIM115 - closed below, after the process
-        proc = subprocess.Popen([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
-                                 "listen", "-i", "remote", "-c", bridge.url, "--send", "-q", "--duration", "120",
-                                 "--log-frames", str(log), "--summary", str(tmp_path / "s.json")],
-                                stdout=out, stderr=subprocess.STDOUT)
-        bus = can.Bus(interface="remote", channel=bridge.url)
-        try:
-            assert wait_for_frame(bus, alarm_id, 60.0), "the listener never announced itself"
-            for f in frames:
-                bus.send(f)
-            estimates, deadline = 0, time.monotonic() + 60
-            while estimates < cycles and time.monotonic() < deadline:
-                m = bus.recv(0.2)
-                estimates += m is not None and m.arbitration_id == estimate_id
-            assert estimates == cycles, f"{estimates} of {cycles} cycles estimated within 60 s"
-            proc.send_signal(15)
-            assert proc.wait(60) == 0, (tmp_path / "listen.out").read_text()
-        finally:
-            bus.shutdown()
-            stop_process(proc)
-            out.close()
+    out = open(tmp_path / "listen.out", "wb")  # noqa: SIM115 - closed below, after the process
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from fto_fmi.cli import main; sys.exit(main())",
+                             "listen", "-i", "remote", "-c", bridge.url, "--send", "-q", "--duration", "120",
+                             "--log-frames", str(log), "--summary", str(tmp_path / "s.json")],
+                            stdout=out, stderr=subprocess.STDOUT)
+    bus = can.Bus(interface="remote", channel=bridge.url)
+    try:
+        assert wait_for_frame(bus, alarm_id, 60.0), "the listener never announced itself"
+        for f in frames:
+            bus.send(f)
+        estimates, deadline = 0, time.monotonic() + 60
+        while estimates < cycles and time.monotonic() < deadline:
+            m = bus.recv(0.2)
+            estimates += m is not None and m.arbitration_id == estimate_id
+        assert estimates == cycles, f"{estimates} of {cycles} cycles estimated within 60 s"
+        proc.send_signal(15)
+        assert proc.wait(60) == 0, (tmp_path / "listen.out").read_text()
+    finally:
+        bus.shutdown()
+        stop_process(proc)
+        out.close()
     s = json.loads((tmp_path / "s.json").read_text())
     got = list(can.LogReader(log))
     assert s["frame_log"]["frames"] == s["assembler"]["frames"] == len(got) == len(frames)
     assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in frames]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bridge.log", "listen.out", "run.blf", "s.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["listen.out", "run.blf", "s.json"]
 
 
 def test_a_frame_log_that_fails_is_one_error_line_after_the_summary(db, tmp_path, capsys,  # noqa: ANN001

@@ -76,20 +76,29 @@ class Recorder:
         self.bus.shutdown()
 
 
+@pytest.fixture(scope="module")
+def bridge(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Bridge]:
+    """One loopback bridge for the module's tests on ``remote`` (each test's processes are stopped before it
+    ends, so none hears another's frames); started once, not per test."""
+    with Bridge(channel="arm", log=tmp_path_factory.mktemp("bridge") / "bridge.log") as started:
+        yield started
+
+
 @contextmanager
-def _channel(interface: str, tmp_path: Path) -> Iterator[str]:
-    """The channel of a bus of ``interface`` for one test: the bridge's URL (started and stopped around it) or
-    a udp_loopback channel of its own."""
+def _channel(interface: str, bridge: Bridge | None) -> Iterator[str]:
+    """The channel of a bus of ``interface`` for one test: the module's bridge's URL or a udp_loopback channel
+    of its own."""
     if interface == "remote":
-        with Bridge(channel="arm", log=tmp_path / "bridge.log") as bridge:
-            yield bridge.url
+        assert bridge is not None
+        yield bridge.url
     else:
         yield unused_channel()
 
 
 @pytest.mark.timeout(240)
-def test_retract_reflex_reacts_within_10_ms_of_the_alarm_and_the_contact_force_falls(tmp_path: Path) -> None:
-    _retract_reflex_run(tmp_path, "remote")
+def test_retract_reflex_reacts_within_10_ms_of_the_alarm_and_the_contact_force_falls(tmp_path: Path,
+                                                                                      bridge: Bridge) -> None:
+    _retract_reflex_run(tmp_path, "remote", bridge)
 
 
 @pytest.mark.timeout(240)
@@ -99,13 +108,13 @@ def test_retract_reflex_over_the_udp_loopback_bus_reacts_within_10_ms_and_the_fo
     _retract_reflex_run(tmp_path, "udp_loopback")
 
 
-def _retract_reflex_run(tmp_path: Path, interface: str) -> None:
+def _retract_reflex_run(tmp_path: Path, interface: str, bridge: Bridge | None = None) -> None:
     db = load_dbc()
     alarm_id = db.get_message_by_name("FTO_ALARM").frame_id
     joint1_id = db.get_message_by_name("JOINT1_FEEDBACK").frame_id
     estimate_id = db.get_message_by_name("FTO_ESTIMATE_A").frame_id
     procs: list[subprocess.Popen] = []  # type: ignore[type-arg]
-    with _channel(interface, tmp_path) as url:
+    with _channel(interface, bridge) as url:
         recorder = Recorder(url, interface)
         try:
             listen_out = tmp_path / "listen.out"
@@ -174,26 +183,25 @@ def _retract_reflex_run(tmp_path: Path, interface: str) -> None:
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("mode", ["duration", "loop"])
-def test_sim_arm_sends_at_once_for_any_duration(tmp_path: Path, mode: str) -> None:
+def test_sim_arm_sends_at_once_for_any_duration(tmp_path: Path, bridge: Bridge, mode: str) -> None:
     """An hour-long run (or a loop) starts sending at once: the arm computes each cycle when it is due, so
     the first frames arrive long before an hour of simulation could be made; SIGTERM ends it cleanly with
     its summary."""
-    with Bridge(channel="arm") as bridge:
-        recorder = Recorder(bridge.url)
-        args = ["--duration", "3600"] + (["--loop"] if mode == "loop" else [])
-        proc = subprocess.Popen(_cli("sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", "paper",
-                                     "--summary", str(tmp_path / "sim.json"), *args),
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        try:
-            deadline = time.monotonic() + 60
-            while len(recorder.frames) < 300 and time.monotonic() < deadline and proc.poll() is None:
-                time.sleep(0.05)
-            assert len(recorder.frames) >= 300, "no frames from sim-arm"
-            proc.send_signal(signal.SIGTERM)
-            assert proc.wait(timeout=30) == 0
-        finally:
-            stop_process(proc)
-            recorder.stop()
+    recorder = Recorder(bridge.url)
+    args = ["--duration", "3600"] + (["--loop"] if mode == "loop" else [])
+    proc = subprocess.Popen(_cli("sim-arm", "-i", "remote", "-c", bridge.url, "--scenario", "paper",
+                                 "--summary", str(tmp_path / "sim.json"), *args),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while len(recorder.frames) < 300 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert len(recorder.frames) >= 300, "no frames from sim-arm"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        stop_process(proc)
+        recorder.stop()
     assert getattr(recorder.bus, "rx_overflows", 0) == 0  # (udp_loopback: no datagram dropped for the recorder)
     sent = json.loads((tmp_path / "sim.json").read_text())
     assert sent["mode"] == "realtime" and 100 <= sent["cycles"] < 3_600_000 and sent["first_frame_s"] is not None
