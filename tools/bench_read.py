@@ -58,7 +58,7 @@ if sys.argv[4] == "all":
 rss = peak_rss()
 report = s.meta["read_report"]
 import fto_fmi
-clock = s.meta["clock"]
+clock = s.meta.get("clock") or {"stamp_ns": None, "log_ns": None}  # a CAN log has no message clocks
 out = {"cpu": cpus, "rss": rss, "rss_read": rss_read, "package": fto_fmi.__file__,
        "arrays": {k: getattr(s, k) for k in ("t", "q", "qd", "tau", "tau_ext_ref")}
                  | {"stamp_ns": clock["stamp_ns"], "log_ns": clock["log_ns"]},
@@ -97,7 +97,8 @@ def _same(a: dict[str, object], b: dict[str, object]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     """Export the baseline, run both trees alternately, print the per-stage CPU, ratios and the JSON line."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--log", type=Path, help="the MCAP to read (default: generate one)")
+    ap.add_argument("--log", type=Path, help="the log to read, an absolute path (default: generate an MCAP; a "
+                    "CAN log reads with the packaged arm joint map)")
     ap.add_argument("--samples", type=int, default=1_000_000, help="samples of the generated log")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each tree (smallest CPU time counts)")
     ap.add_argument("--baseline", default=BASELINE, help="git revision to compare with")

@@ -106,12 +106,20 @@ def first_line(exc: BaseException) -> str:
 
 
 def _open_reader(path: Path) -> Any:
+    """python-can's reader for the suffix. A plain file of a built-in suffix opens its reader class directly:
+    ``can.LogReader`` would first scan every installed distribution's entry points for reader plugins (~35 ms
+    of CPU per file, most of a small log's read) although a plugin never replaces a built-in suffix; a
+    ``.gz`` (or another suffix) still goes through ``can.LogReader``, as before."""
     import can
+    from can.io.player import MESSAGE_READERS
 
     kwargs: dict[str, Any] = {}
     if base_suffix(path) == ".asc":
         kwargs["relative_timestamp"] = False
     try:
+        reader_type = MESSAGE_READERS.get(path.suffix.lower()) if path.suffix.lower() in SUFFIXES else None
+        if reader_type is not None:
+            return reader_type(file=path, **kwargs)
         return can.LogReader(path, **kwargs)
     except FileNotFoundError:
         raise LogError(f"{path}: file not found") from None
