@@ -198,18 +198,24 @@ def _record(data: bytearray, rng: random.Random, text: bool) -> tuple[int, int]:
 
 def read_one(path: str, analyse: bool = True) -> dict[str, Any]:
     """Read one log as ``analyze`` does (in a worker) — and, when it gives samples and ``analyse``, run the
-    FTO over them; then describe it as ``info`` does: the outcome, any warning and what fd 2 received."""
+    FTO over them; then describe it as ``info`` does: the outcome, any warning and what fd 2 received.
+
+    ``info`` reads the joint states with the same call (``check_record(open_log(path))``, no options), so
+    its description of them is made from this one read (:func:`~fto_fmi.cli.info.joint_states_info`, before
+    the FTO runs) instead of reading the file a third time; the rest of ``info`` (the format's describer)
+    reads the file itself."""
     import numpy as np
 
     from fto_fmi.analysis import AnalyzeOptions, run_analysis
     from fto_fmi.capture import captured_stderr
-    from fto_fmi.cli.info import describe_log
+    from fto_fmi.cli.info import describe_log, joint_states_info
     from fto_fmi.errors import FtoError
     from fto_fmi.logs import open_log
     from fto_fmi.logs.guard import HARD_LIMITS
     from fto_fmi.plausibility import check_record
 
     result: dict[str, Any]
+    joint_states: dict[str, Any] | None = None
     stage = "read"
     with captured_stderr() as err, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -219,6 +225,8 @@ def read_one(path: str, analyse: bool = True) -> dict[str, Any]:
             bad = [k for k, a in arrays.items() if not (np.isfinite(a).all()
                                                         and (np.abs(a) <= HARD_LIMITS[k][0]).all())]
             result = {"outcome": "samples", "samples": len(s), "unbounded": bad}
+            stage = "info"
+            joint_states = joint_states_info(s)
             if analyse and not bad:
                 stage = "analyse"
                 try:
@@ -226,13 +234,18 @@ def read_one(path: str, analyse: bool = True) -> dict[str, Any]:
                 except FtoError as exc:
                     result["analysis_error"] = str(exc)
         except FtoError as exc:
-            result = {"outcome": "error", "type": type(exc).__name__, "message": str(exc)}
+            if stage == "read":
+                result = {"outcome": "error", "type": type(exc).__name__, "message": str(exc)}
+                joint_states = {"error": str(exc)}
+            else:  # info's summary of read samples, or the FTO outside its own try: not expected to raise
+                result = {"outcome": "crash", "type": f"{type(exc).__name__} ({stage})",
+                          "message": "".join(traceback.format_exception(exc))[-3000:]}
         except BaseException as exc:  # noqa: BLE001 - exactly what the fuzzer looks for
             result = {"outcome": "crash", "type": f"{type(exc).__name__} ({stage})",
                       "message": "".join(traceback.format_exception(exc))[-3000:]}
         if result["outcome"] != "crash":
             try:
-                describe_log(path)
+                describe_log(path, joint_states=joint_states)
             except FtoError as exc:
                 result["info_error"] = str(exc)
             except BaseException as exc:  # noqa: BLE001

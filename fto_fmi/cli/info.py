@@ -15,12 +15,15 @@ import argparse
 import sys
 from datetime import UTC
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FtoError
 from ._common import add_log_arguments, add_result_options, emit, existing_files, format_table
+
+if TYPE_CHECKING:
+    from ..samples import JointSamples
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -37,7 +40,6 @@ def describe_joints(path: Path, topic: str | None, joint_map: str | None,
                     allow_truncated: bool = False, clock: str = "auto",
                     max_gap: float | None = None, dbc: str | None = None) -> dict[str, Any]:
     """The joint states as ``analyze`` reads them (or the reason they cannot be read)."""
-    from ..analysis import read_report_dict
     from ..logs import open_log
     from ..plausibility import check_record
 
@@ -47,6 +49,14 @@ def describe_joints(path: Path, topic: str | None, joint_map: str | None,
                                   clock=None if clock == "auto" else clock, max_gap=max_gap))
     except FtoError as exc:
         return {"error": str(exc)}
+    return joint_states_info(s)
+
+
+def joint_states_info(s: JointSamples) -> dict[str, Any]:
+    """What ``info`` tells of joint states read and checked (``check_record``): joints, samples, span (s),
+    rate (Hz), reference, topic, the reader's counters and warnings."""
+    from ..analysis import read_report_dict
+
     dt = np.diff(s.t)
     rep = read_report_dict(s)
     return {"joints": list(s.joint_names), "samples": len(s), "start_s": float(s.t[0]),
@@ -58,8 +68,10 @@ def describe_joints(path: Path, topic: str | None, joint_map: str | None,
 
 def describe_log(path: str | Path, topic: str | None = None, joint_map: str | None = None,
                  allow_truncated: bool = False, clock: str = "auto", max_gap: float | None = None,
-                 dbc: str | None = None) -> dict[str, Any]:
-    """Everything ``info`` shows about one log, as JSON-ready data."""
+                 dbc: str | None = None, joint_states: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Everything ``info`` shows about one log, as JSON-ready data. ``joint_states``: their description when
+    the caller has read them already with these options (:func:`joint_states_info`, or ``{"error": ...}``);
+    by default they are read here (:func:`describe_joints`)."""
     from ..logs.registry import ReadOptions, check_not_lfs_pointer, format_for
 
     p = Path(path)
@@ -68,7 +80,8 @@ def describe_log(path: str | Path, topic: str | None = None, joint_map: str | No
     out = fmt.describer(p, ReadOptions(topic=topic, joint_map=joint_map, dbc=dbc, allow_truncated=allow_truncated))
     size = sum(f.stat().st_size for f in p.rglob("*") if f.is_file()) if p.is_dir() else p.stat().st_size
     return {"file": str(p), "bytes": size, **out,
-            "joint_states": describe_joints(p, topic, joint_map, allow_truncated, clock, max_gap, dbc)}
+            "joint_states": (describe_joints(p, topic, joint_map, allow_truncated, clock, max_gap, dbc)
+                             if joint_states is None else joint_states)}
 
 
 def _clock(t: float) -> str:
