@@ -3,6 +3,7 @@ conversion, effort as current through a joint map, and the shipped sample logs."
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import subprocess
 import sys
@@ -145,46 +146,66 @@ def test_can_csv_and_table_csv_are_told_apart(tmp_path: Path, can_logs: dict[str
         open_log(table, topic="/joint_states")
 
 
-def _made_twice(d: Path, tool: str, inputs: tuple[Path, ...] = ()) -> tuple[Path, Path]:
-    """Run ``tools/<tool> --dir`` into d/a and d/b as two processes side by side (each folder first gets
-    copies of the tool's ``inputs``); the two folders."""
-    procs = []
-    for out in (d / "a", d / "b"):
-        out.mkdir()
-        for src in inputs:
-            (out / src.name).write_bytes(src.read_bytes())
-        procs.append(subprocess.Popen([sys.executable, str(ROOT / "tools" / tool), "--dir", str(out)],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
-    for proc in procs:
-        _, err = proc.communicate(timeout=600)
-        assert proc.returncode == 0, err.decode(errors="replace")
-    return d / "a", d / "b"
+def _made(out: Path, tool: str, inputs: tuple[Path, ...] = ()) -> Path:
+    """Run ``tools/<tool> --dir out`` as a process of its own (``out`` first gets copies of the tool's
+    ``inputs``); ``out``."""
+    out.mkdir()
+    for src in inputs:
+        (out / src.name).write_bytes(src.read_bytes())
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / tool), "--dir", str(out)],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=600)
+    assert proc.returncode == 0, proc.stderr.decode(errors="replace")
+    return out
+
+
+def _not_as_shipped(made: Path, names: list[str]) -> list[str]:
+    """The files of ``names`` in ``made`` whose bytes differ from the shipped ones (or are not shipped).
+
+    Why a file made here byte for byte as shipped needs no second run to show the tool is deterministic:
+    the shipped file is a run of its own, by another process at another time (another clock, another hash
+    seed, usually another machine), so the two runs a determinism check compares are that one and this
+    one. A file that differs (floats computed on another CPU, see tests/cross_machine.py) is made a second
+    time, here, and the two runs of this machine are compared instead."""
+    shipped = ROOT / "logs"
+    return [n for n in names if not (shipped / n).is_file() or (made / n).read_bytes() != (shipped / n).read_bytes()]
 
 
 @pytest.fixture(scope="module")
-def regenerated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """The sample logs made twice on this machine."""
-    return _made_twice(tmp_path_factory.mktemp("regen"), "make_sample_logs.py")
+def regenerated(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The sample logs made on this machine, by the tool in a process of its own."""
+    return _made(tmp_path_factory.mktemp("regen") / "a", "make_sample_logs.py")
 
 
 @pytest.fixture(scope="module")
-def regenerated_layouts(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """The CAN layout logs (ODrive, MIT, CANopen) made twice on this machine from the shipped DBCs."""
-    return _made_twice(tmp_path_factory.mktemp("regen_layouts"), "make_can_layout_logs.py",
-                       tuple(sorted((ROOT / "logs").glob("*.dbc"))))
+def regenerated_layouts(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The CAN layout logs (ODrive, MIT, CANopen) made on this machine from the shipped DBCs, by the tool in
+    a process of its own."""
+    return _made(tmp_path_factory.mktemp("regen_layouts") / "a", "make_can_layout_logs.py",
+                 tuple(sorted((ROOT / "logs").glob("*.dbc"))))
 
 
 SHIPPED = ("arm.dbc", "arm_joint_map.toml", "paper.mcap", "paper.log", "paper.csv",
            "collision.mcap", "collision.log", "collision.csv")
 
 
-def test_the_tool_makes_the_sample_logs_identically_twice(regenerated: tuple[Path, Path]) -> None:
-    """Deterministic on one machine: two runs write the same bytes (seeded noise, no clock, no hash order)."""
-    a, b = regenerated
+def test_the_tool_makes_the_sample_logs_identically_twice(regenerated: Path, tmp_path: Path) -> None:
+    """Deterministic on one machine: two runs write the same bytes (seeded noise, no clock, no hash order).
+    The runs compared: the shipped file's and this machine's where they are byte for byte the same
+    (:func:`_not_as_shipped` says why that suffices); else this machine's and a second one made here, in
+    this process (``--only`` those files)."""
+    from make_sample_logs import main as make_sample_logs
+
+    a = regenerated
     names = sorted(p.name for p in a.iterdir())
-    assert set(names) >= set(SHIPPED) and names == sorted(p.name for p in b.iterdir())
-    for name in names:
-        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    urdf = ["panda_collision.mcap"] if importlib.util.find_spec("pinocchio") is not None else []
+    assert set(names) >= set(SHIPPED) and names == sorted([*SHIPPED, *urdf])
+    again = _not_as_shipped(a, names)
+    if again:
+        b = tmp_path / "b"
+        assert make_sample_logs(["--dir", str(b), "--only", ",".join(again)]) == 0
+        assert sorted(p.name for p in b.iterdir()) == sorted(again)
+        for name in again:
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
 def _candump_records(path: Path) -> list[tuple[str, str, str]]:
@@ -196,10 +217,10 @@ def _candump_records(path: Path) -> list[tuple[str, str, str]]:
     return out
 
 
-def test_shipped_logs_hold_what_the_tool_makes(regenerated: tuple[Path, Path]) -> None:
+def test_shipped_logs_hold_what_the_tool_makes(regenerated: Path) -> None:
     """The shipped logs were made on another CPU: compared for what they hold, not byte for byte
     (``tests/cross_machine.py`` says why and with which tolerance)."""
-    made = regenerated[0]
+    made = regenerated
     shipped = ROOT / "logs"
     names = sorted(p.name for p in made.iterdir())
     assert set(names) <= {p.name for p in shipped.iterdir()}
@@ -233,12 +254,22 @@ def _frames_of(path: Path) -> list[tuple[float, int, bool, bool, bytes]]:
             for m in can.LogReader(str(path))]
 
 
-def test_can_layout_logs_are_made_identically_and_shipped_as_made(
-        regenerated_layouts: tuple[Path, Path]) -> None:
+def test_can_layout_logs_are_made_identically_and_shipped_as_made(regenerated_layouts: Path, tmp_path: Path) -> None:
     """Twice the same bytes on this machine; the shipped ones hold the same frames: IDs, raw integer payloads
-    and times exactly (integers quantised from the simulation, see tests/cross_machine.py)."""
-    a, b = regenerated_layouts
-    for name in LAYOUT_LOGS:
+    and times exactly (integers quantised from the simulation, see tests/cross_machine.py). A log made here
+    byte for byte as shipped is both (:func:`_not_as_shipped`); one that is not is compared frame by frame
+    with the shipped one and made a second time, here, in this process, for the bytes."""
+    import make_can_layout_logs
+
+    a = regenerated_layouts
+    again = _not_as_shipped(a, list(LAYOUT_LOGS))
+    if again:
+        b = tmp_path / "b"
+        b.mkdir()
+        for src in sorted((ROOT / "logs").glob("*.dbc")):
+            (b / src.name).write_bytes(src.read_bytes())
+        assert make_can_layout_logs.main(["--dir", str(b)]) == 0
+    for name in again:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
         assert _frames_of(a / name) == _frames_of(ROOT / "logs" / name), name
 

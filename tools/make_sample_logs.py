@@ -8,12 +8,16 @@ candump ``<scenario>.log`` (the arm's CAN frames: truth first, then one MIT-mode
 so quantised as a real actuator reports it) and as ``<scenario>.csv``; plus copies of the DBC and joint map
 the candump logs need (``arm.dbc``, ``arm_joint_map.toml``). Absolute time starts at ``--t0`` (Unix s).
 
+``--only NAMES``: write only these of the files (comma-separated, e.g. ``paper.mcap,collision.csv``); a
+scenario is simulated only when one of its files is asked for.
+
 ``--samples N --out FILE``: one 2-DOF MCAP of N samples at 1 ms (the paper motion forth and back, repeated,
 time continuous) for the ``analyze`` benchmark; write it to /tmp, it is not shipped.
 
 Examples::
 
     python tools/make_sample_logs.py                      # refresh logs/
+    python tools/make_sample_logs.py --only paper.csv     # refresh one file
     python tools/make_sample_logs.py --samples 1000000 --out /tmp/long.mcap
 """
 
@@ -23,7 +27,7 @@ import argparse
 import json
 import shutil
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
@@ -41,6 +45,16 @@ T0 = 1_767_225_600
 SEED = 0
 #: Scenario name → factory; other robots' logs append here.
 SCENARIOS: dict[str, Callable[[], Scenario]] = {"paper": paper_scenario, "collision": collision_scenario}
+#: The files of each scenario run, by suffix.
+SCENARIO_SUFFIXES = (".mcap", ".log", ".csv")
+PROTOCOL_FILES = ("arm.dbc", "arm_joint_map.toml")
+URDF_ROBOT_FILES = ("panda_collision.mcap",)
+
+
+def file_names() -> list[str]:
+    """Every file the default run can write, in writing order (the URDF robot's only with the urdf extra)."""
+    return [*PROTOCOL_FILES, *(f"{name}{suffix}" for name in SCENARIOS for suffix in SCENARIO_SUFFIXES),
+            *URDF_ROBOT_FILES]
 
 
 def can_frames(run: SimRun, t0: float) -> Iterator[object]:
@@ -54,25 +68,35 @@ def can_frames(run: SimRun, t0: float) -> Iterator[object]:
         yield from feedback_frames(db, t, s.q[k], s.qd[k], s.tau[k])
 
 
-def write_scenario_logs(scenario: Scenario, out: Path, t0: int = T0, seed: int = SEED) -> list[Path]:
-    """``<name>.mcap``, ``<name>.log`` and ``<name>.csv`` of one scenario run; returns the paths."""
+def write_scenario_logs(scenario: Scenario, out: Path, t0: int = T0, seed: int = SEED,
+                        suffixes: Sequence[str] = SCENARIO_SUFFIXES) -> list[Path]:
+    """``<name>.mcap``, ``<name>.log`` and ``<name>.csv`` of one scenario run (those of ``suffixes``);
+    returns the paths."""
+    if not suffixes:
+        return []
     run = scenario.run(seed=seed)
     s = run.samples
-    mcap_path = out / f"{scenario.name}.mcap"
-    with McapWriter(mcap_path) as w:
-        w.add_metadata("scenario", {"name": scenario.name, "seed": str(seed),
-                                    "parameters": json.dumps(scenario.to_dict(), sort_keys=True)})
-        w.write_samples(s, t0_ns=t0 * 1_000_000_000)
-    log_path = out / f"{scenario.name}.log"
-    write_can_log(can_frames(run, float(t0)), log_path, channel="can0")
-    csv_path = write_table(s, out / f"{scenario.name}.csv")
-    return [mcap_path, log_path, csv_path]
-
-
-def copy_protocol(out: Path) -> list[Path]:
-    """Copies of the packaged DBC and joint map beside the candump logs."""
     paths = []
-    for name in ("arm.dbc", "arm_joint_map.toml"):
+    if ".mcap" in suffixes:
+        mcap_path = out / f"{scenario.name}.mcap"
+        with McapWriter(mcap_path) as w:
+            w.add_metadata("scenario", {"name": scenario.name, "seed": str(seed),
+                                        "parameters": json.dumps(scenario.to_dict(), sort_keys=True)})
+            w.write_samples(s, t0_ns=t0 * 1_000_000_000)
+        paths.append(mcap_path)
+    if ".log" in suffixes:
+        log_path = out / f"{scenario.name}.log"
+        write_can_log(can_frames(run, float(t0)), log_path, channel="can0")
+        paths.append(log_path)
+    if ".csv" in suffixes:
+        paths.append(write_table(s, out / f"{scenario.name}.csv"))
+    return paths
+
+
+def copy_protocol(out: Path, names: Sequence[str] = PROTOCOL_FILES) -> list[Path]:
+    """Copies of the packaged DBC and joint map beside the candump logs (those of ``names``)."""
+    paths = []
+    for name in names:
         src = Path(str(resources.files("fto_fmi").joinpath("data", name)))
         dst = out / name
         shutil.copyfile(src, dst)
@@ -123,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dir", type=Path, default=ROOT / "logs", help="output directory (default logs/)")
     parser.add_argument("--samples", type=int, help="write one long MCAP of this many samples instead")
     parser.add_argument("--out", type=Path, help="file for --samples (e.g. /tmp/long.mcap)")
+    parser.add_argument("--only", metavar="NAMES",
+                        help="write only these files, comma-separated (e.g. paper.mcap,collision.csv)")
     parser.add_argument("--t0", type=int, default=T0, help="absolute start time, Unix s (default %(default)s)")
     args = parser.parse_args(argv)
     if args.samples is not None:
@@ -131,11 +157,21 @@ def main(argv: list[str] | None = None) -> int:
         n = write_long_mcap(args.out, args.samples, args.t0)
         print(f"wrote {args.out} ({n} samples, {args.out.stat().st_size / 1e6:.1f} MB)")
         return 0
+    wanted = file_names()
+    if args.only is not None:
+        asked = [name.strip() for name in args.only.split(",") if name.strip()]
+        unknown = sorted(set(asked) - set(wanted))
+        if unknown or not asked:
+            parser.error(f"--only: unknown file(s) {', '.join(unknown) or '(none given)'}; the files are "
+                         f"{', '.join(wanted)}")
+        wanted = [name for name in wanted if name in asked]
     args.dir.mkdir(parents=True, exist_ok=True)
-    paths = copy_protocol(args.dir)
-    for factory in SCENARIOS.values():
-        paths += write_scenario_logs(factory(), args.dir, args.t0)
-    paths += write_urdf_robot_logs(args.dir, args.t0)
+    paths = copy_protocol(args.dir, [name for name in PROTOCOL_FILES if name in wanted])
+    for name, factory in SCENARIOS.items():
+        paths += write_scenario_logs(factory(), args.dir, args.t0,
+                                     suffixes=[sx for sx in SCENARIO_SUFFIXES if f"{name}{sx}" in wanted])
+    if any(name in wanted for name in URDF_ROBOT_FILES):
+        paths += write_urdf_robot_logs(args.dir, args.t0)
     total = sum(p.stat().st_size for p in paths)
     for p in paths:
         print(f"{p}  {p.stat().st_size / 1e3:.0f} kB")
