@@ -85,9 +85,11 @@ def test_one_lost_frame_costs_less_than_half_a_percent_of_rmse(tmp_path: Path, s
     t, q, qd, tau, tau_d = sim
     jm = JointMap.load(LOGS / ("odrive_joint_map.toml" if layout == "odrive" else "arm_joint_map.toml"))
     k_lost = int(round(1.921 / 1e-3))
-    clean = layouts.layout_frames(layout, t, q, qd, tau, tau_d)
-    damaged = layouts.layout_frames(layout, t, q, qd, tau, tau_d, drop=lambda k, nm: k == k_lost and nm == lost)
-    assert len(damaged) == len(clean) - 1
+    sent: list[tuple[int, str]] = []   # (tick, frame name) of every frame, in order (``drop`` sees each one)
+    clean = layouts.layout_frames(layout, t, q, qd, tau, tau_d, drop=lambda k, nm: sent.append((k, nm)) or False)
+    assert len(sent) == len(clean)
+    i_lost = sent.index((k_lost, lost))
+    damaged = clean[:i_lost] + clean[i_lost + 1:]   # the same capture with that one frame lost on the bus
     paths = []
     for name, frames in (("clean", clean), ("lost", damaged)):
         paths.append(tmp_path / f"{name}.log")

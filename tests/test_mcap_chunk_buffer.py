@@ -10,6 +10,7 @@ raises the same one-line error with the reused buffers as without. Refilling a b
 from __future__ import annotations
 
 import resource
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -105,16 +106,30 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return made
 
 
+@pytest.fixture(scope="module")
+def library_view(logs: dict[str, Path]) -> Callable[[str], tuple[list[tuple[int, str]], list[tuple[str, int, bytes]]]]:
+    """What the ``mcap`` library reads of a log (its chunk sizes, its messages), read once per log for the
+    tests of every thread count."""
+    seen: dict[str, tuple[list[tuple[int, str]], list[tuple[str, int, bytes]]]] = {}
+
+    def view(name: str) -> tuple[list[tuple[int, str]], list[tuple[str, int, bytes]]]:
+        if name not in seen:
+            seen[name] = (_chunk_sizes(logs[name]), _reference(logs[name]))
+        return seen[name]
+
+    return view
+
+
 @pytest.mark.parametrize("name", ["zstd", "lz4", "none", "rosbags"])
 @pytest.mark.parametrize("threads", [0, 2])
-def test_every_message_reads_as_the_mcap_library_reads_it(logs: dict[str, Path], name: str, threads: int) -> None:
+def test_every_message_reads_as_the_mcap_library_reads_it(logs: dict[str, Path], library_view, name: str,  # noqa: ANN001
+                                                           threads: int) -> None:
     path = logs[name]
-    sizes = _chunk_sizes(path)
+    sizes, ref = library_view(name)
     # the files exercise the buffer: several chunks of different sizes, past SMALL (and a huge page for mcap's)
     assert len(sizes) >= 3 and len({s for s, _c in sizes}) >= 2
     assert max(s for s, _c in sizes) >= (SMALL if name == "rosbags" else HUGE_PAGE)
     assert {c for _s, c in sizes} == {"zstd" if name == "rosbags" else ("" if name == "none" else name)}
-    ref = _reference(path)
     assert len(ref) == (12_000 if name == "rosbags" else 30_000)
     assert _scanned(path, reuse_buffer=True, threads=threads) == ref
     assert _scanned(path, reuse_buffer=False, threads=threads) == ref
