@@ -230,6 +230,8 @@ def test_shipped_logs_hold_what_the_tool_makes(regenerated: Path) -> None:
         if theirs.suffix in (".dbc", ".toml"):   # text written from the package data: no float in it
             assert ours.read_bytes() == theirs.read_bytes(), name
             continue
+        if ours.read_bytes() == theirs.read_bytes():   # the same bytes hold the same (read them once: no need)
+            continue
         if theirs.suffix == ".log":                 # integer raw values and decimal times: exact
             assert _candump_records(ours) == _candump_records(theirs), name
         a = open_log(ours, joint_map=jm) if theirs.suffix == ".log" else open_log(ours)
