@@ -4,9 +4,11 @@ multiplexed messages, standard vs extended IDs, CAN FD, node addressing; what ``
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,6 +25,7 @@ from fto_fmi.cli import main
 from fto_fmi.errors import LogError
 from fto_fmi.logs import open_log
 from fto_fmi.logs.canlog import read_can_log
+from fto_fmi.samples import JointSamples
 
 ROOT = Path(__file__).resolve().parents[1]
 LOGS = ROOT / "logs"
@@ -57,13 +60,30 @@ def sim() -> tuple[np.ndarray, ...]:
     return layouts.simulated_run()
 
 
+@pytest.fixture(scope="module")
+def read_once() -> Callable[[Path, Path], JointSamples]:
+    """``read_can_log(log, joint_map=map_file)``, once per log content and map in this module: a log written
+    here with the bytes of a shipped one (the clean ODrive capture is ``odrive_collision.log``) reads as it
+    (the samples are only read, never changed, by the tests)."""
+    seen: dict[tuple[str, str], JointSamples] = {}
+
+    def read(log: Path, map_file: Path) -> JointSamples:
+        key = (hashlib.sha256(log.read_bytes()).hexdigest(), str(map_file))
+        if key not in seen:
+            seen[key] = read_can_log(log, joint_map=map_file)
+        return seen[key]
+
+    return read
+
+
 @pytest.mark.parametrize("layout", list(LAYOUT))
-def test_layout_log_gives_the_simulated_samples_and_the_mcap_result(layout: str, sim, mcap_rmse) -> None:  # noqa: ANN001
+def test_layout_log_gives_the_simulated_samples_and_the_mcap_result(layout: str, sim, mcap_rmse,  # noqa: ANN001
+                                                                   read_once) -> None:  # noqa: ANN001
     """Samples = the simulated arm's values within the layout's quantum (half a step; float32 for ODrive),
     sample times on the 1 ms ticks; FTO RMSE within 4 % of the MCAP's (measured: ODrive and CANopen equal
     to 4 digits, MIT +3 % from its 0.024 rad/s velocity step)."""
     log, jm, dq, dqd, dtau = LAYOUT[layout]
-    s = read_can_log(LOGS / log, joint_map=LOGS / jm)
+    s = read_once(LOGS / log, LOGS / jm)
     t, q, qd, tau, tau_d = sim
     assert len(s) == len(t) and s.meta["read_report"].counters == {}
     assert s.meta["t0_ns"] == layouts.T0 * 10**9
@@ -79,11 +99,11 @@ def test_layout_log_gives_the_simulated_samples_and_the_mcap_result(layout: str,
 
 @pytest.mark.parametrize("layout,lost", [("odrive", "enc1"), ("arm", "fb1")])
 def test_one_lost_frame_costs_less_than_half_a_percent_of_rmse(tmp_path: Path, sim, layout: str,  # noqa: ANN001
-                                                               lost: str) -> None:
+                                                               lost: str, read_once) -> None:  # noqa: ANN001
     """Issue 10's case: one Get_Encoder_Estimates of axis 0 lost at t = 1.921 s (and one arm feedback
     frame): that tick is dropped and counted, no later tick is mixed, and the RMSE stays within 0.5 %."""
     t, q, qd, tau, tau_d = sim
-    jm = JointMap.load(LOGS / ("odrive_joint_map.toml" if layout == "odrive" else "arm_joint_map.toml"))
+    jm_file = LOGS / ("odrive_joint_map.toml" if layout == "odrive" else "arm_joint_map.toml")
     k_lost = int(round(1.921 / 1e-3))
     sent: list[tuple[int, str]] = []   # (tick, frame name) of every frame, in order (``drop`` sees each one)
     clean = layouts.layout_frames(layout, t, q, qd, tau, tau_d, drop=lambda k, nm: sent.append((k, nm)) or False)
@@ -94,7 +114,7 @@ def test_one_lost_frame_costs_less_than_half_a_percent_of_rmse(tmp_path: Path, s
     for name, frames in (("clean", clean), ("lost", damaged)):
         paths.append(tmp_path / f"{name}.log")
         layouts.write_log(frames, paths[-1])
-    a, b = (read_can_log(p, joint_map=jm) for p in paths)
+    a, b = (read_once(p, jm_file) for p in paths)
     assert len(b) == len(a) - 1 and b.meta["read_report"]["dropped_cycles"] == 1
     assert b.meta["read_report"].info["dropped_cycles_by_joint"] == {"joint1": 1}
     keep = np.round(a.t / 1e-3).astype(int) != k_lost
