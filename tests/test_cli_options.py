@@ -60,8 +60,16 @@ def jittered_capture(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def test_analyze_rate_puts_a_jittery_capture_back_on_the_arm_grid(jittered_capture: Path, tmp_path: Path) -> None:
-    clean = _analyze(SHIPPED / "collision.log", tmp_path / "clean")
+@pytest.fixture(scope="module")
+def clean_estimates(tmp_path_factory: pytest.TempPathFactory) -> pd.DataFrame:
+    """estimates.csv of ``analyze logs/collision.log`` (the capture on a perfect grid), made once for the
+    tests that compare a damaged capture's estimates with it."""
+    return _analyze(SHIPPED / "collision.log", tmp_path_factory.mktemp("clean"))
+
+
+def test_analyze_rate_puts_a_jittery_capture_back_on_the_arm_grid(jittered_capture: Path, tmp_path: Path,
+                                                                  clean_estimates: pd.DataFrame) -> None:
+    clean = clean_estimates
     gridded = _analyze(jittered_capture, tmp_path / "gridded", "--rate", "1000")
     raw = _analyze(jittered_capture, tmp_path / "raw")
     assert len(clean) == len(gridded) == len(raw) == 4001
@@ -233,7 +241,8 @@ def bursty_capture(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_a_bursty_capture_is_a_counted_warning_and_rate_puts_it_right(bursty_capture: Path, tmp_path: Path,
-                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+                                                                      capsys: pytest.CaptureFixture[str],
+                                                                      clean_estimates: pd.DataFrame) -> None:
     assert main(["analyze", str(bursty_capture), "-o", str(tmp_path / "raw"), "--json", *FAST]) == 0
     log = json.loads(capsys.readouterr().out)["logs"][0]
     # 21 intervals are off; the frame clock's measured period (a running median) follows a long burst after
@@ -241,7 +250,7 @@ def test_a_bursty_capture_is_a_counted_warning_and_rate_puts_it_right(bursty_cap
     assert log["read_report"]["counters"]["irregular_intervals"] >= 5
     assert any("sample interval(s) more than half a period off the cycle" in w and "--rate" in w
                for w in log["read_report"]["warnings"])
-    clean = _analyze(SHIPPED / "collision.log", tmp_path / "clean")
+    clean = clean_estimates
     gridded = _analyze(bursty_capture, tmp_path / "gridded", "--rate", "1000")
     np.testing.assert_allclose(gridded[T], clean[T], atol=1e-9)
     est = estimate_columns(clean)
