@@ -48,6 +48,23 @@ def _pixels(path: Path) -> np.ndarray:
         return np.asarray(im.convert("RGB"))
 
 
+@pytest.fixture(scope="module")
+def fresh(tmp_path_factory: pytest.TempPathFactory) -> dict[str, np.ndarray]:
+    """The pixels of the joint figures the tests compare with, each drawn on fresh axes (nothing kept): log
+    0's and log 1's joint 1 ("a0", "b0"), log 1's joint 2 ("b1"), log 0's joint 2 without the reference
+    ("a1-noref"); drawn once for the module (the tests before each drew the ones they needed)."""
+    folder = tmp_path_factory.mktemp("fresh")
+    a, b = _log(0), _log(1)
+    pixels = {}
+    for name, draw in {"a0": lambda p: _joint(p, a, 0), "b0": lambda p: _joint(p, b, 0),
+                       "b1": lambda p: _joint(p, b, 1),
+                       "a1-noref": lambda p: _joint(p, a, 1, reference=False)}.items():
+        plots.forget_figures()
+        pixels[name] = _pixels(draw(folder / f"{name}.png"))
+    plots.forget_figures()
+    return pixels
+
+
 @pytest.fixture(autouse=True)
 def _fresh() -> None:
     plots.forget_figures()
@@ -55,14 +72,8 @@ def _fresh() -> None:
     plots.forget_figures()
 
 
-def test_reused_joint_figures_have_the_pixels_of_fresh_ones(tmp_path: Path) -> None:
+def test_reused_joint_figures_have_the_pixels_of_fresh_ones(tmp_path: Path, fresh: dict[str, np.ndarray]) -> None:
     a, b = _log(0), _log(1)
-    fresh = {}
-    for name, draw in {"b0": lambda p: _joint(p, b, 0), "b1": lambda p: _joint(p, b, 1),
-                       "a1-noref": lambda p: _joint(p, a, 1, reference=False)}.items():
-        plots.forget_figures()
-        fresh[name] = _pixels(draw(tmp_path / f"fresh-{name}.png"))
-    plots.forget_figures()
     _joint(tmp_path / "a0.png", a, 0)                                  # leaves its 2x2 axes behind
     _joint(tmp_path / "a1-noref.png", a, 1, reference=False)           # another layout in between
     reused = {"b0": _pixels(_joint(tmp_path / "b0.png", b, 0)), "b1": _pixels(_joint(tmp_path / "b1.png", b, 1)),
@@ -82,10 +93,9 @@ def test_a_reused_overview_has_the_pixels_of_a_fresh_one(tmp_path: Path) -> None
     assert np.array_equal(_pixels(_overview(tmp_path / "again.png", b, "GMO")), fresh)
 
 
-def test_a_figure_that_failed_is_not_reused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_figure_that_failed_is_not_reused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                           fresh: dict[str, np.ndarray]) -> None:
     a = _log(0)
-    fresh = _pixels(_joint(tmp_path / "fresh.png", a, 0))
-    plots.forget_figures()
 
     def broken(*_args: object, **_kw: object) -> object:
         raise RuntimeError("disk full")
@@ -93,14 +103,14 @@ def test_a_figure_that_failed_is_not_reused(tmp_path: Path, monkeypatch: pytest.
         m.setattr(plots, "_save", broken)
         with pytest.raises(RuntimeError, match="disk full"):
             _joint(tmp_path / "never.png", _log(3), 0)
-    assert np.array_equal(_pixels(_joint(tmp_path / "after.png", a, 0)), fresh)
+    assert np.array_equal(_pixels(_joint(tmp_path / "after.png", a, 0)), fresh["a0"])
 
 
-def test_threads_draw_on_figures_of_their_own(tmp_path: Path) -> None:
+def test_threads_draw_on_figures_of_their_own(tmp_path: Path, fresh: dict[str, np.ndarray]) -> None:
     """Figures drawn in two threads at once (the sinks' threads when no child can be forked): each thread
-    has its own kept figures, and every image is the one drawn alone."""
+    has its own kept figures, and every image is the one drawn alone on fresh axes."""
     logs = [_log(0), _log(1)]
-    alone = [_pixels(_joint(tmp_path / f"alone{k}.png", log, 0)) for k, log in enumerate(logs)]
+    alone = [fresh["a0"], fresh["b0"]]
     got: dict[str, np.ndarray] = {}
     errors: list[BaseException] = []
 
