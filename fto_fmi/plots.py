@@ -224,13 +224,14 @@ def png_of(fig: object, dpi: int) -> bytes:
     file, the same pixels as matplotlib's RGBA PNG); a transparent figure keeps its alpha."""
     import matplotlib
 
-    from .plots_png import png_bytes
+    from .plots_png import opaque_rgb, png_bytes
 
     fig.set_dpi(dpi)  # type: ignore[attr-defined]
     canvas = fig.canvas  # type: ignore[attr-defined]
     canvas.draw()
     rgba = np.asarray(canvas.buffer_rgba())
-    pixels = rgba if rgba[..., 3].min() < 255 else rgba[..., :3]
+    rgb = opaque_rgb(rgba)
+    pixels = rgba if rgb is None else rgb
     return png_bytes(pixels, dpi, {"Software": f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"},
                      PNG_COMPRESS_LEVEL)
 

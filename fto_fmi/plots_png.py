@@ -14,6 +14,7 @@ print it at the figure's size), one tEXt per key (as matplotlib writes ``Softwar
 from __future__ import annotations
 
 import struct
+import sys
 import zlib
 from collections.abc import Mapping
 
@@ -24,6 +25,24 @@ SIGNATURE = b"\x89PNG\r\n\x1a\n"
 FILTER_UP = 2
 #: PNG colour types by channels: 3 = RGB (type 2), 4 = RGBA (type 6).
 COLOUR_TYPE = {3: 2, 4: 6}
+
+
+def opaque_rgb(rgba: np.ndarray) -> np.ndarray | None:
+    """The RGB channels [h, w, 3] (a new contiguous array) of an RGBA canvas [h, w, 4] uint8 whose every
+    pixel's alpha is 255, else None. Copying three of every four bytes as a strided array costs NumPy ~10 ms
+    a 1320 × 704 figure; read as one 32-bit word a pixel (on a little-endian machine: R in the low byte),
+    the check and the three byte planes take ~3 ms."""
+    if rgba.dtype != np.uint8 or rgba.ndim != 3 or rgba.shape[2] != 4:
+        raise ValueError(f"need [h, w, 4] uint8 RGBA pixels, got {rgba.dtype} {rgba.shape}")
+    if sys.byteorder != "little" or not rgba.flags.c_contiguous:
+        return None if rgba[..., 3].min() < 255 else np.ascontiguousarray(rgba[..., :3])
+    words = rgba.view(np.uint32)[..., 0]  # [h, w]: A << 24 | B << 16 | G << 8 | R
+    if words.size and words.min() < 0xFF000000:  # some pixel's alpha (the top byte) below 255
+        return None
+    rgb = np.empty(rgba.shape[:2] + (3,), dtype=np.uint8)
+    for channel in range(3):
+        rgb[..., channel] = words >> (8 * channel)  # to uint8: the low byte, the channel's
+    return rgb
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
