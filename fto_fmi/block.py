@@ -22,7 +22,6 @@ The first half of this module is the variable table itself (:func:`load_table`),
 from __future__ import annotations
 
 import copy
-import ctypes
 import hashlib
 import math
 import tomllib
@@ -35,8 +34,6 @@ from typing import Any
 
 import numpy as np
 
-from . import core as core_types
-from . import layout
 from .errors import CoreError, ParameterError
 
 #: The variable table, next to the FMU sources in the checkout.
@@ -256,16 +253,6 @@ def check_value(var: Variable, value: Any) -> str | None:
 
 
 # ------------------------------------------------------------------------------------------ the block
-@layout.mirrors("fto_state", prefix=True)
-class _StateHead(ctypes.Structure):
-    """The leading fields of the core's fto_state (fto_core.h), to read the observer states z."""
-
-    _fields_ = [("par", core_types._Params), ("n_states", ctypes.c_int), ("expo", ctypes.c_double * 3),
-                ("started", ctypes.c_int), ("has_held", ctypes.c_int), ("t_last", ctypes.c_double),
-                ("n_samples", ctypes.c_ulonglong),
-                ("z", (ctypes.c_double * core_types.MAX_JOINTS) * core_types.MAX_STATES)]
-
-
 PHASES = ("instantiated", "initialization mode", "step mode", "terminated", "error")
 
 
@@ -321,6 +308,7 @@ class ObserverBlock:
         self._phase = "instantiated"
         self._stream: Any = None
         self._config: Any = None
+        self._arm_terms: Any = None  # core.ArmTerms of the configured arm, made on first use
         self._x: Any = None
         self._dirty = True
         self._n_steps, self._t_start, self._h0, self._uniform, self._t_now = 0, 0.0, 0.0, True, 0.0
@@ -450,6 +438,7 @@ class ObserverBlock:
         self._phase = state.phase
         self._n_steps, self._t_start, self._h0, self._uniform, self._t_now = state.counters
         self._config = copy.deepcopy(state.config)
+        self._arm_terms = None
         self._x = None
         if state.core_state is None:
             self._stream = None
@@ -497,6 +486,7 @@ class ObserverBlock:
         config = (kind, params, self._scalar("max_step"), arm, friction)
         stream = self._make_stream(config)
         self._config = config
+        self._arm_terms = None
         self._x = None
         stream.start(self._terms())
         self._stream = stream
@@ -506,23 +496,25 @@ class ObserverBlock:
         from . import core
 
         if self._x is None:
-            _, _, _, arm, friction = self._config
-            q, qd, tau = (self._values[k][None, :] for k in ("q", "qd", "tau"))
-            self._x = core.arm_terms_c(np.zeros(1), q, qd, tau, arm, friction).row(0)
+            if self._arm_terms is None:
+                _, _, _, arm, friction = self._config
+                self._arm_terms = core.ArmTerms(arm, friction)
+            self._x = self._arm_terms.row(*(self._values[k] for k in ("q", "qd", "tau")))
         return self._x
 
     def _outputs(self) -> None:
         x = self._terms()
         est = self._stream.estimate(x)
-        head = _StateHead.from_buffer_copy(self._stream.get_state()[:ctypes.sizeof(_StateHead)])
         kind = self._config[0]
-        z = [np.array(head.z[i][:2]) for i in range(3)]
-        vel = {"FTO_reduced": z[0], "FTO_basic": z[1], "NDOB": self._values["qd"]}.get(kind)
+        z = self._stream.states()  # [n_states, 2]: the z rows of the core's state
+        # the velocity whose M(q) product is p̂: the velocity family's estimate, NDOB's measured q̇
+        vel = z[0] if kind == "FTO_reduced" else z[1] if kind == "FTO_basic" else (
+            self._values["qd"] if kind == "NDOB" else None)
         if vel is None:
             p_hat = z[0]
         else:  # M(q) · velocity, summed in the C order
             p_hat = np.array([0.0 + x.M[i, 0] * vel[0] + x.M[i, 1] * vel[1] for i in range(2)])
-        self._values["tau_ext"] = np.asarray(est, dtype=float).copy()
+        self._values["tau_ext"] = est
         self._values["p_hat"] = p_hat
         self._values["collision"] = np.abs(est) > self._values["threshold"]
         self._dirty = False

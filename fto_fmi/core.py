@@ -9,7 +9,8 @@ line of defence and their messages surface as :class:`~fto_fmi.errors.CoreError`
   FMU-style ``start(row)`` / ``advance(row, h)`` / ``estimate(row)``, ``get_state()`` / ``set_state()``.
 - :func:`run` — τ̂_ext [N, n] (N·m) of one observer over a block of terms.
 - :func:`simulate_arm_c` — the C TwoLinkArm plant (RK4, quintic, PID, disturbances, seeded noise) on a
-  :class:`~fto_fmi.sim.Scenario`; :func:`arm_terms_c` — the C planar-arm terms of a record.
+  :class:`~fto_fmi.sim.Scenario`; :func:`arm_terms_c` — the C planar-arm terms of a record
+  (:class:`ArmTerms`: of one sample at a time).
 
 Semantics are those of :class:`~fto_fmi.observers.ReferenceStream` (see ``observers/discrete.py``).
 """
@@ -321,13 +322,17 @@ class Stream:
         return views
 
     # ------------------------------------------------------------------ stream / batch
-    def step(self, row: ObserverTerms) -> np.ndarray:
-        """Feed one sample's terms (1-D fields, ``t`` a scalar); return τ̂_ext at its time, N·m, [n]."""
+    def _load_row(self, row: ObserverTerms) -> None:
+        """Copy one sample's family fields into the fixed row buffers (``_row_views`` points at them)."""
         for name, dst in self._row.items():
             value = getattr(row, name)
             if value is None or np.shape(value) != dst.shape:
                 self._arrays(row, None)  # raises the error that names the problem
             dst[...] = value
+
+    def step(self, row: ObserverTerms) -> np.ndarray:
+        """Feed one sample's terms (1-D fields, ``t`` a scalar); return τ̂_ext at its time, N·m, [n]."""
+        self._load_row(row)
         rc = self._step_fn(self._state_ref, float(row.t), self._row_views, self._row_out_p,
                            self._msg, MSG_LEN)
         if rc != 0:
@@ -361,23 +366,25 @@ class Stream:
     # ------------------------------------------------------------------ FMU-style stepping
     def start(self, row: ObserverTerms) -> None:
         """Initialise the state from one sample's terms (FMU: enter initialisation)."""
-        arrays = self._arrays(row, None)
-        _check(_lib().fto_start(self._state, byref(self._views(arrays)), self._msg, MSG_LEN), self._msg,
-               "fto_start")
+        self._load_row(row)
+        _check(_lib().fto_start(self._state_ref, self._row_views, self._msg, MSG_LEN), self._msg, "fto_start")
 
     def advance(self, row: ObserverTerms, h: float) -> None:
         """Advance the state over h s with ``row``'s terms held (FMU: doStep(t, h))."""
-        arrays = self._arrays(row, None)
-        rc = _lib().fto_advance(self._state, byref(self._views(arrays)), float(h), self._msg, MSG_LEN)
+        self._load_row(row)
+        rc = _lib().fto_advance(self._state_ref, self._row_views, float(h), self._msg, MSG_LEN)
         _check(rc, self._msg, "fto_advance")
 
     def estimate(self, row: ObserverTerms | None = None) -> np.ndarray:
         """τ̂_ext (N·m, [n]) of the current state; ``row``: the current terms (velocity family, GMO, NDOB)."""
-        views = _Views() if row is None else self._views(self._arrays(row, None))
-        out = np.empty(self.n)
-        rc = _lib().fto_estimate(self._state, byref(views), _dptr(out), self._msg, MSG_LEN)
+        if row is None:
+            views = byref(_Views())
+        else:
+            self._load_row(row)
+            views = self._row_views
+        rc = _lib().fto_estimate(self._state_ref, views, self._row_out_p, self._msg, MSG_LEN)
         _check(rc, self._msg, "fto_estimate")
-        return out
+        return self._row_out.copy()
 
     @property
     def started(self) -> bool:
@@ -453,28 +460,54 @@ def _arm_params(params: Planar2Params | None = None, friction: Friction | None =
     return arm
 
 
+class ArmTerms:
+    """The C planar arm's terms (``fto_arm_terms``, what the FtoObserver FMU computes for each new input) of one
+    sample at a time, through buffers made once: ``row(q, qd, tau)`` ([2] rad, rad/s, N·m) is the
+    :class:`ObserverTerms` row of both families (``t`` = 0), the row :func:`arm_terms_c` gives for that sample."""
+
+    def __init__(self, params: Planar2Params | None = None, friction: Friction | None = None) -> None:
+        self._fn = _lib().fto_arm_terms
+        self._arm_params = _arm_params(params, friction)
+        self._arm = byref(self._arm_params)
+        self._inputs = np.zeros((3, 2))
+        self._in_ptrs = [_dptr(self._inputs[i]) for i in range(3)]
+        buf = self._buf = _TermsBuf()
+        self._buf_ref = byref(buf)
+        self._out = {key: np.ctypeslib.as_array(getattr(buf, key)) for key in ("p", "tau_p", "tau_a", "M", "Minv")}
+        self._msg = ctypes.create_string_buffer(MSG_LEN)
+        self._t = np.float64(0.0)
+
+    def row(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> ObserverTerms:
+        """Both families' terms of one sample (fresh arrays: p, τ_p, τ_a [2], M, M⁻¹ [2, 2]; q, q̇ copies)."""
+        ins = self._inputs
+        ins[0], ins[1], ins[2] = q, qd, tau
+        rc = self._fn(self._arm, *self._in_ptrs, self._buf_ref, self._msg, MSG_LEN)
+        if rc != 0:
+            raise CoreError(self._msg.value.decode())
+        out = self._out
+        return ObserverTerms(self._t, out["p"][:2].copy(), out["tau_p"][:2].copy(), ins[0].copy(), ins[1].copy(),
+                             out["tau_a"][:2].copy(), out["M"][:4].reshape(2, 2).copy(),
+                             out["Minv"][:4].reshape(2, 2).copy())
+
+
 def arm_terms_c(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                 params: Planar2Params | None = None, friction: Friction | None = None) -> ObserverTerms:
     """Both families' terms of a planar-arm record ([N, 2] q rad, q̇ rad/s, τ N·m), computed by the C arm
     (``fto_arm_terms``, what the FtoObserver FMU uses). One C call per sample (for checks, not speed)."""
-    lib = _lib()
-    arm = _arm_params(params, friction)
     q, qd, tau = (np.ascontiguousarray(a, dtype=np.float64) for a in (q, qd, tau))
     if not (q.shape == qd.shape == tau.shape and q.ndim == 2 and q.shape[1] == 2):
         raise CoreError(f"arm_terms_c: q, qd, tau must all be [N, 2], got {q.shape}, {qd.shape}, {tau.shape}")
+    arm = ArmTerms(params, friction)
     n_rows = q.shape[0]
     out = {k: np.empty((n_rows, 2)) for k in ("p", "tau_p", "tau_a")}
     out.update(M=np.empty((n_rows, 2, 2)), Minv=np.empty((n_rows, 2, 2)))
-    buf = _TermsBuf()
-    msg = ctypes.create_string_buffer(MSG_LEN)
     for k in range(n_rows):
-        rc = lib.fto_arm_terms(byref(arm), _dptr(q[k]), _dptr(qd[k]), _dptr(tau[k]), byref(buf), msg, MSG_LEN)
-        if rc != 0:
-            raise CoreError(f"sample {k}: {msg.value.decode()}")
-        for key in ("p", "tau_p", "tau_a"):
-            out[key][k] = getattr(buf, key)[:2]
-        out["M"][k] = np.reshape(buf.M[:4], (2, 2))
-        out["Minv"][k] = np.reshape(buf.Minv[:4], (2, 2))
+        try:
+            x = arm.row(q[k], qd[k], tau[k])
+        except CoreError as exc:
+            raise CoreError(f"sample {k}: {exc}") from None
+        for key in out:
+            out[key][k] = getattr(x, key)
     return ObserverTerms(np.asarray(t, dtype=float), out["p"], out["tau_p"], q, qd, out["tau_a"], out["M"],
                          out["Minv"])
 

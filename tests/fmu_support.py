@@ -139,6 +139,7 @@ class Slave:
         self.fmu = cls(guid=md.guid if version == 2 else md.instantiationToken, unzipDirectory=str(directory),
                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.vars = variables_of(md, version)
+        self._acc: dict[str, tuple[Any, Any, list[int]]] = {}
 
     @property
     def table(self) -> Any:
@@ -211,30 +212,45 @@ class Slave:
             self.fmu.freeInstance()
 
     # ------------------------------------------------------------------ variables
+    def _accessors(self, name: str) -> tuple[Any, Any, list[int]]:
+        """(setter, getter, value references of the call) of variable ``name``, looked up once per name."""
+        acc = self._acc.get(name)
+        if acc is None:
+            vtype, vrs = self.vars[name]
+            f = self.fmu
+            if self.version == 3:
+                setter, getter = {"Float64": (f.setFloat64, f.getFloat64), "Boolean": (f.setBoolean, f.getBoolean),
+                                  "Int32": (f.setInt32, f.getInt32), "Enumeration": (f.setInt64, f.getInt64)}[vtype]
+                acc = self._acc[name] = (setter, getter, vrs[:1])
+            else:
+                setter, getter = {"Float64": (f.setReal, f.getReal), "Boolean": (f.setBoolean, f.getBoolean),
+                                  "Int32": (f.setInteger, f.getInteger),
+                                  "Enumeration": (f.setInteger, f.getInteger)}[vtype]
+                acc = self._acc[name] = (setter, getter, vrs)
+        return acc
+
     def set(self, **values: Any) -> None:
         """Set variables by name (a scalar fills an array; an enumeration also by item name)."""
         for name, value in values.items():
-            vtype, vrs = self.vars[name]
+            setter, _, call_vrs = self._accessors(name)
+            size = len(self.vars[name][1])
             if isinstance(value, str):  # an enumeration item
                 value = self.table.var(name).items.index(value) + 1
-            vals = list(np.broadcast_to(np.asarray(value), (len(vrs),)).tolist())
-            if self.version == 3:
-                {"Float64": self.fmu.setFloat64, "Boolean": self.fmu.setBoolean, "Int32": self.fmu.setInt32,
-                 "Enumeration": self.fmu.setInt64}[vtype](vrs[:1], vals)
+            arr = np.asarray(value)
+            if arr.shape == (size,):
+                vals = arr.tolist()
+            elif arr.ndim == 0:
+                vals = [arr.item()] * size
             else:
-                {"Float64": self.fmu.setReal, "Boolean": self.fmu.setBoolean, "Int32": self.fmu.setInteger,
-                 "Enumeration": self.fmu.setInteger}[vtype](vrs, vals)
+                vals = np.broadcast_to(arr, (size,)).tolist()
+            setter(call_vrs, vals)
 
     def get(self, name: str) -> np.ndarray:
         """A variable's values as an array of its size."""
-        vtype, vrs = self.vars[name]
+        _, getter, call_vrs = self._accessors(name)
         if self.version == 3:
-            fn = {"Float64": self.fmu.getFloat64, "Boolean": self.fmu.getBoolean, "Int32": self.fmu.getInt32,
-                  "Enumeration": self.fmu.getInt64}[vtype]
-            return np.array(fn(vrs[:1], nValues=len(vrs)))
-        fn = {"Float64": self.fmu.getReal, "Boolean": self.fmu.getBoolean, "Int32": self.fmu.getInteger,
-              "Enumeration": self.fmu.getInteger}[vtype]
-        return np.array(fn(vrs))
+            return np.array(getter(call_vrs, nValues=len(self.vars[name][1])))
+        return np.array(getter(call_vrs))
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> Any:
