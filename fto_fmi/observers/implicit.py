@@ -53,30 +53,32 @@ STEP_TOL = 1e-9
 
 
 def implicit_root(r: np.ndarray, coefs: Sequence[np.ndarray | float], expos: Sequence[float]) -> np.ndarray:
-    """x ≥ 0 with Σᵢ cᵢ x^(aᵢ) = r, element-wise (r ≥ 0; cᵢ > 0; 0 < aᵢ ≤ 1); 0 where r ≤ 0."""
+    """x ≥ 0 with Σᵢ cᵢ x^(aᵢ) = r, element-wise (r ≥ 0; cᵢ > 0; 0 < aᵢ ≤ 1); 0 where r ≤ 0.
+
+    The terms cᵢ x^(aᵢ) are computed for every i at once ([k, *r.shape] arrays) and summed in the order
+    i = 0, 1, …: element by element the same operations as one term at a time."""
     r = np.asarray(r, dtype=float)
-    c = [np.broadcast_to(np.asarray(ci, dtype=float), r.shape) for ci in coefs]
     pos = r > 0.0
     if all(a == 1.0 for a in expos):
         csum = np.zeros(r.shape)
-        for ci in c:
-            csum = csum + ci
+        for ci in coefs:
+            csum = csum + np.asarray(ci, dtype=float)
         return np.where(pos, r / np.where(pos, csum, 1.0), 0.0)
+    k = len(expos)
+    c = np.empty((k, *r.shape))
+    for i, ci in enumerate(coefs):
+        c[i] = ci
+    a = np.asarray(expos, dtype=float).reshape((k,) + (1,) * r.ndim)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
         lr = np.log(np.where(pos, r, 1.0))
-        L = np.full(r.shape, np.inf)
-        for ci, a in zip(c, expos, strict=True):
-            L = np.minimum(L, (lr - np.log(ci)) / a)
+        L = np.minimum.reduce((lr - np.log(c)) / a, axis=0, initial=np.inf)
         active = pos.copy()
         for _ in range(MAX_ITER):
             if not active.any():
                 break
-            g = np.zeros(r.shape)
-            dg = np.zeros(r.shape)
-            for ci, a in zip(c, expos, strict=True):
-                ti = ci * np.exp(a * L)
-                g = g + ti
-                dg = dg + a * ti
+            terms = c * np.exp(a * L)
+            g = np.add.reduce(terms, axis=0)
+            dg = np.add.reduce(a * terms, axis=0)
             ok = active & (g > 0.0) & (dg > 0.0) & np.isfinite(g)
             step = (np.log(g) - lr) * g / dg
             go = ok & (step > 0.0)
