@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import pickle
 import random
 import struct
 import sys
@@ -53,11 +55,16 @@ class Host:
                                           for m in fmu_support.MODELS for v in fmu_support.VERSIONS}
         fmu_support.robot_fmus = lambda: {(m, v): Path(fmu_dir) / f"{m}-fmi{v}.fmu"  # type: ignore[assignment]
                                           for m in fmu_support.ROBOT_MODELS for v in fmu_support.VERSIONS}
+        tables = os.environ.get("FTO_FUZZ_ROBOT_TABLES")
+        if tables:  # the Panda's tables as the test made them (else made here from the URDF: pinocchio)
+            models = pickle.loads(Path(tables).read_bytes())
+            fmu_support.robot_models = lambda: models  # type: ignore[assignment]
         self.model, self.version = model, version
         self.s = Slave(model, version, "fuzz").instantiate()
         self.calls = 0
         self.failed_calls = 0
-        self._fmi2_output_vrs: list[int] | None = None
+        self._output_vrs: list[int] | None = None
+        self._output_count = 0
 
     # ------------------------------------------------------------------ calls under the oracle
     def call(self, fn: Any, *args: Any, **kwargs: Any) -> tuple[bool, Any]:
@@ -80,13 +87,16 @@ class Host:
             raise OracleFailure(f"the outputs {OUTPUTS[self.model]} read {list(value)} with status OK")
 
     def _get_outputs(self) -> list[float]:
-        table = self.s.table
+        if self._output_vrs is None:  # the table's value references do not change: listed once
+            table = self.s.table
+            if self.version == 3:
+                self._output_vrs = [table.fmi3_vr(name) for name in OUTPUTS[self.model]]
+                self._output_count = sum(table.var(n).size for n in OUTPUTS[self.model])
+            else:
+                self._output_vrs = [vr for vr, var, _ in table.fmi2_vrs() if var.name in OUTPUTS[self.model]]
         if self.version == 3:
-            vrs = [table.fmi3_vr(name) for name in OUTPUTS[self.model]]
-            return self.s.fmu.getFloat64(vrs, nValues=sum(table.var(n).size for n in OUTPUTS[self.model]))
-        if self._fmi2_output_vrs is None:  # the table's value references do not change: listed once
-            self._fmi2_output_vrs = [vr for vr, var, _ in table.fmi2_vrs() if var.name in OUTPUTS[self.model]]
-        return self.s.fmu.getReal(self._fmi2_output_vrs)
+            return self.s.fmu.getFloat64(self._output_vrs, nValues=self._output_count)
+        return self.s.fmu.getReal(self._output_vrs)
 
     def time(self) -> float | None:
         if self.version == 3:

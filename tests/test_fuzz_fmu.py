@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
@@ -15,7 +16,8 @@ from functools import lru_cache
 from pathlib import Path
 
 import pytest
-from fmu_support import MODELS, ROBOT_MODELS, ROOT, VERSIONS, built_fmus, load_tool, robot_fmus
+from fmu_support import MODELS, ROBOT, ROBOT_MODELS, ROOT, VERSIONS, built_fmus, load_tool, robot_fmus, robot_models
+from run_cache import made_once
 
 HOST = ROOT / "tests" / "fmu_fuzz_host.py"
 REGRESS = ROOT / "tests" / "data" / "regress" / "fmu"
@@ -39,12 +41,24 @@ def fmu_dir() -> Path:
     return _dir("FtoObserver")
 
 
+@lru_cache(maxsize=1)
+def robot_tables() -> Path:
+    """The Panda models' variable tables (fmu_support.robot_models) pickled once per run for the hosts: made
+    from the URDF through pinocchio, ~0.45 CPU-s that each host of an Arm_panda case would pay again."""
+    def build(d: Path) -> None:
+        (d / "tables.pickle").write_bytes(pickle.dumps(robot_models()))
+
+    return made_once(f"robot-tables-{ROBOT}", build) / "tables.pickle"
+
+
 def run_host(*args: object, timeout: float = TIMEOUT) -> list[str]:
     """Run the host; its stdout lines. A crash, a hang or an oracle failure fails the test with the case."""
     cmd = [sys.executable, str(HOST), *map(str, args)]
+    env = dict(os.environ, PYTHONFAULTHANDLER="1")
+    if args[1] in ROBOT_MODELS:
+        env["FTO_FUZZ_ROBOT_TABLES"] = str(robot_tables())
     try:
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False,
-                             env=dict(os.environ, PYTHONFAULTHANDLER="1"))
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False, env=env)
     except subprocess.TimeoutExpired as exc:
         out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
         cases = [line for line in out.splitlines() if line.startswith("case ")]
