@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
+from functools import cache
 
 import numpy as np
 import pytest
@@ -31,6 +33,18 @@ def friction_terms(paper_run: SimRun) -> ObserverTerms:
     return compute_terms(robot, paper_run.samples)
 
 
+@pytest.fixture(scope="module")
+def paper_reference(terms: ObserverTerms) -> Callable[[str, float | None], np.ndarray]:
+    """``run_reference`` of an observer with the paper gains over the module's ``terms``, once per (name,
+    max_step): the agreement tests and the bit-for-bit tests below ask for some of the same runs."""
+    @cache
+    def reference(name: str, max_step: float | None) -> np.ndarray:
+        out = run_reference(make_observer(name, 2), terms, max_step)
+        out.setflags(write=False)
+        return out
+    return reference
+
+
 def max_diff(a: np.ndarray, b: np.ndarray) -> float:
     assert a.shape == b.shape
     return float(np.max(np.abs(a - b)))
@@ -39,9 +53,10 @@ def max_diff(a: np.ndarray, b: np.ndarray) -> float:
 # ---------------------------------------------------------------------- agreement with the reference
 @pytest.mark.parametrize("max_step", [None, 2.5e-4, 3e-4])
 @pytest.mark.parametrize("name", list(OBSERVERS))
-def test_core_matches_reference(name: str, max_step: float | None, terms: ObserverTerms) -> None:
+def test_core_matches_reference(name: str, max_step: float | None, terms: ObserverTerms,
+                                paper_reference: Callable[[str, float | None], np.ndarray]) -> None:
     obs = make_observer(name, 2)
-    ref = run_reference(obs, terms, max_step)
+    ref = paper_reference(name, max_step)
     out = core.run(obs, terms, max_step)
     assert np.isfinite(out).all()
     assert max_diff(out, ref) <= TOL
@@ -62,15 +77,17 @@ def test_alpha_variants_match_reference(name: str, alpha: float, terms: Observer
 
 
 @pytest.mark.parametrize("name", ["GMO", "ESO", "STA"])
-def test_pow_free_observers_equal_the_reference_bit_for_bit(name: str, paper_run_noiseless: SimRun,
-                                                              terms: ObserverTerms) -> None:
+def test_pow_free_observers_equal_the_reference_bit_for_bit(
+        name: str, paper_run_noiseless: SimRun, terms: ObserverTerms,
+        paper_reference: Callable[[str, float | None], np.ndarray]) -> None:
     """GMO, ESO (exponent 1) and STA (square root) use no pow(): the same equations in the same order of
     operations give the same bits, noisy or not, with sub-steps or not."""
     clean = compute_terms(paper_scenario().robot(), paper_run_noiseless.samples, ["momentum"])
     obs = make_observer(name, 2)
     for x in (clean, terms):
         for max_step in (None, 4e-4):
-            assert np.array_equal(core.run(obs, x, max_step), run_reference(obs, x, max_step))
+            ref = paper_reference(name, max_step) if x is terms else run_reference(obs, x, max_step)
+            assert np.array_equal(core.run(obs, x, max_step), ref)
 
 
 @pytest.mark.parametrize("n", [1, 3, 7, core.MAX_JOINTS])
