@@ -475,7 +475,7 @@ class ArmTerms:
         self._buf_ref = byref(buf)
         self._out = {key: np.ctypeslib.as_array(getattr(buf, key)) for key in ("p", "tau_p", "tau_a", "M", "Minv")}
         self._msg = ctypes.create_string_buffer(MSG_LEN)
-        self._t = np.float64(0.0)
+        self._t = np.zeros(1)[0]  # the 0-d time of a row, as ObserverTerms.row gives it
 
     def row(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> ObserverTerms:
         """Both families' terms of one sample (fresh arrays: p, τ_p, τ_a [2], M, M⁻¹ [2, 2]; q, q̇ copies)."""
