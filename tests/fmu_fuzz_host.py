@@ -9,6 +9,9 @@ words, bit flips, byte runs, scaled values); COUNT/4 random ones of an initializ
 state — each deserialized, set, stepped and read.
 MODE ``calls``: COUNT seeded random call sequences (sets of hostile values, gets, steps of any size, life-cycle
 calls in any order, state save/restore/serialize round trips).
+MODE ``campaign`` (``campaign MODEL VERSION SEED COUNT FMU_DIR CALLS_SEED CALLS_COUNT``): ``states`` with SEED and
+COUNT, then ``calls`` with CALLS_SEED and CALLS_COUNT on a fresh instance, in one process; it prints
+``summary states <json>`` after the first and ``summary calls <json>`` after the second.
 MODE ``regress``: the forged states REGRESSION_JSON lists (``{"layout": <fmu_state_layout output>, "cases":
 [<a file of tests/data/regress/fmu/>, ...]}``: a field by name, resolved with the layout of this build), each
 tried on a genuine step-mode state; one ``result <json>`` line per case (outcome, messages, instance usable).
@@ -330,24 +333,39 @@ def run_regress(host: Host, batch: dict[str, Any], out: dict[str, Any]) -> None:
         out[result] += 1
 
 
+def run_mode(mode: str, model: str, version: int, seed: int, count: int, fmu_dir: str,
+             extra: str | None = None) -> dict[str, int]:
+    """One mode on a fresh instance; its summary (refused / accepted states, sequences, calls, failed calls).
+    Raises :class:`OracleFailure`."""
+    host = Host(model, version, fmu_dir)
+    out: dict[str, int] = {"refused": 0, "accepted": 0, "sequences": 0}
+    if mode == "states":
+        run_states(host, seed, count, out)
+    elif mode == "calls":
+        run_calls(host, seed, count, out)
+    else:
+        assert extra is not None, "regress needs the batch file"
+        run_regress(host, json.loads(Path(extra).read_text()), out)
+    out["calls"] = host.calls
+    out["failed_calls"] = host.failed_calls
+    host.s.fmu.freeInstance()
+    return out
+
+
 def main(argv: list[str]) -> int:
     mode, model, version, seed, count, fmu_dir = argv[:6]
-    host = Host(model, int(version), fmu_dir)
-    out: dict[str, int] = {"refused": 0, "accepted": 0, "sequences": 0}
     try:
-        if mode == "states":
-            run_states(host, int(seed), int(count), out)
-        elif mode == "calls":
-            run_calls(host, int(seed), int(count), out)
-        else:
-            run_regress(host, json.loads(Path(argv[6]).read_text()), out)
+        if mode == "campaign":  # states, then calls on a fresh instance: one process (start-up, imports)
+            states = run_mode("states", model, int(version), int(seed), int(count), fmu_dir)
+            print("summary states " + json.dumps(states), flush=True)
+            calls = run_mode("calls", model, int(version), int(argv[6]), int(argv[7]), fmu_dir)
+            print("summary calls " + json.dumps(calls), flush=True)
+            return 0
+        out = run_mode(mode, model, int(version), int(seed), int(count), fmu_dir, argv[6] if len(argv) > 6 else None)
     except OracleFailure as exc:
         print(f"FAIL {exc}", flush=True)
         return 3
-    out["calls"] = host.calls
-    out["failed_calls"] = host.failed_calls
     print("summary " + json.dumps(out), flush=True)
-    host.s.fmu.freeInstance()
     return 0
 
 

@@ -12,7 +12,8 @@ import pickle
 import subprocess
 import sys
 import tempfile
-from functools import lru_cache
+from collections.abc import Callable
+from functools import cache, lru_cache
 from pathlib import Path
 
 import pytest
@@ -72,22 +73,40 @@ def run_host(*args: object, timeout: float = TIMEOUT) -> list[str]:
     return lines
 
 
-def _summary(lines: list[str]) -> dict[str, int]:
-    last = [line for line in lines if line.startswith("summary ")]
-    assert last, lines[-5:]
-    return json.loads(last[-1].split(" ", 1)[1])
+@cache
+def campaign(model: str, version: int) -> dict[str, dict[str, int]]:
+    """The summaries ("states", "calls") of one host running both campaigns of a model and version: the
+    STATE_MUTANTS mutated states (seed SEED), then the CALL_SEQUENCES call sequences (seed SEED + 1) on a fresh
+    instance — one process start-up (interpreter, fmpy, extraction) for the two tests. A crash or a hang
+    fails both tests, naming the case (not cached: the next test runs the host again)."""
+    lines = run_host("campaign", model, version, SEED, STATE_MUTANTS, _dir(model), SEED + 1, CALL_SEQUENCES,
+                     timeout=2 * TIMEOUT)
+    out = {}
+    for line in lines:
+        if line.startswith("summary "):
+            _, mode, summary = line.split(" ", 2)
+            out[mode] = json.loads(summary)
+    assert set(out) == {"states", "calls"}, lines[-5:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def campaigns() -> Callable[[str, int], dict[str, dict[str, int]]]:
+    """:func:`campaign` (module scope: the states and calls tests of a model share one host run, so they run
+    on one xdist worker)."""
+    return campaign
 
 
 @pytest.mark.parametrize(("model", "version"), ALL)
-def test_mutated_serialized_states_never_crash_hang_or_read_non_finite(model, version):
-    summary = _summary(run_host("states", model, version, SEED, STATE_MUTANTS, _dir(model)))
+def test_mutated_serialized_states_never_crash_hang_or_read_non_finite(campaigns, model, version):
+    summary = campaigns(model, version)["states"]
     # both outcomes were exercised: forgeries refused, harmless changes (the terms cache, noise) accepted
     assert summary["refused"] > 300 and summary["accepted"] > 50, summary
 
 
 @pytest.mark.parametrize(("model", "version"), ALL)
-def test_random_call_sequences_never_crash_hang_or_read_non_finite(model, version):
-    summary = _summary(run_host("calls", model, version, SEED + 1, CALL_SEQUENCES, _dir(model)))
+def test_random_call_sequences_never_crash_hang_or_read_non_finite(campaigns, model, version):
+    summary = campaigns(model, version)["calls"]
     assert summary["sequences"] == CALL_SEQUENCES
     assert 0 < summary["failed_calls"] < summary["calls"], summary  # hostile calls refused, others went through
 
