@@ -51,10 +51,13 @@ class ObserverTerms:
 
     def row(self, k: int) -> ObserverTerms:
         """The terms of sample k as 1-D (and [n, n]) arrays; ``t`` becomes a 0-d array."""
-        def pick(a: np.ndarray | None) -> np.ndarray | None:
-            return None if a is None else a[k]
-        return ObserverTerms(self.t[k], pick(self.p), pick(self.tau_p), pick(self.q), pick(self.qd),
-                             pick(self.tau_a), pick(self.M), pick(self.Minv))
+        row = object.__new__(ObserverTerms)
+        # the fields set directly: the frozen dataclass's __init__ sets each through object.__setattr__, twice
+        # the cost of a row (10 -> 5 µs), and the reference loop takes one row per sample
+        out = row.__dict__
+        for name, a in self.__dict__.items():
+            out[name] = None if a is None else a[k]
+        return row
 
     def slice(self, index: slice) -> ObserverTerms:
         """The terms of a contiguous range of samples."""
