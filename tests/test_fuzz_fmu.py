@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
-from functools import lru_cache
+from collections.abc import Callable
+from functools import cache, lru_cache
 from pathlib import Path
 
 import pytest
-from fmu_support import MODELS, ROBOT_MODELS, ROOT, VERSIONS, built_fmus, load_tool, robot_fmus
+from fmu_support import MODELS, ROBOT, ROBOT_MODELS, ROOT, VERSIONS, built_fmus, load_tool, robot_fmus, robot_models
+from run_cache import made_once
 
 HOST = ROOT / "tests" / "fmu_fuzz_host.py"
 REGRESS = ROOT / "tests" / "data" / "regress" / "fmu"
@@ -39,12 +42,24 @@ def fmu_dir() -> Path:
     return _dir("FtoObserver")
 
 
+@lru_cache(maxsize=1)
+def robot_tables() -> Path:
+    """The Panda models' variable tables (fmu_support.robot_models) pickled once per run for the hosts: made
+    from the URDF through pinocchio, ~0.45 CPU-s that each host of an Arm_panda case would pay again."""
+    def build(d: Path) -> None:
+        (d / "tables.pickle").write_bytes(pickle.dumps(robot_models()))
+
+    return made_once(f"robot-tables-{ROBOT}", build) / "tables.pickle"
+
+
 def run_host(*args: object, timeout: float = TIMEOUT) -> list[str]:
     """Run the host; its stdout lines. A crash, a hang or an oracle failure fails the test with the case."""
     cmd = [sys.executable, str(HOST), *map(str, args)]
+    env = dict(os.environ, PYTHONFAULTHANDLER="1")
+    if args[1] in ROBOT_MODELS:
+        env["FTO_FUZZ_ROBOT_TABLES"] = str(robot_tables())
     try:
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False,
-                             env=dict(os.environ, PYTHONFAULTHANDLER="1"))
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False, env=env)
     except subprocess.TimeoutExpired as exc:
         out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
         cases = [line for line in out.splitlines() if line.startswith("case ")]
@@ -58,22 +73,40 @@ def run_host(*args: object, timeout: float = TIMEOUT) -> list[str]:
     return lines
 
 
-def _summary(lines: list[str]) -> dict[str, int]:
-    last = [line for line in lines if line.startswith("summary ")]
-    assert last, lines[-5:]
-    return json.loads(last[-1].split(" ", 1)[1])
+@cache
+def campaign(model: str, version: int) -> dict[str, dict[str, int]]:
+    """The summaries ("states", "calls") of one host running both campaigns of a model and version: the
+    STATE_MUTANTS mutated states (seed SEED), then the CALL_SEQUENCES call sequences (seed SEED + 1) on a fresh
+    instance — one process start-up (interpreter, fmpy, extraction) for the two tests. A crash or a hang
+    fails both tests, naming the case (not cached: the next test runs the host again)."""
+    lines = run_host("campaign", model, version, SEED, STATE_MUTANTS, _dir(model), SEED + 1, CALL_SEQUENCES,
+                     timeout=2 * TIMEOUT)
+    out = {}
+    for line in lines:
+        if line.startswith("summary "):
+            _, mode, summary = line.split(" ", 2)
+            out[mode] = json.loads(summary)
+    assert set(out) == {"states", "calls"}, lines[-5:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def campaigns() -> Callable[[str, int], dict[str, dict[str, int]]]:
+    """:func:`campaign` (module scope: the states and calls tests of a model share one host run, so they run
+    on one xdist worker)."""
+    return campaign
 
 
 @pytest.mark.parametrize(("model", "version"), ALL)
-def test_mutated_serialized_states_never_crash_hang_or_read_non_finite(model, version):
-    summary = _summary(run_host("states", model, version, SEED, STATE_MUTANTS, _dir(model)))
+def test_mutated_serialized_states_never_crash_hang_or_read_non_finite(campaigns, model, version):
+    summary = campaigns(model, version)["states"]
     # both outcomes were exercised: forgeries refused, harmless changes (the terms cache, noise) accepted
     assert summary["refused"] > 300 and summary["accepted"] > 50, summary
 
 
 @pytest.mark.parametrize(("model", "version"), ALL)
-def test_random_call_sequences_never_crash_hang_or_read_non_finite(model, version):
-    summary = _summary(run_host("calls", model, version, SEED + 1, CALL_SEQUENCES, _dir(model)))
+def test_random_call_sequences_never_crash_hang_or_read_non_finite(campaigns, model, version):
+    summary = campaigns(model, version)["calls"]
     assert summary["sequences"] == CALL_SEQUENCES
     assert 0 < summary["failed_calls"] < summary["calls"], summary  # hostile calls refused, others went through
 
