@@ -62,7 +62,8 @@ def cluster(tmp_path: Path):  # noqa: ANN201
         assert address, (tmp_path / "scheduler.log").read_text()
         for k in range(2):
             procs.append(_spawn(["distributed.cli.dask_worker", "--scheduler-file", str(sched_file), "--host",
-                                 "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", f"w{k}"],
+                                 "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", f"w{k}",
+                                 "--local-directory", str(tmp_path / "scratch")],
                                 tmp_path / f"worker{k}.log"))
         with distributed.Client(address, timeout=START_TIMEOUT) as client:
             client.wait_for_workers(2, timeout=START_TIMEOUT)

@@ -64,3 +64,30 @@ def test_a_client_this_process_holds_for_the_scheduler_is_used_and_left_open(tmp
             with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp", host="127.0.0.1",
                                           dashboard_address="127.0.0.1:0") as other:  # held is not other's client
                 assert dist.running_client(other.scheduler_address) is None
+
+
+def test_a_memory_logs_copy_lives_in_the_workers_folder_and_goes_with_the_log(tmp_path: Path,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """A ``memory://`` log's bytes are analysed from a copy in the worker's own Dask folder (which Dask clears
+    when a worker killed mid-log is replaced), not in the system's temporary folder, and removed after."""
+    seen: list[Path] = []
+
+    def analyze_log(path: str, *args: object, **kwargs: object) -> None:
+        seen.append(Path(path))
+        assert Path(path).read_bytes() == csv_log_bytes(seed=3)
+        raise dist.FtoError("stop here")
+
+    monkeypatch.setattr(dist, "analyze_log", analyze_log)
+    task = LogTask("memory://fleet/log3.csv", str(tmp_path / "out"), "log3", AnalyzeOptions(plots=False))
+    scratch = tmp_path / "scratch"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                  local_directory=str(scratch)) as cluster, distributed.Client(cluster) as client:
+        outcome = client.submit(dist.run_payload_task, task, csv_log_bytes(seed=3)).result(timeout=60)
+    assert outcome.error == "stop here"
+    assert len(seen) == 1 and seen[0].name == "log3.csv"
+    assert seen[0].is_relative_to(scratch), (seen[0], scratch)
+    assert not seen[0].parent.exists()
+    # outside a worker: the system's temporary folder
+    dist.run_payload_task(task, csv_log_bytes(seed=3))
+    assert not seen[1].is_relative_to(scratch) and not seen[1].parent.exists()

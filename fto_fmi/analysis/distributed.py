@@ -11,7 +11,9 @@
   once.
 - Inputs that live in this process's memory only (``memory://``) cannot be read by a worker: their bytes
   travel with the task (inside the task, not scattered, so a lost worker loses no data) and the worker
-  analyses a temporary copy; the summary names the original URL.
+  analyses a temporary copy, in its own Dask folder (``local_directory``: a worker killed mid-log leaves
+  the copy there, and Dask removes a dead worker's folder when the next worker starts beside it); the
+  summary names the original URL.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ def run_payload_task(task: LogTask, payload: bytes | None) -> LogOutcome:
     try:
         path = task.path
         if payload is not None:
-            tmp = Path(tempfile.mkdtemp(prefix="fto-dask-input."))
+            tmp = Path(tempfile.mkdtemp(prefix="fto-dask-input.", dir=_worker_folder()))
             local = tmp / display_name(task.path)
             local.write_bytes(payload)
             path = str(local)
@@ -57,6 +59,18 @@ def run_payload_task(task: LogTask, payload: bytes | None) -> LogOutcome:
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _worker_folder() -> str | None:
+    """The folder of the Dask worker running this task, None outside a worker (the system's temporary
+    folder then)."""
+    from dask.distributed import get_worker
+
+    try:
+        folder: str = get_worker().local_directory
+    except ValueError:  # no worker: called in this process
+        return None
+    return folder
 
 
 def _payload(path: str) -> bytes | None:
