@@ -106,25 +106,33 @@ def first_line(exc: BaseException) -> str:
 
 
 def _open_reader(path: Path) -> Any:
-    """python-can's reader for the suffix. A plain file of a built-in suffix opens its reader class directly:
-    ``can.LogReader`` would first scan every installed distribution's entry points for reader plugins (~35 ms
-    of CPU per file, most of a small log's read) although a plugin never replaces a built-in suffix; a
-    ``.gz`` (or another suffix) still goes through ``can.LogReader``, as before."""
-    import can
+    """python-can's reader class for the format suffix, opened here (not through ``can.LogReader``, which
+    scans every installed distribution's entry points for reader plugins, ~35 ms of CPU per file, although a
+    plugin never replaces a built-in suffix). A ``.gz`` is decompressed here too: ``can.LogReader`` passes
+    no options to a gzipped file's reader (an ``.asc.gz`` would come back with relative timestamps, unlike
+    its ``.asc``) and refuses a name of more than two suffixes (``run.2026-12-17.asc.gz``)."""
+    import gzip
+
+    from can.io.generic import TextIOMessageReader
     from can.io.player import MESSAGE_READERS
 
+    suffix = base_suffix(path)
     kwargs: dict[str, Any] = {}
-    if base_suffix(path) == ".asc":
+    if suffix == ".asc":
         kwargs["relative_timestamp"] = False
+    reader_type = MESSAGE_READERS.get(suffix) if suffix in SUFFIXES else None
+    if reader_type is None:
+        raise LogError(f"{path}: not a CAN log suffix python-can reads here ({', '.join(SUFFIXES)}, each "
+                       "optionally .gz)")
     try:
-        reader_type = MESSAGE_READERS.get(path.suffix.lower()) if path.suffix.lower() in SUFFIXES else None
-        if reader_type is not None:
+        if path.suffix.lower() != ".gz":
             return reader_type(file=path, **kwargs)
-        return can.LogReader(path, **kwargs)
+        text = issubclass(reader_type, TextIOMessageReader)
+        return reader_type(gzip.open(path, mode="rt" if text else "rb"), **kwargs)
     except FileNotFoundError:
         raise LogError(f"{path}: file not found") from None
     except Exception as exc:  # noqa: BLE001 - python-can readers raise struct.error, BLFParseError, ...
-        raise LogError(f"{path}: cannot open as a {base_suffix(path)} CAN log ({type(exc).__name__}: "
+        raise LogError(f"{path}: cannot open as a {suffix} CAN log ({type(exc).__name__}: "
                        f"{first_line(exc)})") from None
 
 
