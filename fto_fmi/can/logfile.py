@@ -120,7 +120,8 @@ def _open_reader(path: Path) -> Any:
     kwargs: dict[str, Any] = {}
     if suffix == ".asc":
         kwargs["relative_timestamp"] = False
-    reader_type = MESSAGE_READERS.get(suffix) if suffix in SUFFIXES else None
+    # (typed Any: python-can declares the base reader's file as a path, its readers take open files too)
+    reader_type: Any = MESSAGE_READERS.get(suffix) if suffix in SUFFIXES else None
     if reader_type is None:
         raise LogError(f"{path}: not a CAN log suffix python-can reads here ({', '.join(SUFFIXES)}, each "
                        "optionally .gz)")
