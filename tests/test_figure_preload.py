@@ -30,6 +30,26 @@ def test_the_preload_leaves_matplotlib_loaded_and_one_thread() -> None:
     assert got == "1 True"
 
 
+def test_a_run_that_ends_during_the_preload_waits_for_it_before_finalising() -> None:
+    """A run that ends at once (a log refused: exit 2) while matplotlib is still being imported: the import
+    has ended by the time the interpreter finalises (atexit runs after the non-daemon threads are joined),
+    so no thread is cut off inside matplotlib's C++ extensions (a SIGABRT, "terminate called without an
+    active exception", where a daemon thread is ended by ``pthread_exit``), and the exit code is the run's."""
+    code = textwrap.dedent("""
+        import atexit, sys
+        from fto_fmi.analysis import figure_preload
+        figure_preload.start()
+        thread = figure_preload._thread
+        def at_exit():
+            figure = sys.modules.get("matplotlib.figure")
+            print(thread.is_alive(), hasattr(figure, "Figure"), flush=True)
+        atexit.register(at_exit)
+        sys.exit(2)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert (out.returncode, out.stdout.strip(), out.stderr) == (2, "False True", "")
+
+
 def test_an_analysis_with_figures_forks_them_after_the_preload(tmp_path: Path) -> None:
     """The in-process batch starts the import, the sinks join it and still fork the figures (the child's pid
     differs from the parent's), and every figure is written."""

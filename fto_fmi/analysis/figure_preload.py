@@ -6,6 +6,13 @@ the parent for ``fleet.png``. Imported here first, while the main thread reads t
 release the GIL), both the child (by inheritance through ``fork``) and the parent find it loaded.
 :func:`wait` joins the thread: the sinks call it before they fork (forking is safe only from a
 single-threaded process), and every later ``import matplotlib`` would wait on the import lock anyway.
+
+The thread is not a daemon: a run that ends before its figures (a log refused at once, exit 2) waits for
+the import to end before the interpreter finalises. A daemon thread still importing then is ended by
+CPython 3.11–3.13 with ``pthread_exit`` when it next takes the GIL; inside one of matplotlib's C++
+extensions that unwinding reaches a C++ frame that cannot pass it, and the process dies by SIGABRT
+("terminate called without an active exception") instead of exiting with its code (1 of 40 runs of
+``analyze`` on a damaged BLF at load 3).
 """
 
 from __future__ import annotations
@@ -129,11 +136,12 @@ def _import() -> None:
 
 
 def start() -> None:
-    """Begin importing matplotlib in a daemon thread, unless it is loaded or being loaded."""
+    """Begin importing matplotlib in a thread (joined at exit, see the module's docstring), unless it is
+    loaded or being loaded."""
     global _thread
     if _thread is not None or "matplotlib.figure" in sys.modules:
         return
-    _thread = threading.Thread(target=_import, name="fto-preload-matplotlib", daemon=True)
+    _thread = threading.Thread(target=_import, name="fto-preload-matplotlib", daemon=False)
     _thread.start()
 
 
